@@ -1,0 +1,40 @@
+cmake_minimum_required(VERSION 3.25)
+project(lit-serve VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "" FORCE)
+endif()
+
+option(LIT_BUILD_TESTS "Build the GoogleTest suite" ON)
+option(LIT_BUILD_BENCH "Build the benchmarks" ON)
+option(LIT_NATIVE "Compile for this machine's CPU (-march=native); off for portable binaries" ON)
+
+if(LIT_NATIVE)
+  add_compile_options(-march=native)
+endif()
+# -Wno-maybe-uninitialized: GCC 12 false positives inside avx512fintrin.h through Eigen
+add_compile_options(-Wall -Wextra -Wno-maybe-uninitialized)
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
+find_package(OpenMP REQUIRED)
+find_package(nlohmann_json REQUIRED)
+find_package(yaml-cpp REQUIRED)
+find_package(spdlog REQUIRED)
+find_package(CLI11 REQUIRED)
+
+add_subdirectory(models)
+
+if(LIT_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  add_subdirectory(tests)
+endif()
+if(LIT_BUILD_BENCH)
+  find_package(benchmark REQUIRED)
+  add_subdirectory(bench)
+endif()

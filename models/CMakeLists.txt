@@ -1,0 +1,25 @@
+# lit_engine: checkpoint format, preprocessing and the Eigen forward pass of the LIT policy.
+add_library(lit_engine
+  src/config.cpp
+  src/checkpoint.cpp
+  src/tokenizer.cpp
+  src/preprocess.cpp
+  src/layers.cpp
+  src/weights.cpp
+  src/forward.cpp
+  src/noise.cpp
+  src/policy.cpp
+  src/random_init.cpp
+)
+target_include_directories(lit_engine
+  PUBLIC include
+  PRIVATE src)
+target_link_libraries(lit_engine
+  PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json
+  PRIVATE opencv_core opencv_imgproc opencv_imgcodecs OpenMP::OpenMP_CXX yaml-cpp)
+
+add_executable(lit-ckpt tools/lit_ckpt.cpp)
+target_link_libraries(lit-ckpt PRIVATE lit_engine CLI11::CLI11)
+
+add_executable(lit-infer tools/lit_infer.cpp)
+target_link_libraries(lit-infer PRIVATE lit_engine CLI11::CLI11)

@@ -1,0 +1,57 @@
+// lit/checkpoint.h - safetensors files, memory-mapped for reading (docs/model.md, "Checkpoint format").
+#pragma once
+
+#include "lit/config.h"
+
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <span>
+#include <string>
+#include <vector>
+
+namespace lit {
+
+// one F32 tensor inside a mapped file; data points into the mapping.
+struct TensorView {
+    std::vector<int64_t> shape;
+    const float* data = nullptr;
+    size_t numel = 0;
+};
+
+class Checkpoint {
+public:
+    // maps the file and checks its structure: header, offsets, dtypes, finiteness. Throws Error.
+    static Checkpoint open(const std::string& path);
+
+    const TensorView& tensor(const std::string& name) const;  // throws Error if missing
+    const std::map<std::string, TensorView>& tensors() const { return tensors_; }
+    const std::map<std::string, std::string>& metadata() const { return metadata_; }
+    const std::string& path() const { return path_; }
+    size_t file_size() const;
+
+private:
+    struct Mapping;
+    std::shared_ptr<const Mapping> mapping_;  // shared so copies keep the pages alive
+    std::string path_;
+    std::map<std::string, TensorView> tensors_;
+    std::map<std::string, std::string> metadata_;
+};
+
+// a tensor to write: name, shape and values (row-major).
+struct TensorData {
+    std::string name;
+    std::vector<int64_t> shape;
+    std::span<const float> values;
+};
+
+// writes a safetensors file atomically (a temporary file renamed into place, so a reader never sees half a file).
+void write_checkpoint(const std::string& path, const std::vector<TensorData>& tensors,
+                      const std::map<std::string, std::string>& metadata);
+
+// the metadata a policy checkpoint carries (format, config, normalization, vocabulary, plus any extra keys).
+std::map<std::string, std::string> policy_metadata(const ModelConfig& config, const Normalization& norm,
+                                                   const std::vector<std::string>& vocabulary,
+                                                   const std::map<std::string, std::string>& extra = {});
+
+}  // namespace lit

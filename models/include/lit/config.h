@@ -1,0 +1,84 @@
+// lit/config.h - the LIT policy configuration and the tensor list it implies (docs/model.md).
+#pragma once
+
+#include <nlohmann/json_fwd.hpp>
+
+#include <cstdint>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace lit {
+
+// every refusal (bad checkpoint, bad config) is an Error naming the problem.
+struct Error : std::runtime_error {
+    using std::runtime_error::runtime_error;
+};
+
+// what conditions expert layer l (docs/model.md, "Conditioning C_l of each variant").
+enum class Conditioning { baseline, stage1, language_state, lit, lit_direct_visual };
+// how the expert reads C_l: cross-attention (MolmoAct2) or joint attention over [C_l; actions] (pi0.5).
+enum class Coupling { cross, joint };
+// where the pose decoder reads from, if there is one.
+enum class PoseDecoder { none, latent, backbone };
+
+struct ModelConfig {
+    int d_model = 128;
+    int n_layers = 4;
+    int n_heads = 4;
+    int mlp_ratio = 4;
+    std::vector<std::string> cameras = {"agentview", "wrist"};
+    int image_size = 64;
+    int patch_size = 8;
+    int max_lang_tokens = 32;
+    int state_dim = 8;
+    int action_dim = 7;
+    int horizon = 8;
+    Conditioning conditioning = Conditioning::lit;
+    Coupling coupling = Coupling::cross;
+    int n_latents = 100;
+    int interface_share = 2;
+    int n_goal_tokens = 4;
+    PoseDecoder pose_decoder = PoseDecoder::latent;
+    int flow_steps = 10;
+    int vocab_size = 0;  // set from the checkpoint's vocabulary, not from the config json
+
+    int head_dim() const { return d_model / n_heads; }
+    int patches_per_camera() const { return (image_size / patch_size) * (image_size / patch_size); }
+    int patch_dim() const { return 3 * patch_size * patch_size; }
+    int visual_tokens() const { return static_cast<int>(cameras.size()) * patches_per_camera(); }
+    int interface_blocks() const { return (n_layers + interface_share - 1) / interface_share; }
+    // whether the backbone reads images at all (stage-1 style conditionings are image-free).
+    bool uses_images() const;
+    // whether a latent interface exists.
+    bool uses_interface() const;
+
+    // throws Error naming the first inconsistent field.
+    void validate() const;
+};
+
+nlohmann::json to_json(const ModelConfig& c);
+ModelConfig config_from_json(const nlohmann::json& j);  // missing keys take defaults; unknown keys are refused
+ModelConfig config_from_yaml_file(const std::string& path);
+
+std::string to_string(Conditioning c);
+std::string to_string(Coupling c);
+std::string to_string(PoseDecoder p);
+
+// one tensor the checkpoint of a config must hold.
+struct TensorSpec {
+    std::string name;
+    std::vector<int64_t> shape;
+};
+// the single source of truth for tensor names and shapes, shared by loader, random init and trainer.
+std::vector<TensorSpec> expected_tensors(const ModelConfig& c);
+
+// z-score statistics of state and action (docs/model.md, "Inputs and preprocessing").
+struct Normalization {
+    std::vector<float> state_mean, state_std, action_mean, action_std;
+    void validate(const ModelConfig& c) const;
+};
+nlohmann::json to_json(const Normalization& n);
+Normalization normalization_from_json(const nlohmann::json& j);
+
+}  // namespace lit

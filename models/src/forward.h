@@ -1,0 +1,67 @@
+// forward.h - the batched LIT forward pass: encode (once per request) and sample (N expert steps).
+#pragma once
+
+#include "layers.h"
+#include "weights.h"
+
+#include <span>
+#include <vector>
+
+namespace lit {
+
+// one request after preprocessing: everything in the model's (normalised) units.
+struct Prepared {
+    std::vector<int> tokens;   // T token ids
+    std::vector<float> state;  // (S) normalised
+    RowMat patches;            // (n_cam * P, patch_dim), cameras in config order; empty if image-free
+    std::vector<float> goal;   // (S) normalised, stage1 only
+    RowMat noise;              // (H, A) eps
+};
+
+// scratch and results of one batch; reused across batches so steady-state serving does not allocate.
+struct Workspace {
+    // backbone
+    Segments seq, sem, vis;  // per request: all backbone rows, language+state rows, visual rows
+    Buffer x, h, qkv, att, mlp, small_in, small_out;
+    std::vector<Buffer> hidden;  // H_l (seq rows, d), l = 1..L
+    std::vector<Buffer> h_sem, h_vis;  // gathered H_l^sem, H_l^vis
+    // interface
+    Segments lat;
+    Buffer z, kv, goal_tokens;
+    std::vector<Buffer> z_layers;  // Z_l (K rows per request, d)
+    // conditioning
+    Segments cond_seg;
+    std::vector<Buffer> cond, cond_kv;  // C_l and its keys/values, per layer
+    Buffer goal_hat;                    // (B, S) normalised, when the config has a pose decoder
+    // expert
+    Segments act, joint_seg;
+    Buffer a, xa, ha, qkva, atta, mlpa, joint_kv, velocity, temb, mods;
+};
+
+class Model {
+public:
+    Model(const ModelConfig& config, const Checkpoint& checkpoint);
+
+    // backbone, interface, conditioning C_l and its keys/values, pose decoder: once per request.
+    void encode(std::span<const Prepared> batch, Workspace& ws) const;
+    // N Euler steps of the expert from the requests' noise; returns the normalised chunks (B*H, A).
+    MatMap sample(std::span<const Prepared> batch, Workspace& ws) const;
+    // the conditioning C_l (0-based layer) of the last encode, (cond rows, d), request b at ws.cond_seg.
+    MatMap conditioning(Workspace& ws, int layer) const;
+
+    const ModelConfig& config() const { return config_; }
+    // 2 x multiply-adds of one request with T instruction tokens (matrix products only).
+    double flops_per_request(int T) const;
+
+private:
+    void backbone(std::span<const Prepared> batch, Workspace& ws) const;
+    void latent_interface(Workspace& ws) const;
+    void build_conditioning(std::span<const Prepared> batch, Workspace& ws) const;
+    void pose_decoder(Workspace& ws) const;
+    void expert_step(float tau, Workspace& ws) const;
+
+    ModelConfig config_;
+    Weights w_;
+};
+
+}  // namespace lit

@@ -1,0 +1,92 @@
+// layers.cpp - numeric kernels. The large products go to Eigen's GEMM; the rest are plain row loops.
+#include "layers.h"
+
+#include <cmath>
+
+namespace lit {
+
+void linear(const Linear& l, const ConstMatRef& x, MatRef y) {
+    ConstMatMap w(l.weight, l.out, l.in);
+    y.noalias() = x * w.transpose();
+    y.rowwise() += Eigen::Map<const RowVec>(l.bias, l.out);
+}
+
+void layer_norm(const Norm& norm, const ConstMatRef& x, MatRef y) {
+    const Eigen::Index d = x.cols();
+    for (Eigen::Index r = 0; r < x.rows(); ++r) {
+        const auto row = x.row(r);
+        const float mean = row.mean();
+        const float var = (row.array() - mean).square().mean();
+        const float inv = 1.0f / std::sqrt(var + 1e-5f);
+        auto out = y.row(r);
+        out = (row.array() - mean) * inv;
+        if (norm.weight) {
+            out.array() *= Eigen::Map<const RowVec>(norm.weight, d).array();
+            out.array() += Eigen::Map<const RowVec>(norm.bias, d).array();
+        }
+    }
+}
+
+void modulate(MatRef y, const float* shift, const float* scale) {
+    const Eigen::Index d = y.cols();
+    const RowVec one_plus_scale = Eigen::Map<const RowVec>(scale, d).array() + 1.0f;
+    y.array().rowwise() *= one_plus_scale.array();
+    y.rowwise() += Eigen::Map<const RowVec>(shift, d);
+}
+
+void add_gated(MatRef x, const ConstMatRef& y, const float* gate) {
+    x.array() += y.array().rowwise() * Eigen::Map<const RowVec>(gate, x.cols()).array();
+}
+
+void gelu(MatRef x) {
+    x = x.unaryExpr([](float v) { return 0.5f * v * (1.0f + std::erf(v * float(M_SQRT1_2))); });
+}
+
+void silu(MatRef x) {
+    x = x.unaryExpr([](float v) { return v / (1.0f + std::exp(-v)); });
+}
+
+void softmax_rows(MatRef s) {
+    for (Eigen::Index r = 0; r < s.rows(); ++r) {
+        auto row = s.row(r);
+        row.array() = (row.array() - row.maxCoeff()).exp();
+        row /= row.sum();
+    }
+}
+
+void sincos_embedding(float tau, int dim, float* out) {
+    const int half = dim / 2;
+    const double min_period = 4e-3, max_period = 4.0;
+    for (int i = 0; i < half; ++i) {
+        const double fraction = half > 1 ? double(i) / (half - 1) : 0.0;
+        const double period = min_period * std::pow(max_period / min_period, fraction);
+        const double arg = 2.0 * M_PI * double(tau) / period;
+        out[i] = float(std::sin(arg));
+        out[half + i] = float(std::cos(arg));
+    }
+}
+
+void attention(const ConstMatRef& q, const Segments& q_seg, const ConstMatRef& k, const ConstMatRef& v,
+               const Segments& kv_seg, int n_heads, MatRef out) {
+    const int hd = int(q.cols()) / n_heads;
+    const float scale = 1.0f / std::sqrt(float(hd));
+    const int jobs = q_seg.size() * n_heads;
+    // one job per (request, head); each job writes its own block of out, so jobs run in parallel.
+#pragma omp parallel
+    {
+        RowMat scores;
+#pragma omp for schedule(static)
+        for (int job = 0; job < jobs; ++job) {
+            const int b = job / n_heads, h = job % n_heads;
+            const auto qh = q.block(q_seg.offset[b], h * hd, q_seg.length[b], hd);
+            const auto kh = k.block(kv_seg.offset[b], h * hd, kv_seg.length[b], hd);
+            const auto vh = v.block(kv_seg.offset[b], h * hd, kv_seg.length[b], hd);
+            scores.resize(q_seg.length[b], kv_seg.length[b]);
+            scores.noalias() = (qh * kh.transpose()) * scale;  // (nq, hd) @ (hd, nk) -> (nq, nk)
+            softmax_rows(scores);
+            out.block(q_seg.offset[b], h * hd, q_seg.length[b], hd).noalias() = scores * vh;  // (nq, nk) @ (nk, hd)
+        }
+    }
+}
+
+}  // namespace lit

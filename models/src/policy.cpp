@@ -1,0 +1,232 @@
+// policy.cpp - checkpoint loading, per-request validation and preprocessing, batched inference.
+#include "lit/policy.h"
+
+#include "forward.h"
+#include "noise.h"
+#include "preprocess.h"
+#include "tokenizer.h"
+
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <mutex>
+
+namespace lit {
+
+using nlohmann::json;
+
+namespace {
+
+double ms_since(std::chrono::steady_clock::time_point t0) {
+    return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+}
+
+json metadata_json(const Checkpoint& ck, const std::string& key) {
+    auto it = ck.metadata().find(key);
+    if (it == ck.metadata().end()) throw Error(ck.path() + ": __metadata__ has no '" + key + "'");
+    try {
+        return json::parse(it->second);
+    } catch (const json::exception& e) {
+        throw Error(ck.path() + ": __metadata__ '" + key + "' is not valid JSON: " + e.what());
+    }
+}
+
+ModelConfig read_config(const Checkpoint& ck, size_t vocab_size) {
+    try {
+        ModelConfig c = config_from_json(metadata_json(ck, "config"));
+        c.vocab_size = int(vocab_size);
+        c.validate();
+        return c;
+    } catch (const Error& e) {
+        throw Error(ck.path() + ": " + e.what());
+    }
+}
+
+std::vector<std::string> read_vocabulary(const Checkpoint& ck) {
+    const json v = metadata_json(ck, "vocabulary");
+    if (!v.is_array()) throw Error(ck.path() + ": vocabulary is not a list");
+    std::vector<std::string> words;
+    for (const auto& w : v) {
+        if (!w.is_string()) throw Error(ck.path() + ": vocabulary holds a non-string");
+        words.push_back(w.get<std::string>());
+    }
+    return words;
+}
+
+}  // namespace
+
+struct Policy::Impl {
+    Checkpoint checkpoint;
+    ModelConfig config;
+    Normalization norm;
+    Tokenizer tokenizer;
+    Model model;
+
+    // scratch buffers, one per concurrent caller, reused across calls
+    mutable std::mutex pool_mutex;
+    mutable std::vector<std::unique_ptr<Workspace>> pool;
+
+    Impl(Checkpoint ck, std::vector<std::string> vocab)
+        : checkpoint(std::move(ck)),
+          config(read_config(checkpoint, vocab.size())),
+          norm(read_norm()),
+          tokenizer(std::move(vocab)),
+          model(config, checkpoint) {}
+
+    Normalization read_norm() const {
+        try {
+            Normalization n = normalization_from_json(metadata_json(checkpoint, "normalization"));
+            n.validate(config);
+            return n;
+        } catch (const Error& e) {
+            throw Error(checkpoint.path() + ": " + e.what());
+        }
+    }
+
+    // validates one observation and turns it into model units; throws Error naming the problem.
+    Prepared prepare(const Observation& obs) const {
+        const int S = config.state_dim;
+        Prepared p;
+        p.tokens = tokenizer.encode(obs.instruction, config.max_lang_tokens);
+        if (p.tokens.empty()) throw Error("instruction is empty (no word in '" + obs.instruction + "')");
+        if (int(obs.state.size()) != S)
+            throw Error("state has " + std::to_string(obs.state.size()) + " values, expected " + std::to_string(S));
+        p.state.resize(S);
+        for (int i = 0; i < S; ++i) {
+            if (!std::isfinite(obs.state[i])) throw Error("state[" + std::to_string(i) + "] is not finite");
+            p.state[i] = (obs.state[i] - norm.state_mean[i]) / norm.state_std[i];
+        }
+        if (config.conditioning == Conditioning::stage1) {
+            if (!obs.goal || int(obs.goal->size()) != S)
+                throw Error("a stage1 policy needs a goal pose of " + std::to_string(S) + " values");
+            p.goal.resize(S);
+            for (int i = 0; i < S; ++i) {
+                if (!std::isfinite((*obs.goal)[i])) throw Error("goal[" + std::to_string(i) + "] is not finite");
+                p.goal[i] = ((*obs.goal)[i] - norm.state_mean[i]) / norm.state_std[i];
+            }
+        }
+        check_cameras(obs);
+        if (config.uses_images()) {
+            const int P = config.patches_per_camera();
+            p.patches.resize(config.visual_tokens(), config.patch_dim());
+            for (size_t c = 0; c < config.cameras.size(); ++c)
+                for (const auto& img : obs.images)
+                    if (img.camera == config.cameras[c])
+                        image_to_patches(img, config.image_size, config.patch_size, p.patches.middleRows(c * P, P));
+        }
+        p.noise.resize(config.horizon, config.action_dim);
+        gaussian_noise(obs.seed, p.noise.data(), p.noise.size());
+        return p;
+    }
+
+    void check_cameras(const Observation& obs) const {
+        for (const auto& img : obs.images) {
+            int count = 0;
+            for (const auto& other : obs.images) count += other.camera == img.camera;
+            if (count > 1) throw Error("camera '" + img.camera + "' is given twice");
+            if (std::find(config.cameras.begin(), config.cameras.end(), img.camera) == config.cameras.end())
+                throw Error("unknown camera '" + img.camera + "'");
+        }
+        for (const auto& cam : config.cameras) {
+            bool found = false;
+            for (const auto& img : obs.images) found |= img.camera == cam;
+            if (!found) throw Error("camera '" + cam + "' is missing");
+        }
+    }
+
+    std::unique_ptr<Workspace> acquire() const {
+        std::lock_guard lock(pool_mutex);
+        if (pool.empty()) return std::make_unique<Workspace>();
+        auto ws = std::move(pool.back());
+        pool.pop_back();
+        return ws;
+    }
+    void release(std::unique_ptr<Workspace> ws) const {
+        std::lock_guard lock(pool_mutex);
+        pool.push_back(std::move(ws));
+    }
+};
+
+Policy::Policy(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+Policy::~Policy() = default;
+
+std::shared_ptr<const Policy> Policy::load(const std::string& path) {
+    Checkpoint ck = Checkpoint::open(path);
+    auto it = ck.metadata().find("format");
+    if (it == ck.metadata().end() || it->second != "lit-serve/1")
+        throw Error(path + ": __metadata__ 'format' must be 'lit-serve/1'");
+    auto vocab = read_vocabulary(ck);
+    try {
+        return std::shared_ptr<const Policy>(new Policy(std::make_unique<Impl>(std::move(ck), std::move(vocab))));
+    } catch (const Error& e) {
+        const std::string msg = e.what();
+        throw Error(msg.rfind(path, 0) == 0 ? msg : path + ": " + msg);
+    }
+}
+
+const ModelConfig& Policy::config() const { return impl_->config; }
+const Normalization& Policy::normalization() const { return impl_->norm; }
+const std::vector<std::string>& Policy::vocabulary() const { return impl_->tokenizer.vocabulary(); }
+const Checkpoint& Policy::checkpoint() const { return impl_->checkpoint; }
+double Policy::flops_per_request(int n_lang_tokens) const { return impl_->model.flops_per_request(n_lang_tokens); }
+
+std::string Policy::check(const Observation& obs) const {
+    try {
+        impl_->prepare(obs);
+        return {};
+    } catch (const Error& e) {
+        return e.what();
+    }
+}
+
+ActionChunk Policy::infer(const Observation& obs) const { return std::move(infer(std::span(&obs, 1))[0]); }
+
+std::vector<ActionChunk> Policy::infer(std::span<const Observation> batch) const {
+    const ModelConfig& c = impl_->config;
+    const Normalization& n = impl_->norm;
+    std::vector<ActionChunk> results(batch.size());
+    std::vector<Prepared> prepared;
+    std::vector<size_t> index;  // prepared[k] answers batch[index[k]]
+    prepared.reserve(batch.size());
+    for (size_t i = 0; i < batch.size(); ++i) {
+        const auto t0 = std::chrono::steady_clock::now();
+        try {
+            prepared.push_back(impl_->prepare(batch[i]));
+            index.push_back(i);
+        } catch (const Error& e) {
+            results[i].status = Status::invalid_argument;
+            results[i].error = e.what();
+        } catch (const std::exception& e) {
+            results[i].status = Status::internal;
+            results[i].error = std::string("preprocessing failed: ") + e.what();
+        }
+        results[i].preprocess_ms = ms_since(t0);
+    }
+    if (prepared.empty()) return results;
+
+    const auto t0 = std::chrono::steady_clock::now();
+    auto ws = impl_->acquire();
+    impl_->model.encode(prepared, *ws);
+    const MatMap actions = impl_->model.sample(prepared, *ws);
+    const int H = c.horizon, A = c.action_dim, S = c.state_dim;
+    const double inference_ms = ms_since(t0);
+    for (size_t k = 0; k < prepared.size(); ++k) {
+        ActionChunk& r = results[index[k]];
+        r.horizon = H, r.action_dim = A, r.inference_ms = inference_ms;
+        r.actions.resize(size_t(H) * A);
+        for (int h = 0; h < H; ++h)
+            for (int a = 0; a < A; ++a)
+                r.actions[h * A + a] = actions(int(k) * H + h, a) * n.action_std[a] + n.action_mean[a];
+        if (c.pose_decoder != PoseDecoder::none) {
+            const MatMap g = ws->goal_hat.view(int(prepared.size()), S);
+            r.goal_pose.resize(S);
+            for (int s = 0; s < S; ++s) r.goal_pose[s] = g(int(k), s) * n.state_std[s] + n.state_mean[s];
+        }
+    }
+    impl_->release(std::move(ws));
+    return results;
+}
+
+}  // namespace lit

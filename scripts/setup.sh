@@ -1,0 +1,25 @@
+#!/usr/bin/env bash
+# Installs every Debian package lit-serve needs. Idempotent: apt-get skips what is already installed.
+set -euo pipefail
+
+packages=(
+  build-essential cmake ninja-build pkg-config git
+  # inference engine
+  libeigen3-dev libopencv-dev libopenblas-dev nlohmann-json3-dev libyaml-cpp-dev libspdlog-dev libcli11-dev
+  # training
+  libtorch-dev libhdf5-dev
+  # DDS, both vendors
+  libfastrtps-dev libfastcdr-dev fastddsgen fastdds-tools cyclonedds-dev cyclonedds-tools
+  # simulation (libqhull-dev: mujoco's CMake target names its include dir)
+  libmujoco-dev libqhull-dev libegl-dev libegl-mesa0 libgl-dev
+  # tests and benchmarks
+  libgtest-dev libgmock-dev libbenchmark-dev
+  # fuzzing and sanitizers
+  clang libclang-rt-dev openssl
+)
+
+sudo_cmd=()
+[ "$(id -u)" = 0 ] || sudo_cmd=(sudo)
+export DEBIAN_FRONTEND=noninteractive
+"${sudo_cmd[@]}" apt-get update
+"${sudo_cmd[@]}" apt-get install -y --no-install-recommends "${packages[@]}"
