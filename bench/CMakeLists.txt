@@ -1,1 +1,7 @@
+# bench_engine: engine ms/request and GFLOP/s beside OpenBLAS sgemm, measured in the same run.
+find_library(OPENBLAS_LIBRARY NAMES openblas REQUIRED)
+find_path(OPENBLAS_INCLUDE_DIR cblas.h PATH_SUFFIXES x86_64-linux-gnu/openblas-pthread openblas REQUIRED)
 
+add_executable(bench_engine bench_engine.cpp)
+target_include_directories(bench_engine PRIVATE ${OPENBLAS_INCLUDE_DIR})
+target_link_libraries(bench_engine PRIVATE lit_engine benchmark::benchmark ${OPENBLAS_LIBRARY})

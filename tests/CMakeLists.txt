@@ -1,1 +1,16 @@
+# One test file per component, each its own executable registered with ctest.
+include(GoogleTest)
 
+# lit_add_test(NAME SOURCES... [LIBS libs...]): builds tests/NAME and registers its tests with ctest.
+function(lit_add_test name)
+  cmake_parse_arguments(T "" "" "SOURCES;LIBS" ${ARGN})
+  add_executable(${name} ${T_SOURCES})
+  target_link_libraries(${name} PRIVATE GTest::gtest_main ${T_LIBS})
+  gtest_discover_tests(${name} WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} DISCOVERY_TIMEOUT 60)
+endfunction()
+
+lit_add_test(test_layers SOURCES test_layers.cpp LIBS lit_engine)
+target_include_directories(test_layers PRIVATE ${PROJECT_SOURCE_DIR}/models/src)
+lit_add_test(test_checkpoint SOURCES test_checkpoint.cpp LIBS lit_engine)
+lit_add_test(test_policy SOURCES test_policy.cpp LIBS lit_engine opencv_core opencv_imgcodecs)
+target_include_directories(test_policy PRIVATE ${PROJECT_SOURCE_DIR}/models/src)

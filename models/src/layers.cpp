@@ -1,6 +1,8 @@
 // layers.cpp - numeric kernels. The large products go to Eigen's GEMM; the rest are plain row loops.
 #include "layers.h"
 
+#include <unsupported/Eigen/SpecialFunctions>
+
 #include <cmath>
 
 namespace lit {
@@ -39,12 +41,11 @@ void add_gated(MatRef x, const ConstMatRef& y, const float* gate) {
 }
 
 void gelu(MatRef x) {
-    x = x.unaryExpr([](float v) { return 0.5f * v * (1.0f + std::erf(v * float(M_SQRT1_2))); });
+    // Eigen's vectorised erf: the exact GELU without a scalar libm call per element
+    x.array() = 0.5f * x.array() * (1.0f + (x.array() * float(M_SQRT1_2)).erf());
 }
 
-void silu(MatRef x) {
-    x = x.unaryExpr([](float v) { return v / (1.0f + std::exp(-v)); });
-}
+void silu(MatRef x) { x.array() = x.array() / (1.0f + (-x.array()).exp()); }
 
 void softmax_rows(MatRef s) {
     for (Eigen::Index r = 0; r < s.rows(); ++r) {

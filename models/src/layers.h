@@ -35,7 +35,8 @@ public:
     }
 
 private:
-    std::vector<float> data_;
+    // aligned like Eigen's own storage, so every workspace rounds identically (reductions peel by alignment)
+    std::vector<float, Eigen::aligned_allocator<float>> data_;
 };
 
 // where each request's rows sit in a stacked matrix.

@@ -1,0 +1,92 @@
+// bench_engine: the `small` LIT policy at batch 1, 4, 16, 64 (ms per request, requests/s, GFLOP/s) and OpenBLAS
+// sgemm on the engine's dominant product shape at the same batch, in the same process, so ratios are fair.
+//   build/bench/bench_engine --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
+#include "lit/policy.h"
+
+#include <benchmark/benchmark.h>
+#include <cblas.h>
+
+#include <sys/resource.h>
+
+#include <filesystem>
+#include <random>
+
+namespace {
+
+constexpr int instruction_tokens = 10;  // "pick up the red cube and place it on the plate"
+
+struct Fixture {
+    std::shared_ptr<const lit::Policy> policy;
+    std::vector<std::vector<uint8_t>> pixels;
+    std::vector<lit::Observation> observations;
+
+    Fixture() {
+        const std::string path = (std::filesystem::temp_directory_path() / "bench_small.safetensors").string();
+        const char* config = std::getenv("LIT_BENCH_CONFIG");
+        std::vector<std::string> vocab = {"<unk>", "pick", "up", "the", "red", "cube", "and", "place", "it", "on", "plate"};
+        lit::write_random_checkpoint(path, lit::config_from_yaml_file(config ? config : "configs/models/small.yaml"),
+                                     vocab, 1);
+        policy = lit::Policy::load(path);
+        const int side = policy->config().image_size;
+        std::mt19937 rng(3);
+        pixels.resize(64 * 2);
+        for (auto& p : pixels) {
+            p.resize(size_t(side) * side * 3);
+            for (auto& v : p) v = uint8_t(rng());
+        }
+        for (int i = 0; i < 64; ++i) {
+            lit::Observation o;
+            o.images = {{"agentview", lit::ImageEncoding::raw_rgb8, side, side, pixels[2 * i]},
+                        {"wrist", lit::ImageEncoding::raw_rgb8, side, side, pixels[2 * i + 1]}};
+            o.instruction = "pick up the red cube and place it on the plate";
+            o.state = {0.1f, 0.0f, 0.9f, 3.1f, 0.0f, 0.0f, 0.04f, -0.04f};
+            o.seed = uint64_t(i);
+            observations.push_back(std::move(o));
+        }
+    }
+};
+
+Fixture& fixture() {
+    static Fixture f;
+    return f;
+}
+
+void BM_Engine(benchmark::State& state) {
+    auto& f = fixture();
+    const int B = int(state.range(0));
+    const std::span<const lit::Observation> batch(f.observations.data(), B);
+    for (auto _ : state) {
+        auto results = f.policy->infer(batch);
+        if (!results[0].ok()) state.SkipWithError(results[0].error.c_str());
+        benchmark::DoNotOptimize(results);
+    }
+    const double flops = f.policy->flops_per_request(instruction_tokens) * B;
+    state.counters["requests_per_s"] = benchmark::Counter(B, benchmark::Counter::kIsIterationInvariantRate);
+    state.counters["GFLOPs"] = benchmark::Counter(flops * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
+    struct rusage usage {};
+    getrusage(RUSAGE_SELF, &usage);
+    state.counters["peak_rss_MiB"] = double(usage.ru_maxrss) / 1024.0;  // the process so far: model + buffers
+}
+
+// the engine's most common product: (rows, d) @ (d, mlp_ratio d), rows = the batch's backbone rows.
+void BM_Sgemm(benchmark::State& state) {
+    auto& f = fixture();
+    const auto& c = f.policy->config();
+    const int B = int(state.range(0));
+    const int M = B * (instruction_tokens + 1 + c.visual_tokens()), K = c.d_model, N = c.mlp_ratio * c.d_model;
+    std::vector<float> a(size_t(M) * K, 0.5f), b(size_t(N) * K, 0.25f), out(size_t(M) * N);
+    for (auto _ : state) {
+        // out (M, N) = a (M, K) @ b^T, b stored (N, K) like a linear layer's weight
+        cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasTrans, M, N, K, 1.0f, a.data(), K, b.data(), K, 0.0f,
+                    out.data(), N);
+        benchmark::DoNotOptimize(out.data());
+    }
+    state.counters["GFLOPs"] =
+        benchmark::Counter(2.0 * M * N * K * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
+}
+
+}  // namespace
+
+BENCHMARK(BM_Engine)->Arg(1)->Arg(4)->Arg(8)->Arg(16)->Arg(64)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_Sgemm)->Arg(1)->Arg(4)->Arg(8)->Arg(16)->Arg(64)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_MAIN();

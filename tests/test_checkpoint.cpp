@@ -1,0 +1,223 @@
+// test_checkpoint: safetensors round trip, and every malformed file refused with an error naming the problem.
+#include "lit/checkpoint.h"
+#include "lit/policy.h"
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+class CheckpointTest : public ::testing::Test {
+protected:
+    void SetUp() override {
+        dir_ = fs::temp_directory_path() / ("lit_ckpt_" + std::to_string(::getpid()) + "_" +
+                                            ::testing::UnitTest::GetInstance()->current_test_info()->name());
+        fs::create_directories(dir_);
+    }
+    void TearDown() override { fs::remove_all(dir_); }
+    std::string path(const std::string& name) const { return (dir_ / name).string(); }
+
+    // a safetensors file written byte by byte here, independent of lit::write_checkpoint; the header is
+    // space-padded so the data starts 8-byte aligned, as safetensors writers do, unless pad is false.
+    std::string raw_file(const std::string& name, std::string header, const std::string& data,
+                         int64_t declared_len = -1, bool pad = true) const {
+        const std::string p = path(name);
+        if (pad) header.append((8 - (8 + header.size()) % 8) % 8, ' ');
+        std::ofstream out(p, std::ios::binary);
+        const uint64_t len = declared_len < 0 ? header.size() : uint64_t(declared_len);
+        for (int i = 0; i < 8; ++i) out.put(char(len >> (8 * i)));
+        out << header << data;
+        return p;
+    }
+
+    static std::string floats(std::initializer_list<float> v) {
+        std::string s(v.size() * 4, '\0');
+        std::memcpy(s.data(), std::data(v), s.size());
+        return s;
+    }
+
+    fs::path dir_;
+};
+
+// expects that opening (or loading as a policy) fails with a message containing `needle`.
+void expect_refused(const std::function<void()>& open, const std::string& needle) {
+    try {
+        open();
+        FAIL() << "expected an error containing '" << needle << "'";
+    } catch (const lit::Error& e) {
+        EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << "message: " << e.what();
+    }
+}
+
+TEST_F(CheckpointTest, RoundTripKeepsValuesShapesAndMetadata) {
+    const std::vector<float> a = {1.5f, -2.0f, 3.25f, 0.0f, 7.0f, -0.125f}, b = {42.0f};
+    lit::write_checkpoint(path("x.safetensors"), {{"a", {2, 3}, a}, {"b", {1}, b}}, {{"k", "v"}});
+    const auto ck = lit::Checkpoint::open(path("x.safetensors"));
+    ASSERT_EQ(ck.tensors().size(), 2u);
+    EXPECT_EQ(ck.tensor("a").shape, (std::vector<int64_t>{2, 3}));
+    EXPECT_EQ(std::vector<float>(ck.tensor("a").data, ck.tensor("a").data + 6), a);
+    EXPECT_EQ(ck.tensor("b").data[0], 42.0f);
+    EXPECT_EQ(ck.metadata().at("k"), "v");
+    EXPECT_EQ(reinterpret_cast<uintptr_t>(ck.tensor("a").data) % 8, 0u);  // data starts 8-byte aligned
+    EXPECT_FALSE(fs::exists(path("x.safetensors.tmp")));                   // written atomically
+}
+
+TEST_F(CheckpointTest, ReadsAHandWrittenFile) {
+    const auto p = raw_file("h.safetensors",
+                            R"({"w":{"dtype":"F32","shape":[2],"data_offsets":[0,8]},"__metadata__":{"m":"1"}})",
+                            floats({3.0f, 4.0f}));
+    const auto ck = lit::Checkpoint::open(p);
+    EXPECT_EQ(ck.tensor("w").data[1], 4.0f);
+    EXPECT_EQ(ck.metadata().at("m"), "1");
+}
+
+TEST_F(CheckpointTest, RefusesMalformedFiles) {
+    const std::string two = floats({1.0f, 2.0f});
+    auto open = [](const std::string& p) { return [p] { lit::Checkpoint::open(p); }; };
+    expect_refused(open(path("missing.safetensors")), "cannot open");
+    {
+        std::ofstream(path("short")) << "abc";
+        expect_refused(open(path("short")), "truncated");
+    }
+    expect_refused(open(raw_file("len", R"({})", "", 4096)), "truncated");
+    expect_refused(open(raw_file("json", R"({"w": {"dtype": )", "")), "not valid JSON");
+    expect_refused(open(raw_file("arr", R"([1,2])", "")), "not a JSON object");
+    expect_refused(open(raw_file("range", R"({"w":{"dtype":"F32","shape":[2],"data_offsets":[0,16]}})", two)),
+                   "out of range");
+    expect_refused(open(raw_file("span", R"({"w":{"dtype":"F32","shape":[3],"data_offsets":[0,8]}})", two)),
+                   "shape needs 12");
+    expect_refused(open(raw_file("overlap",
+                                 R"({"a":{"dtype":"F32","shape":[2],"data_offsets":[0,8]},)"
+                                 R"("b":{"dtype":"F32","shape":[1],"data_offsets":[4,8]}})",
+                                 two)),
+                   "overlap");
+    expect_refused(open(raw_file("dtype", R"({"w":{"dtype":"F16","shape":[4],"data_offsets":[0,8]}})", two)),
+                   "unsupported dtype F16");
+    expect_refused(open(raw_file("fields", R"({"w":{"dtype":"F32","shape":[2]}})", two)), "data_offsets");
+    expect_refused(open(raw_file("neg", R"({"w":{"dtype":"F32","shape":[-2],"data_offsets":[0,8]}})", two)),
+                   "negative");
+    expect_refused(open(raw_file("nan", R"({"w":{"dtype":"F32","shape":[2],"data_offsets":[0,8]}})",
+                                 floats({1.0f, std::nanf("")}))),
+                   "NaN or infinite value at index 1");
+    expect_refused(open(raw_file("inf", R"({"w":{"dtype":"F32","shape":[2],"data_offsets":[0,8]}})",
+                                 floats({INFINITY, 1.0f}))),
+                   "NaN or infinite");
+    expect_refused(open(raw_file("align", R"({"w":{"dtype":"F32","shape":[1],"data_offsets":[0,4]}} )", std::string(4, '\0'),
+                                 -1, false)),
+                   "not 4-byte aligned");
+    expect_refused(open(raw_file("meta", R"({"__metadata__":{"k":1}})", "")), "not a string");
+}
+
+// policy-level checks: a valid random checkpoint, rewritten with one thing broken.
+class PolicyCheckpointTest : public CheckpointTest {
+protected:
+    void SetUp() override {
+        CheckpointTest::SetUp();
+        config_.d_model = 16, config_.n_layers = 2, config_.n_heads = 2, config_.image_size = 16;
+        config_.n_latents = 4, config_.horizon = 3, config_.max_lang_tokens = 6;
+        lit::write_random_checkpoint(path("good.safetensors"), config_, {"<unk>", "pick", "cube"}, 3);
+    }
+
+    // rewrites the good checkpoint after `edit` changed its tensors or metadata.
+    std::string rewrite(const std::string& name,
+                        const std::function<void(std::vector<lit::TensorData>&, std::map<std::string, std::string>&)>&
+                            edit) {
+        const auto ck = lit::Checkpoint::open(path("good.safetensors"));
+        std::vector<lit::TensorData> tensors;
+        for (const auto& [n, t] : ck.tensors()) tensors.push_back({n, t.shape, {t.data, t.numel}});
+        auto meta = ck.metadata();
+        edit(tensors, meta);
+        lit::write_checkpoint(path(name), tensors, meta);
+        return path(name);
+    }
+
+    lit::ModelConfig config_;
+};
+
+auto load = [](const std::string& p) { return [p] { lit::Policy::load(p); }; };
+
+TEST_F(PolicyCheckpointTest, GoodCheckpointLoads) {
+    auto policy = lit::Policy::load(path("good.safetensors"));
+    EXPECT_EQ(policy->config().d_model, 16);
+    EXPECT_EQ(policy->vocabulary().size(), 3u);
+}
+
+TEST_F(PolicyCheckpointTest, RefusesMissingMisShapedAndUnexpectedTensors) {
+    expect_refused(load(rewrite("missing", [](auto& t, auto&) {
+                       std::erase_if(t, [](const auto& x) { return x.name == "expert.layers.1.ca.kv.weight"; });
+                   })),
+                   "tensor 'expert.layers.1.ca.kv.weight' is missing");
+    const std::vector<float> wrong(17 * 16, 0.5f);
+    expect_refused(load(rewrite("shape",
+                                [&](auto& t, auto&) {
+                                    for (auto& x : t)
+                                        if (x.name == "interface.latents") x = {x.name, {17, 16}, wrong};
+                                })),
+                   "'interface.latents' has shape (17, 16), expected (4, 16)");
+    const std::vector<float> extra(16, 0.0f);
+    expect_refused(load(rewrite("extra", [&](auto& t, auto&) { t.push_back({"goal_encoder.fc1.bias", {16}, extra}); })),
+                   "unexpected tensor 'goal_encoder.fc1.bias'");
+}
+
+TEST_F(PolicyCheckpointTest, RefusesBadMetadata) {
+    expect_refused(load(rewrite("fmt", [](auto&, auto& m) { m.erase("format"); })), "'format'");
+    expect_refused(load(rewrite("nocfg", [](auto&, auto& m) { m.erase("config"); })), "no 'config'");
+    expect_refused(load(rewrite("badjson", [](auto&, auto& m) { m["config"] = "{"; })), "'config' is not valid JSON");
+    expect_refused(load(rewrite("heads",
+                                [](auto&, auto& m) {
+                                    auto c = json::parse(m["config"]);
+                                    c["n_heads"] = 3;
+                                    m["config"] = c.dump();
+                                })),
+                   "divisible by n_heads");
+    expect_refused(load(rewrite("key",
+                                [](auto&, auto& m) {
+                                    auto c = json::parse(m["config"]);
+                                    c["dmodel"] = 3;
+                                    m["config"] = c.dump();
+                                })),
+                   "unknown key 'dmodel'");
+    expect_refused(load(rewrite("std",
+                                [](auto&, auto& m) {
+                                    auto n = json::parse(m["normalization"]);
+                                    n["action_std"][2] = 0.0;
+                                    m["normalization"] = n.dump();
+                                })),
+                   "action_std must be > 0");
+    expect_refused(load(rewrite("statedim",
+                                [](auto&, auto& m) {
+                                    auto n = json::parse(m["normalization"]);
+                                    n["state_mean"] = {1.0, 2.0};
+                                    m["normalization"] = n.dump();
+                                })),
+                   "state_mean has 2 values, expected 8");
+    expect_refused(load(rewrite("vocab", [](auto&, auto& m) { m["vocabulary"] = R"(["pick","cube"])"; })),
+                   "entry 0 must be");
+    expect_refused(load(rewrite("dup", [](auto&, auto& m) { m["vocabulary"] = R"(["<unk>","cube","cube"])"; })),
+                   "appears twice");
+}
+
+TEST_F(PolicyCheckpointTest, RandomCheckpointsExistForEveryVariant) {
+    for (auto cond : {lit::Conditioning::baseline, lit::Conditioning::stage1, lit::Conditioning::language_state,
+                      lit::Conditioning::lit, lit::Conditioning::lit_direct_visual})
+        for (auto coupling : {lit::Coupling::cross, lit::Coupling::joint}) {
+            lit::ModelConfig c = config_;
+            c.conditioning = cond, c.coupling = coupling;
+            c.pose_decoder = c.uses_interface() ? lit::PoseDecoder::latent : lit::PoseDecoder::backbone;
+            const std::string p = path("v.safetensors");
+            lit::write_random_checkpoint(p, c, {"<unk>", "cube"}, 1);
+            auto policy = lit::Policy::load(p);
+            EXPECT_EQ(policy->config().conditioning, cond);
+            EXPECT_EQ(policy->checkpoint().tensors().size(), lit::expected_tensors(policy->config()).size());
+        }
+}
+
+}  // namespace

@@ -1,0 +1,196 @@
+// test_layers: every numeric kernel of the engine against a plain-loop reference written here.
+#include "layers.h"
+#include "noise.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+#include <vector>
+
+namespace {
+
+using lit::RowMat;
+
+RowMat random_matrix(int rows, int cols, unsigned seed, float scale = 1.0f) {
+    std::mt19937 rng(seed);
+    std::normal_distribution<float> n(0.0f, scale);
+    RowMat m(rows, cols);
+    for (int i = 0; i < m.size(); ++i) m.data()[i] = n(rng);
+    return m;
+}
+
+std::vector<float> random_vector(int n, unsigned seed, float mean = 0.0f) {
+    RowMat m = random_matrix(1, n, seed);
+    std::vector<float> v(m.data(), m.data() + n);
+    for (float& x : v) x += mean;
+    return v;
+}
+
+void expect_near(const RowMat& got, const RowMat& want, float tol) {
+    ASSERT_EQ(got.rows(), want.rows());
+    ASSERT_EQ(got.cols(), want.cols());
+    for (int r = 0; r < got.rows(); ++r)
+        for (int c = 0; c < got.cols(); ++c)
+            ASSERT_NEAR(got(r, c), want(r, c), tol * (1 + std::abs(want(r, c)))) << "at (" << r << ", " << c << ")";
+}
+
+TEST(Layers, LinearMatchesLoops) {
+    const int n = 5, in = 7, out = 3;
+    RowMat x = random_matrix(n, in, 1), w = random_matrix(out, in, 2);
+    std::vector<float> b = random_vector(out, 3);
+    RowMat y(n, out), ref(n, out);
+    lit::linear({w.data(), b.data(), out, in}, x, y);
+    for (int i = 0; i < n; ++i)
+        for (int o = 0; o < out; ++o) {
+            double s = b[o];
+            for (int k = 0; k < in; ++k) s += double(x(i, k)) * w(o, k);
+            ref(i, o) = float(s);
+        }
+    expect_near(y, ref, 1e-5f);
+}
+
+TEST(Layers, LayerNormMatchesLoops) {
+    const int n = 4, d = 16;
+    RowMat x = random_matrix(n, d, 4, 3.0f);
+    x.array() += 2.0f;  // a non-zero mean must be removed
+    std::vector<float> g = random_vector(d, 5, 1.0f), b = random_vector(d, 6);
+    RowMat y(n, d), plain(n, d), ref(n, d), ref_plain(n, d);
+    lit::layer_norm({g.data(), b.data(), d}, x, y);
+    lit::layer_norm({}, x, plain);
+    for (int i = 0; i < n; ++i) {
+        double mean = 0, var = 0;
+        for (int k = 0; k < d; ++k) mean += x(i, k);
+        mean /= d;
+        for (int k = 0; k < d; ++k) var += (x(i, k) - mean) * (x(i, k) - mean);
+        var /= d;
+        for (int k = 0; k < d; ++k) {
+            const double norm = (x(i, k) - mean) / std::sqrt(var + 1e-5);
+            ref_plain(i, k) = float(norm);
+            ref(i, k) = float(norm * g[k] + b[k]);
+        }
+    }
+    expect_near(y, ref, 1e-5f);
+    expect_near(plain, ref_plain, 1e-5f);
+}
+
+TEST(Layers, ModulateAndGatedResidual) {
+    const int n = 3, d = 8;
+    RowMat y = random_matrix(n, d, 7), x = random_matrix(n, d, 8), r = random_matrix(n, d, 9);
+    std::vector<float> shift = random_vector(d, 10), scale = random_vector(d, 11), gate = random_vector(d, 12);
+    RowMat want_y = y, want_x = x;
+    for (int i = 0; i < n; ++i)
+        for (int k = 0; k < d; ++k) {
+            want_y(i, k) = y(i, k) * (1 + scale[k]) + shift[k];
+            want_x(i, k) = x(i, k) + gate[k] * r(i, k);
+        }
+    lit::modulate(y, shift.data(), scale.data());
+    lit::add_gated(x, r, gate.data());
+    expect_near(y, want_y, 1e-6f);
+    expect_near(x, want_x, 1e-6f);
+}
+
+TEST(Layers, Activations) {
+    RowMat x = random_matrix(2, 9, 13, 2.0f), g = x, s = x;
+    lit::gelu(g);
+    lit::silu(s);
+    for (int i = 0; i < x.size(); ++i) {
+        const double v = x.data()[i];
+        EXPECT_NEAR(g.data()[i], 0.5 * v * (1 + std::erf(v / std::sqrt(2.0))), 1e-6);
+        EXPECT_NEAR(s.data()[i], v / (1 + std::exp(-v)), 1e-6);
+    }
+}
+
+TEST(Layers, SoftmaxRowsMatchesLoopsWithLargeLogits) {
+    RowMat s(2, 3);
+    s << 1000, 1001, 1002, -5, 0, 5;  // exp(1000) overflows unless the row max is subtracted
+    const RowMat logits = s;
+    lit::softmax_rows(s);
+    for (int r = 0; r < 2; ++r) {
+        double z = 0;
+        for (int c = 0; c < 3; ++c) z += std::exp(double(logits(r, c) - logits(r, 2)));
+        for (int c = 0; c < 3; ++c) EXPECT_NEAR(s(r, c), std::exp(double(logits(r, c) - logits(r, 2))) / z, 1e-6);
+    }
+}
+
+TEST(Layers, SincosEmbeddingMatchesOpenpiFormula) {
+    const int d = 16;
+    std::vector<float> e(d);
+    for (float tau : {0.0f, 0.3f, 1.0f}) {
+        lit::sincos_embedding(tau, d, e.data());
+        for (int i = 0; i < d / 2; ++i) {
+            const double period = 4e-3 * std::pow(4.0 / 4e-3, double(i) / (d / 2 - 1));
+            EXPECT_NEAR(e[i], std::sin(2 * M_PI * tau / period), 1e-5);
+            EXPECT_NEAR(e[d / 2 + i], std::cos(2 * M_PI * tau / period), 1e-5);
+        }
+    }
+}
+
+// multi-head attention per request against a triple loop, with requests of different lengths in one batch.
+TEST(Layers, AttentionPerRequestMatchesLoops) {
+    const int d = 12, heads = 3, hd = d / heads;
+    lit::Segments qs, ks;
+    qs.add(2), qs.add(5), qs.add(1);
+    ks.add(4), ks.add(1), ks.add(6);
+    RowMat q = random_matrix(qs.total, d, 14), k = random_matrix(ks.total, d, 15), v = random_matrix(ks.total, d, 16);
+    RowMat out(qs.total, d), ref(qs.total, d);
+    lit::attention(q, qs, k, v, ks, heads, out);
+    for (int b = 0; b < qs.size(); ++b)
+        for (int h = 0; h < heads; ++h)
+            for (int i = 0; i < qs.length[b]; ++i) {
+                std::vector<double> w(ks.length[b]);
+                double mx = -1e30, z = 0;
+                for (int j = 0; j < ks.length[b]; ++j) {
+                    double s = 0;
+                    for (int c = 0; c < hd; ++c) s += q(qs.offset[b] + i, h * hd + c) * k(ks.offset[b] + j, h * hd + c);
+                    w[j] = s / std::sqrt(double(hd));
+                    mx = std::max(mx, w[j]);
+                }
+                for (double& x : w) z += (x = std::exp(x - mx));
+                for (int c = 0; c < hd; ++c) {
+                    double acc = 0;
+                    for (int j = 0; j < ks.length[b]; ++j) acc += w[j] / z * v(ks.offset[b] + j, h * hd + c);
+                    ref(qs.offset[b] + i, h * hd + c) = float(acc);
+                }
+            }
+    expect_near(out, ref, 1e-5f);
+}
+
+TEST(Layers, BufferReusesMemory) {
+    lit::Buffer buf;
+    const float* first = buf.view(64, 32).data();
+    EXPECT_EQ(buf.view(8, 8).data(), first);  // smaller views reuse the same memory
+    EXPECT_EQ(buf.view(64, 32).data(), first);
+}
+
+TEST(Noise, DeterministicAndStandardNormal) {
+    const size_t n = 200001;  // odd: the last Box-Muller pair is half used
+    std::vector<float> a(n), b(n), c(n);
+    lit::gaussian_noise(42, a.data(), n);
+    lit::gaussian_noise(42, b.data(), n);
+    lit::gaussian_noise(43, c.data(), n);
+    EXPECT_EQ(a, b);
+    EXPECT_NE(a, c);
+    double mean = 0, var = 0;
+    for (float x : a) mean += x;
+    mean /= n;
+    for (float x : a) var += (x - mean) * (x - mean);
+    var /= n;
+    EXPECT_NEAR(mean, 0.0, 0.01);
+    EXPECT_NEAR(var, 1.0, 0.01);
+    // the first values are fixed by the spec (docs/model.md): SplitMix64(seed 0) + Box-Muller
+    std::vector<float> first(2);
+    lit::gaussian_noise(0, first.data(), 2);
+    uint64_t state = 0;
+    auto next = [&] {
+        uint64_t z = (state += 0x9E3779B97F4A7C15ull);
+        z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+        z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+        return double((z ^ (z >> 31)) >> 40) / 16777216.0;
+    };
+    const double u1 = next(), u2 = next(), r = std::sqrt(-2 * std::log(1 - u1));
+    EXPECT_FLOAT_EQ(first[0], float(r * std::cos(2 * M_PI * u2)));
+    EXPECT_FLOAT_EQ(first[1], float(r * std::sin(2 * M_PI * u2)));
+}
+
+}  // namespace

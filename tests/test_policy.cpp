@@ -1,0 +1,371 @@
+// test_policy: batched inference equals one-at-a-time, determinism, conditioning of every variant,
+// preprocessing paths, un-normalisation, and every bad observation refused per request.
+#include "forward.h"
+#include "lit/policy.h"
+#include "tokenizer.h"
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include <filesystem>
+#include <random>
+#include <thread>
+
+namespace {
+
+namespace fs = std::filesystem;
+
+const std::vector<std::string> vocab = {"<unk>", "pick", "up", "the", "red", "cube", "place", "it", "on", "plate"};
+
+lit::ModelConfig tiny_config(lit::Conditioning cond = lit::Conditioning::lit,
+                             lit::Coupling coupling = lit::Coupling::cross) {
+    lit::ModelConfig c;
+    c.d_model = 32, c.n_layers = 3, c.n_heads = 4, c.mlp_ratio = 2;
+    c.image_size = 16, c.patch_size = 8, c.max_lang_tokens = 8;
+    c.horizon = 4, c.n_latents = 6, c.interface_share = 2, c.n_goal_tokens = 2, c.flow_steps = 5;
+    c.conditioning = cond, c.coupling = coupling;
+    c.pose_decoder = c.uses_interface() ? lit::PoseDecoder::latent : lit::PoseDecoder::none;
+    return c;
+}
+
+// an observation owning its image bytes.
+struct OwnedObs {
+    std::vector<std::vector<uint8_t>> bytes;
+    lit::Observation obs;
+};
+
+std::vector<uint8_t> random_pixels(int w, int h, unsigned seed) {
+    std::mt19937 rng(seed);
+    std::vector<uint8_t> px(size_t(w) * h * 3);
+    for (auto& p : px) p = uint8_t(rng());
+    return px;
+}
+
+OwnedObs make_obs(unsigned seed, const std::string& instruction = "pick up the red cube", int side = 16) {
+    OwnedObs o;
+    o.bytes = {random_pixels(side, side, seed), random_pixels(side, side, seed + 100)};
+    o.obs.images = {{"agentview", lit::ImageEncoding::raw_rgb8, side, side, o.bytes[0]},
+                    {"wrist", lit::ImageEncoding::raw_rgb8, side, side, o.bytes[1]}};
+    o.obs.instruction = instruction;
+    o.obs.state = {0.1f * seed, -0.2f, 0.3f, 0.0f, 0.5f, -0.1f, 0.04f, -0.04f};
+    o.obs.goal = std::vector<float>{0.2f, 0.1f, 0.9f, 0.0f, 0.0f, 0.3f, 0.02f, -0.02f};
+    o.obs.seed = 1000 + seed;
+    return o;
+}
+
+// rebinds the image spans after an OwnedObs was copied.
+void rebind(OwnedObs& o) {
+    for (size_t i = 0; i < o.obs.images.size() && i < o.bytes.size(); ++i) o.obs.images[i].bytes = o.bytes[i];
+}
+
+class PolicyTest : public ::testing::Test {
+protected:
+    void SetUp() override {
+        dir_ = fs::temp_directory_path() / ("lit_policy_" + std::to_string(::getpid()) + "_" +
+                                            ::testing::UnitTest::GetInstance()->current_test_info()->name());
+        fs::create_directories(dir_);
+    }
+    void TearDown() override { fs::remove_all(dir_); }
+
+    std::shared_ptr<const lit::Policy> policy_for(const lit::ModelConfig& c, uint64_t seed = 7) {
+        const std::string p = (dir_ / ("p" + std::to_string(counter_++) + ".safetensors")).string();
+        lit::write_random_checkpoint(p, c, vocab, seed);
+        return lit::Policy::load(p);
+    }
+
+    fs::path dir_;
+    int counter_ = 0;
+};
+
+void expect_same_chunk(const lit::ActionChunk& a, const lit::ActionChunk& b, float tol) {
+    ASSERT_TRUE(a.ok()) << a.error;
+    ASSERT_TRUE(b.ok()) << b.error;
+    ASSERT_EQ(a.actions.size(), b.actions.size());
+    for (size_t i = 0; i < a.actions.size(); ++i) ASSERT_NEAR(a.actions[i], b.actions[i], tol) << "action " << i;
+    ASSERT_EQ(a.goal_pose.size(), b.goal_pose.size());
+    for (size_t i = 0; i < a.goal_pose.size(); ++i) ASSERT_NEAR(a.goal_pose[i], b.goal_pose[i], tol);
+}
+
+std::vector<std::pair<lit::Conditioning, lit::Coupling>> all_variants() {
+    std::vector<std::pair<lit::Conditioning, lit::Coupling>> v;
+    for (auto cond : {lit::Conditioning::baseline, lit::Conditioning::stage1, lit::Conditioning::language_state,
+                      lit::Conditioning::lit, lit::Conditioning::lit_direct_visual})
+        for (auto coupling : {lit::Coupling::cross, lit::Coupling::joint}) v.emplace_back(cond, coupling);
+    return v;
+}
+
+TEST_F(PolicyTest, BatchEqualsOneAtATimeForEveryVariant) {
+    const char* instructions[] = {"pick up the red cube", "cube", "place it on the plate please now",
+                                  "pick the plate", "red red red red red red red red red red"};  // last is truncated
+    for (auto [cond, coupling] : all_variants()) {
+        SCOPED_TRACE(lit::to_string(cond) + "/" + lit::to_string(coupling));
+        auto policy = policy_for(tiny_config(cond, coupling));
+        std::vector<OwnedObs> owned;
+        for (unsigned i = 0; i < 5; ++i) owned.push_back(make_obs(i, instructions[i]));
+        std::vector<lit::Observation> batch;
+        for (auto& o : owned) rebind(o), batch.push_back(o.obs);
+        const auto batched = policy->infer(batch);
+        ASSERT_EQ(batched.size(), 5u);
+        for (size_t i = 0; i < batch.size(); ++i) {
+            expect_same_chunk(batched[i], policy->infer(batch[i]), 1e-5f);
+            EXPECT_EQ(batched[i].horizon, 4);
+            EXPECT_EQ(batched[i].action_dim, 7);
+        }
+        // different observations give different chunks (the batch is not one request repeated)
+        EXPECT_NE(batched[0].actions, batched[1].actions);
+    }
+}
+
+TEST_F(PolicyTest, SeedDeterminesTheChunk) {
+    auto policy = policy_for(tiny_config());
+    auto o = make_obs(1);
+    const auto a = policy->infer(o.obs), b = policy->infer(o.obs);
+    EXPECT_EQ(a.actions, b.actions);  // bit-identical for the same seed
+    o.obs.seed += 1;
+    const auto c = policy->infer(o.obs);
+    EXPECT_NE(a.actions, c.actions);
+    EXPECT_EQ(a.goal_pose, c.goal_pose);  // the pose decoder does not depend on the noise
+}
+
+TEST_F(PolicyTest, ConcurrentCallersGetTheSequentialResults) {
+    auto policy = policy_for(tiny_config());
+    std::vector<OwnedObs> owned;
+    for (unsigned i = 0; i < 8; ++i) owned.push_back(make_obs(i));
+    std::vector<lit::ActionChunk> want, got(8);
+    for (auto& o : owned) rebind(o), want.push_back(policy->infer(o.obs));
+    std::vector<std::thread> threads;
+    for (int i = 0; i < 8; ++i) threads.emplace_back([&, i] { got[i] = policy->infer(owned[i].obs); });
+    for (auto& t : threads) t.join();
+    for (int i = 0; i < 8; ++i) expect_same_chunk(got[i], want[i], 0.0f);
+}
+
+// the rows of C_l for each variant, and what they are made of.
+TEST_F(PolicyTest, ConditioningShapeOfEveryVariant) {
+    for (auto [cond, coupling] : all_variants()) {
+        SCOPED_TRACE(lit::to_string(cond));
+        lit::ModelConfig c = tiny_config(cond, coupling);
+        c.vocab_size = int(vocab.size());
+        const std::string p = (dir_ / "c.safetensors").string();
+        lit::write_random_checkpoint(p, c, vocab, 3);
+        const auto ck = lit::Checkpoint::open(p);
+        const lit::Model model(c, ck);
+        lit::Tokenizer tok(vocab);
+        std::vector<lit::Prepared> batch(2);
+        const int T[2] = {3, 5};
+        for (int b = 0; b < 2; ++b) {
+            batch[b].tokens.assign(T[b], 1);
+            batch[b].state.assign(8, 0.1f * b);
+            batch[b].goal.assign(8, 0.2f);
+            batch[b].patches = lit::RowMat::Random(c.visual_tokens(), c.patch_dim());
+            batch[b].noise = lit::RowMat::Random(c.horizon, c.action_dim);
+        }
+        lit::Workspace ws;
+        model.encode(batch, ws);
+        const int V = c.visual_tokens(), K = c.n_latents, G = c.n_goal_tokens;
+        for (int b = 0; b < 2; ++b) {
+            int want = 0;
+            switch (cond) {
+                case lit::Conditioning::baseline: want = T[b] + 1 + V; break;
+                case lit::Conditioning::stage1: want = T[b] + 1 + G; break;
+                case lit::Conditioning::language_state: want = T[b] + 1; break;
+                case lit::Conditioning::lit: want = K; break;
+                case lit::Conditioning::lit_direct_visual: want = K + V; break;
+            }
+            EXPECT_EQ(ws.cond_seg.length[b], want);
+        }
+        for (int l = 0; l < c.n_layers; ++l) {
+            const lit::MatMap cl = model.conditioning(ws, l);
+            EXPECT_EQ(cl.rows(), ws.cond_seg.total);
+            EXPECT_EQ(cl.cols(), c.d_model);
+            const int off = ws.cond_seg.offset[1];
+            const lit::MatMap sem = ws.h_sem[l].view(ws.sem.total, c.d_model);
+            if (cond == lit::Conditioning::lit) {  // C_l = Z_l: latent rows only, and they differ per layer
+                EXPECT_TRUE(cl.isApprox(ws.z_layers[l].view(ws.lat.total, c.d_model)));
+            } else if (cond != lit::Conditioning::lit_direct_visual) {  // these start with H_l^sem
+                EXPECT_TRUE(cl.middleRows(off, T[1] + 1).isApprox(sem.middleRows(ws.sem.offset[1], T[1] + 1)));
+            }
+            if (cond == lit::Conditioning::lit_direct_visual) {  // [Z_l; H_l^vis]
+                const lit::MatMap vis = ws.h_vis[l].view(ws.vis.total, c.d_model);
+                EXPECT_TRUE(cl.middleRows(off + K, V).isApprox(vis.middleRows(ws.vis.offset[1], V)));
+            }
+        }
+    }
+}
+
+// image-free conditionings ignore pixels; every visual conditioning reacts to them.
+TEST_F(PolicyTest, OnlyVisualVariantsSeeImages) {
+    for (auto [cond, coupling] : all_variants()) {
+        SCOPED_TRACE(lit::to_string(cond));
+        auto policy = policy_for(tiny_config(cond, coupling));
+        auto a = make_obs(1), b = make_obs(1);
+        b.bytes[0] = random_pixels(16, 16, 999);
+        rebind(a), rebind(b);
+        const auto ra = policy->infer(a.obs), rb = policy->infer(b.obs);
+        ASSERT_TRUE(ra.ok() && rb.ok());
+        if (policy->config().uses_images())
+            EXPECT_NE(ra.actions, rb.actions);
+        else
+            EXPECT_EQ(ra.actions, rb.actions);
+    }
+}
+
+TEST_F(PolicyTest, Stage1FollowsTheGoal) {
+    auto policy = policy_for(tiny_config(lit::Conditioning::stage1));
+    auto a = make_obs(1), b = make_obs(1);
+    rebind(a), rebind(b);
+    (*b.obs.goal)[0] += 0.5f;
+    EXPECT_NE(policy->infer(a.obs).actions, policy->infer(b.obs).actions);
+}
+
+TEST_F(PolicyTest, PngEqualsRawAndResizeMatchesOpenCv) {
+    auto policy = policy_for(tiny_config());
+    auto raw = make_obs(2);
+    rebind(raw);
+    const auto want = policy->infer(raw.obs);
+
+    auto png = make_obs(2);
+    for (int i = 0; i < 2; ++i) {  // lossless PNG of the same pixels (OpenCV writes BGR)
+        cv::Mat rgb(16, 16, CV_8UC3, png.bytes[i].data()), bgr;
+        cv::cvtColor(rgb, bgr, cv::COLOR_RGB2BGR);
+        std::vector<uint8_t> enc;
+        cv::imencode(".png", bgr, enc);
+        png.bytes[i] = enc;
+        png.obs.images[i].encoding = lit::ImageEncoding::png;
+    }
+    rebind(png);
+    expect_same_chunk(policy->infer(png.obs), want, 0.0f);
+
+    // a 40x40 image is resized with INTER_AREA exactly as cv::resize would
+    auto big = make_obs(3, "pick up the red cube", 40), small = make_obs(3);
+    for (int i = 0; i < 2; ++i) {
+        cv::Mat src(40, 40, CV_8UC3, big.bytes[i].data()), dst;
+        cv::resize(src, dst, cv::Size(16, 16), 0, 0, cv::INTER_AREA);
+        small.bytes[i].assign(dst.data, dst.data + 16 * 16 * 3);
+    }
+    rebind(big), rebind(small);
+    expect_same_chunk(policy->infer(big.obs), policy->infer(small.obs), 0.0f);
+
+    auto jpeg = make_obs(2);  // lossy, so only accepted, not compared
+    for (int i = 0; i < 2; ++i) {
+        cv::Mat rgb(16, 16, CV_8UC3, jpeg.bytes[i].data());
+        std::vector<uint8_t> enc;
+        cv::imencode(".jpg", rgb, enc);
+        jpeg.bytes[i] = enc;
+        jpeg.obs.images[i].encoding = lit::ImageEncoding::jpeg;
+        jpeg.obs.images[i].width = jpeg.obs.images[i].height = 0;  // 0 = any size
+    }
+    rebind(jpeg);
+    EXPECT_TRUE(policy->infer(jpeg.obs).ok());
+}
+
+TEST_F(PolicyTest, ActionsAndPoseAreUnNormalised) {
+    lit::ModelConfig c = tiny_config();
+    const std::string p = (dir_ / "n.safetensors").string(), q = (dir_ / "m.safetensors").string();
+    lit::write_random_checkpoint(p, c, vocab, 5);
+    {  // same weights, other statistics
+        const auto ck = lit::Checkpoint::open(p);
+        std::vector<lit::TensorData> t;
+        for (const auto& [n, v] : ck.tensors()) t.push_back({n, v.shape, {v.data, v.numel}});
+        lit::Normalization norm;
+        norm.state_mean.assign(8, 0.0f), norm.state_std.assign(8, 1.0f);
+        norm.action_mean = {1, 2, 3, 4, 5, 6, 7};
+        norm.action_std = {0.5f, 2, 1, 1, 1, 1, 3};
+        auto meta = ck.metadata();
+        meta["normalization"] = lit::to_json(norm).dump();
+        lit::write_checkpoint(q, t, meta);
+    }
+    auto identity = lit::Policy::load(p), scaled = lit::Policy::load(q);
+    auto o = make_obs(4);
+    rebind(o);
+    const auto a = identity->infer(o.obs), b = scaled->infer(o.obs);
+    ASSERT_TRUE(a.ok() && b.ok());
+    const auto& n = scaled->normalization();
+    for (int h = 0; h < 4; ++h)
+        for (int k = 0; k < 7; ++k)
+            EXPECT_NEAR(b.actions[h * 7 + k], a.actions[h * 7 + k] * n.action_std[k] + n.action_mean[k], 1e-5);
+    for (int s = 0; s < 8; ++s) EXPECT_NEAR(a.goal_pose[s], b.goal_pose[s], 1e-5);  // same state statistics
+    EXPECT_EQ(a.goal_pose.size(), 8u);
+}
+
+TEST_F(PolicyTest, NoPoseDecoderNoGoalPose) {
+    lit::ModelConfig c = tiny_config();
+    c.pose_decoder = lit::PoseDecoder::none;
+    auto o = make_obs(1);
+    rebind(o);
+    const auto r = policy_for(c)->infer(o.obs);
+    ASSERT_TRUE(r.ok());
+    EXPECT_TRUE(r.goal_pose.empty());
+}
+
+// each bad observation gets its own clear error, and the good ones in the same batch are unaffected.
+TEST_F(PolicyTest, BadObservationsAreRefusedPerRequest) {
+    auto policy = policy_for(tiny_config());
+    auto stage1 = policy_for(tiny_config(lit::Conditioning::stage1));
+    std::vector<std::pair<std::string, std::function<void(OwnedObs&)>>> cases = {
+        {"camera 'wrist' is missing", [](OwnedObs& o) { o.obs.images.pop_back(); }},
+        {"unknown camera 'top'",
+         [](OwnedObs& o) { o.obs.images.push_back({"top", lit::ImageEncoding::raw_rgb8, 16, 16, o.bytes[0]}); }},
+        {"given twice", [](OwnedObs& o) { o.obs.images[1].camera = "agentview"; }},
+        {"state has 7 values, expected 8", [](OwnedObs& o) { o.obs.state.pop_back(); }},
+        {"state[2] is not finite", [](OwnedObs& o) { o.obs.state[2] = std::nanf(""); }},
+        {"instruction is empty", [](OwnedObs& o) { o.obs.instruction = ""; }},
+        {"instruction is empty", [](OwnedObs& o) { o.obs.instruction = " ?! "; }},
+        {"needs 768 bytes, got 767", [](OwnedObs& o) { o.bytes[0].pop_back(); }},
+        {"needs its width and height", [](OwnedObs& o) { o.obs.images[0].width = 0; }},
+        {"out of range", [](OwnedObs& o) { o.obs.images[0].width = 100000; }},
+        {"not a PNG image", [](OwnedObs& o) { o.obs.images[0].encoding = lit::ImageEncoding::png; }},
+        {"not a JPEG image", [](OwnedObs& o) { o.obs.images[0].encoding = lit::ImageEncoding::jpeg; }},
+        {"cannot decode PNG",
+         [](OwnedObs& o) {
+             o.bytes[0] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n', 1, 2, 3};
+             o.obs.images[0].encoding = lit::ImageEncoding::png;
+         }},
+        {"declared 16x16 but the image is 20x20",
+         [](OwnedObs& o) {
+             cv::Mat m(20, 20, CV_8UC3, cv::Scalar(1, 2, 3));
+             cv::imencode(".png", m, o.bytes[0]);
+             o.obs.images[0].encoding = lit::ImageEncoding::png;
+         }},
+        {"expected an 8-bit 3-channel colour image, got 1 channels",
+         [](OwnedObs& o) {
+             cv::Mat m(16, 16, CV_8UC1, cv::Scalar(7));
+             cv::imencode(".png", m, o.bytes[0]);
+             o.obs.images[0].encoding = lit::ImageEncoding::png;
+         }},
+    };
+    for (auto& [needle, breakit] : cases) {
+        SCOPED_TRACE(needle);
+        std::vector<OwnedObs> owned = {make_obs(1), make_obs(2), make_obs(3)};
+        breakit(owned[1]);
+        std::vector<lit::Observation> batch;
+        for (auto& o : owned) rebind(o), batch.push_back(o.obs);
+        const auto results = policy->infer(batch);
+        EXPECT_EQ(results[1].status, lit::Status::invalid_argument);
+        EXPECT_NE(results[1].error.find(needle), std::string::npos) << results[1].error;
+        EXPECT_TRUE(results[1].actions.empty());
+        EXPECT_EQ(policy->check(batch[1]), results[1].error);
+        expect_same_chunk(results[0], policy->infer(batch[0]), 1e-5f);
+        expect_same_chunk(results[2], policy->infer(batch[2]), 1e-5f);
+        EXPECT_TRUE(policy->check(batch[0]).empty());
+    }
+    auto o = make_obs(1);
+    rebind(o);
+    o.obs.goal.reset();
+    const auto r = stage1->infer(o.obs);
+    EXPECT_EQ(r.status, lit::Status::invalid_argument);
+    EXPECT_NE(r.error.find("needs a goal pose"), std::string::npos);
+}
+
+TEST(Tokenizer, LowerCasesSplitsTruncatesAndMapsUnknown) {
+    lit::Tokenizer tok(vocab);
+    EXPECT_EQ(tok.encode("Pick UP the red-cube!", 10), (std::vector<int>{1, 2, 3, 4, 5}));
+    EXPECT_EQ(tok.encode("pick the banana", 10), (std::vector<int>{1, 3, 0}));
+    EXPECT_EQ(tok.encode("pick up the red cube", 2), (std::vector<int>{1, 2}));
+    EXPECT_TRUE(tok.encode("  ,; ", 10).empty());
+    EXPECT_THROW(lit::Tokenizer({"pick"}), lit::Error);
+    EXPECT_THROW(lit::Tokenizer({"<unk>", "Two words"}), lit::Error);
+}
+
+}  // namespace
