@@ -4,6 +4,7 @@
 #include "lit/policy.h"
 
 #include <benchmark/benchmark.h>
+#include <Eigen/Core>
 #include <cblas.h>
 
 #include <sys/resource.h>
@@ -85,8 +86,26 @@ void BM_Sgemm(benchmark::State& state) {
         benchmark::Counter(2.0 * M * N * K * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
 }
 
+// the same product through Eigen, as the engine computes it (y = x W^T).
+void BM_EigenGemm(benchmark::State& state) {
+    using RowMat = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+    auto& f = fixture();
+    const auto& c = f.policy->config();
+    const int B = int(state.range(0));
+    const int M = B * (instruction_tokens + 1 + c.visual_tokens()), K = c.d_model, N = c.mlp_ratio * c.d_model;
+    const RowMat a = RowMat::Constant(M, K, 0.5f), w = RowMat::Constant(N, K, 0.25f);
+    RowMat out(M, N);
+    for (auto _ : state) {
+        out.noalias() = a * w.transpose();
+        benchmark::DoNotOptimize(out.data());
+    }
+    state.counters["GFLOPs"] =
+        benchmark::Counter(2.0 * M * N * K * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
+}
+
 }  // namespace
 
+BENCHMARK(BM_EigenGemm)->Arg(1)->Arg(4)->Arg(8)->Arg(16)->Arg(64)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_Engine)->Arg(1)->Arg(4)->Arg(8)->Arg(16)->Arg(64)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_Sgemm)->Arg(1)->Arg(4)->Arg(8)->Arg(16)->Arg(64)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_MAIN();

@@ -3,18 +3,23 @@
 
 #include <unsupported/Eigen/SpecialFunctions>
 
+#include <algorithm>
 #include <cmath>
 
 namespace lit {
 
+// rows per parallel chunk of the element-wise kernels: below this a thread team costs more than it saves.
+constexpr Eigen::Index parallel_rows = 64;
+
 void linear(const Linear& l, const ConstMatRef& x, MatRef y) {
-    ConstMatMap w(l.weight, l.out, l.in);
-    y.noalias() = x * w.transpose();
-    y.rowwise() += Eigen::Map<const RowVec>(l.bias, l.out);
+    // bias first, then accumulate: Eigen's "+=" product skips the zero fill that "=" does
+    y.rowwise() = Eigen::Map<const RowVec>(l.bias, l.out);
+    y.noalias() += x * ConstMatMap(l.weight, l.out, l.in).transpose();
 }
 
 void layer_norm(const Norm& norm, const ConstMatRef& x, MatRef y) {
     const Eigen::Index d = x.cols();
+#pragma omp parallel for schedule(static) if (x.rows() >= 2 * parallel_rows)
     for (Eigen::Index r = 0; r < x.rows(); ++r) {
         const auto row = x.row(r);
         const float mean = row.mean();
@@ -41,8 +46,13 @@ void add_gated(MatRef x, const ConstMatRef& y, const float* gate) {
 }
 
 void gelu(MatRef x) {
-    // Eigen's vectorised erf: the exact GELU without a scalar libm call per element
-    x.array() = 0.5f * x.array() * (1.0f + (x.array() * float(M_SQRT1_2)).erf());
+    // Eigen's vectorised erf: the exact GELU without a scalar libm call per element; row chunks in parallel
+    const Eigen::Index chunks = (x.rows() + parallel_rows - 1) / parallel_rows;
+#pragma omp parallel for schedule(static) if (chunks > 1)
+    for (Eigen::Index c = 0; c < chunks; ++c) {
+        auto block = x.middleRows(c * parallel_rows, std::min(parallel_rows, x.rows() - c * parallel_rows)).array();
+        block = 0.5f * block * (1.0f + (block * float(M_SQRT1_2)).erf());
+    }
 }
 
 void silu(MatRef x) { x.array() = x.array() / (1.0f + (-x.array()).exp()); }
