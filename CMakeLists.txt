@@ -11,6 +11,7 @@ endif()
 
 option(LIT_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(LIT_BUILD_BENCH "Build the benchmarks" ON)
+option(LIT_WITH_DDS "Build the DDS server and client (Fast DDS and Cyclone DDS)" ON)
 option(LIT_NATIVE "Compile for this machine's CPU (-march=native); off for portable binaries" ON)
 
 if(LIT_NATIVE)
@@ -28,6 +29,14 @@ find_package(spdlog REQUIRED)
 find_package(CLI11 REQUIRED)
 
 add_subdirectory(models)
+if(LIT_WITH_DDS)
+  find_package(fastrtps REQUIRED)
+  find_package(fastcdr REQUIRED)
+  find_package(CycloneDDS REQUIRED)
+  add_subdirectory(idl)
+  add_subdirectory(server)
+  add_subdirectory(client)
+endif()
 
 if(LIT_BUILD_TESTS)
   enable_testing()

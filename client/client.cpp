@@ -1,0 +1,276 @@
+// client.cpp - discovery, replica choice, request/reply matching, retries.
+#include "lit/client.h"
+
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <thread>
+
+namespace lit {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+// a server whose metadata or status is older than this is not chosen (status comes every second)
+constexpr auto stale_after = std::chrono::seconds(3);
+
+std::string default_client_id() {
+    static std::atomic<int> counter{0};
+    char host[256] = {};
+    gethostname(host, sizeof host - 1);
+    return std::string(host) + "-" + std::to_string(getpid()) + "-" + std::to_string(counter++);
+}
+
+msg::Encoding encoding_of(ImageEncoding e) {
+    return e == ImageEncoding::jpeg ? msg::JPEG : e == ImageEncoding::png ? msg::PNG : msg::RAW_RGB8;
+}
+
+}  // namespace
+
+Client::Client(ClientOptions options) : o_(std::move(options)) {
+    if (o_.client_id.empty()) o_.client_id = default_client_id();
+    dds_ = o_.participant ? o_.participant : wire::Participant::create(o_.dds);
+    requests_ = dds_->writer<msg::Request>();
+    control_requests_ = dds_->writer<msg::ControlRequest>();
+    replies_ = dds_->reader<msg::Reply>([this](const msg::Reply& r) { on_reply(r); });
+    metadata_ = dds_->reader<msg::Metadata>([this](const msg::Metadata& m) { on_metadata(m); });
+    status_ = dds_->reader<msg::ServerStatus>([this](const msg::ServerStatus& s) { on_status(s); });
+    control_replies_ = dds_->reader<msg::ControlReply>([this](const msg::ControlReply& r) {
+        if (r.client_id() != o_.client_id) return;
+        std::lock_guard lock(mutex_);
+        if (auto it = control_pending_.find(r.request_id()); it != control_pending_.end()) it->second.push_back(r);
+    });
+}
+
+Client::~Client() {
+    replies_.reset();
+    metadata_.reset();
+    status_.reset();
+    control_replies_.reset();
+}
+
+void Client::on_reply(const msg::Reply& r) {
+    if (r.client_id() != o_.client_id) return;  // every client sees every reply; keep ours
+    std::lock_guard lock(mutex_);
+    auto it = pending_.find(r.request_id());
+    if (it == pending_.end()) return;  // a late reply to an attempt we gave up on
+    it->second.set_value(r);
+    pending_.erase(it);
+}
+
+void Client::on_metadata(const msg::Metadata& m) {
+    std::lock_guard lock(mutex_);
+    Server& s = servers_[m.server_id()];
+    s.metadata = m;
+    s.seen = Clock::now();
+}
+
+void Client::on_status(const msg::ServerStatus& st) {
+    std::lock_guard lock(mutex_);
+    auto it = servers_.find(st.server_id());
+    if (it == servers_.end()) return;  // metadata first: it says what the server hosts
+    it->second.status = st;
+    it->second.seen = Clock::now();
+}
+
+bool Client::alive(const Server& s) const { return Clock::now() - s.seen < stale_after; }
+
+bool Client::wait_matched(Clock::time_point until) const {
+    for (;;) {
+        size_t live = 0;
+        {
+            std::lock_guard lock(mutex_);
+            for (const auto& [_, s] : servers_) live += alive(s);
+        }
+        // both directions must have matched, or the first reply is lost (volatile QoS)
+        if (live > 0 && requests_->matched() >= 1 && replies_->matched() >= 1) return true;
+        if (Clock::now() >= until) return false;
+        std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    }
+}
+
+bool Client::wait_for_server(std::chrono::milliseconds timeout, size_t n_servers) {
+    const auto until = Clock::now() + timeout;
+    for (;;) {
+        size_t live = 0;
+        {
+            std::lock_guard lock(mutex_);
+            for (const auto& [_, s] : servers_) live += alive(s);
+        }
+        if (live >= n_servers && requests_->matched() >= int(n_servers) && replies_->matched() >= int(n_servers))
+            break;
+        if (Clock::now() >= until) return false;
+        std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
+    // matched here does not yet mean matched at the server (a Cyclone client and a Fast DDS server can
+    // take ~1 s): ping until every server answers, so the first request is not lost
+    while (Clock::now() < until)
+        if (control(msg::LIST, "", "", std::min(std::chrono::milliseconds(100), timeout)).size() >= n_servers)
+            return true;
+    return false;
+}
+
+std::vector<std::string> Client::servers() const {
+    std::lock_guard lock(mutex_);
+    std::vector<std::string> v;
+    for (const auto& [id, s] : servers_)
+        if (alive(s)) v.push_back(id);
+    return v;
+}
+
+std::optional<msg::ServerStatus> Client::status(const std::string& server_id) const {
+    std::lock_guard lock(mutex_);
+    auto it = servers_.find(server_id);
+    return it == servers_.end() ? std::nullopt : it->second.status;
+}
+
+std::optional<msg::ModelInfo> Client::model_info(const std::string& model) const {
+    std::lock_guard lock(mutex_);
+    for (const auto& [_, s] : servers_) {
+        if (!alive(s)) continue;
+        const std::string& name = model.empty() ? s.metadata.default_model() : model;
+        for (const auto& m : s.metadata.models())
+            if (m.name() == name) return m;
+    }
+    return std::nullopt;
+}
+
+std::string Client::check(const Observation& obs) const {
+    const auto info = model_info(o_.model);
+    if (!info) return "no live server announces model '" + (o_.model.empty() ? "<default>" : o_.model) + "'";
+    return wire::check_request(*info, encode(obs));
+}
+
+msg::Request Client::encode(const Observation& obs) const {
+    msg::Request r;
+    r.client_id(o_.client_id);
+    r.model(o_.model);
+    for (const auto& img : obs.images) {
+        msg::Image m;
+        m.camera(img.camera);
+        m.encoding(encoding_of(img.encoding));
+        m.width(uint32_t(img.width));
+        m.height(uint32_t(img.height));
+        m.data(std::vector<uint8_t>(img.bytes.begin(), img.bytes.end()));
+        r.images().push_back(std::move(m));
+    }
+    r.state(obs.state);
+    r.instruction(obs.instruction);
+    r.seed(obs.seed);
+    return r;
+}
+
+// the live server with the model and the fewest requests waiting (its queue plus ours in flight).
+std::string Client::pick_server(const std::string& avoid) {
+    std::lock_guard lock(mutex_);
+    std::vector<std::pair<double, std::string>> candidates;
+    for (const auto& [id, s] : servers_) {
+        if (!alive(s)) continue;
+        const std::string& name = o_.model.empty() ? s.metadata.default_model() : o_.model;
+        const auto& ms = s.metadata.models();
+        if (std::none_of(ms.begin(), ms.end(), [&](const msg::ModelInfo& m) { return m.name() == name; })) continue;
+        const double load = double(s.in_flight) + (s.status ? double(s.status->queue_depth()) : 0.0);
+        candidates.emplace_back(load + (id == avoid ? 1e9 : 0.0), id);
+    }
+    if (candidates.empty()) return {};
+    // ties rotate, so equal replicas share the load
+    std::rotate(candidates.begin(), candidates.begin() + std::ptrdiff_t(round_robin_++ % candidates.size()),
+                candidates.end());
+    const auto best = std::min_element(candidates.begin(), candidates.end(),
+                                       [](const auto& a, const auto& b) { return a.first < b.first; });
+    return best->second;
+}
+
+InferResult Client::infer(const Observation& obs) { return send(encode(obs)); }
+
+std::future<InferResult> Client::infer_async(const Observation& obs) {
+    return std::async(std::launch::async, [this, r = encode(obs)]() mutable { return send(std::move(r)); });
+}
+
+InferResult Client::send(msg::Request request) {
+    InferResult result;
+    std::string last_server;
+    auto backoff = o_.backoff;
+    for (result.attempts = 1;; ++result.attempts) {
+        const auto start = Clock::now();
+        const auto until = start + o_.timeout;
+        std::future<msg::Reply> reply;
+        std::string server;
+        if (wait_matched(until)) server = pick_server(last_server);
+        if (!server.empty()) {
+            std::lock_guard lock(mutex_);
+            request.request_id(next_id_++);
+            reply = pending_[request.request_id()].get_future();
+            ++servers_[server].in_flight;
+        }
+        if (reply.valid()) {
+            request.server_id(server);
+            request.deadline_ns(wire::now_ns() + std::chrono::nanoseconds(o_.timeout).count());
+            requests_->write(request);
+            const bool answered = reply.wait_until(until) == std::future_status::ready;
+            {
+                std::lock_guard lock(mutex_);
+                --servers_[server].in_flight;
+                if (!answered) pending_.erase(request.request_id());
+            }
+            result.latency_ms = std::chrono::duration<double, std::milli>(Clock::now() - start).count();
+            if (answered) {
+                result.reply = reply.get();
+                if (result.reply.status() != msg::BUSY) return result;
+            } else {
+                result.reply = msg::Reply();
+                result.reply.status(msg::DEADLINE_EXCEEDED);
+                result.reply.message("no reply from " + server + " within " + std::to_string(o_.timeout.count()) +
+                                     " ms (attempt " + std::to_string(result.attempts) + ")");
+            }
+        } else {
+            std::this_thread::sleep_until(until);
+            result.reply = msg::Reply();
+            result.reply.status(msg::DEADLINE_EXCEEDED);
+            result.reply.message("no live server with model '" + (o_.model.empty() ? "<default>" : o_.model) +
+                                 "' within " + std::to_string(o_.timeout.count()) + " ms");
+        }
+        result.reply.client_id(o_.client_id);
+        if (result.attempts >= o_.max_attempts) return result;
+        last_server = server;
+        std::this_thread::sleep_for(backoff);
+        backoff = std::min(backoff * 2, std::chrono::milliseconds(1000));
+    }
+}
+
+std::vector<msg::ControlReply> Client::control(msg::ControlOp op, const std::string& model, const std::string& path,
+                                               std::chrono::milliseconds timeout) {
+    const auto until = Clock::now() + timeout;
+    wait_matched(until);
+    while ((control_requests_->matched() < 1 || control_replies_->matched() < 1) && Clock::now() < until)
+        std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    msg::ControlRequest c;
+    c.client_id(o_.client_id);
+    c.op(op);
+    c.model(model);
+    c.path(path);
+    size_t expected;
+    {
+        std::lock_guard lock(mutex_);
+        c.request_id(next_id_++);
+        control_pending_[c.request_id()];
+        expected = 0;
+        for (const auto& [_, s] : servers_) expected += alive(s);
+    }
+    control_requests_->write(c);
+    for (;;) {
+        {
+            std::lock_guard lock(mutex_);
+            auto& got = control_pending_[c.request_id()];
+            if ((expected > 0 && got.size() >= expected) || Clock::now() >= until) {
+                auto out = std::move(got);
+                control_pending_.erase(c.request_id());
+                return out;
+            }
+        }
+        std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
+}
+
+}  // namespace lit

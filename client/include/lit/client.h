@@ -1,0 +1,104 @@
+// lit/client.h - talk to lit-server replicas over DDS (either vendor).
+//
+//   lit::Client client({.dds = {.vendor = lit::wire::Vendor::cyclone}});
+//   if (!client.wait_for_server(std::chrono::seconds(5))) ...;
+//   if (auto problem = client.check(obs); !problem.empty()) ...;      // against the server's metadata
+//   lit::InferResult r = client.infer(obs);                              // blocking, retries on timeout/BUSY
+//   std::future<lit::InferResult> f = client.infer_async(obs);
+//
+// Each attempt goes to one replica: the one with the shortest queue in its last status, counting what this
+// client already has in flight there. A retry after a timeout or BUSY backs off and prefers another replica.
+#pragma once
+
+#include "lit/policy.h"
+#include "lit/wire.h"
+
+#include <chrono>
+#include <future>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace lit {
+
+struct ClientOptions {
+    wire::Options dds;
+    // share one participant between the clients of a process (cheaper than one each); null: create one.
+    std::shared_ptr<wire::Participant> participant;
+    std::string client_id;  // empty: host, process id and a counter
+    std::string model;      // model of every request; empty: the server's default
+    std::chrono::milliseconds timeout{2000};  // per attempt; also the request's deadline at the server
+    int max_attempts = 4;
+    std::chrono::milliseconds backoff{20};  // before the second attempt; doubles, at most 1 s
+};
+
+struct InferResult {
+    msg::Reply reply;  // the last attempt's reply; status DEADLINE_EXCEEDED when no reply came at all
+    int attempts = 0;
+    double latency_ms = 0;  // send to reply of the last attempt, as the client saw it
+    bool ok() const { return reply.status() == msg::OK; }
+};
+
+class Client {
+public:
+    explicit Client(ClientOptions options);
+    ~Client();
+    Client(const Client&) = delete;
+    Client& operator=(const Client&) = delete;
+
+    // waits until n_servers servers published metadata and the request and reply endpoints matched them.
+    bool wait_for_server(std::chrono::milliseconds timeout, size_t n_servers = 1);
+    std::vector<std::string> servers() const;
+    std::optional<msg::ServerStatus> status(const std::string& server_id) const;
+    // the model's metadata from any live server ("" = the default model).
+    std::optional<msg::ModelInfo> model_info(const std::string& model = "") const;
+    // the problem with obs for that model, or empty; also says when no server has announced the model.
+    std::string check(const Observation& obs) const;
+
+    InferResult infer(const Observation& obs);
+    // encodes obs at once (its image bytes may go away after the call), then sends in the background.
+    std::future<InferResult> infer_async(const Observation& obs);
+
+    // sends a control command and collects the replies of every live server until timeout.
+    std::vector<msg::ControlReply> control(msg::ControlOp op, const std::string& model, const std::string& path,
+                                           std::chrono::milliseconds timeout);
+
+    const std::string& id() const { return o_.client_id; }
+    const ClientOptions& options() const { return o_; }
+
+private:
+    struct Server {
+        msg::Metadata metadata;
+        std::optional<msg::ServerStatus> status;
+        std::chrono::steady_clock::time_point seen;
+        int in_flight = 0;
+    };
+    msg::Request encode(const Observation& obs) const;
+    InferResult send(msg::Request request);
+    std::string pick_server(const std::string& avoid);
+    bool wait_matched(std::chrono::steady_clock::time_point until) const;
+    void on_reply(const msg::Reply& r);
+    void on_metadata(const msg::Metadata& m);
+    void on_status(const msg::ServerStatus& s);
+    bool alive(const Server& s) const;
+
+    ClientOptions o_;
+    std::shared_ptr<wire::Participant> dds_;
+    std::unique_ptr<wire::Writer<msg::Request>> requests_;
+    std::unique_ptr<wire::Writer<msg::ControlRequest>> control_requests_;
+
+    mutable std::mutex mutex_;
+    std::map<std::string, Server> servers_;
+    std::map<uint64_t, std::promise<msg::Reply>> pending_;
+    std::map<uint64_t, std::vector<msg::ControlReply>> control_pending_;
+    uint64_t next_id_ = 1;
+    size_t round_robin_ = 0;
+
+    // readers last: destroyed first, so no callback runs into a half-destroyed client
+    std::unique_ptr<wire::RawReader> replies_, metadata_, status_, control_replies_;
+};
+
+}  // namespace lit

@@ -1,0 +1,11 @@
+<?xml version="1.0" encoding="UTF-8" ?>
+<!-- Cyclone DDS config of lit-serve for a host network. Topic QoS lives in topic_qos() (idl/src/wire.cpp):
+     Cyclone 0.10 reads no QoS from XML. -->
+<CycloneDDS xmlns="https://cdds.io/config">
+  <Domain Id="any">
+    <Internal>
+      <SocketReceiveBufferSize min="4MB"/>
+      <SocketSendBufferSize min="4MB"/>
+    </Internal>
+  </Domain>
+</CycloneDDS>

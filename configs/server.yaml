@@ -1,0 +1,20 @@
+# lit-server configuration (docs/serving.md). Command-line flags override these keys.
+server_id: ""                 # empty: host name and process id; give each replica its own
+dds:
+  vendor: fastdds             # fastdds or cyclone; clients may use either
+  domain: 0
+  # loopback-only profiles for one host; configs/qos/fastdds.xml and cyclone.xml for a real network
+  fastdds_profiles: configs/qos/fastdds_loopback.xml
+  cyclone_config: configs/qos/cyclone_loopback.xml
+models:
+  repository: models/repo     # serves every <name>.safetensors in it
+  default: ""                 # empty: the first model by name
+  watch: true                 # reload a checkpoint whose file changes (replace files atomically: write, then mv)
+  watch_interval_ms: 1000
+  checkpoints: {}             # more models outside the repository, name: path
+batching:                     # Triton's dynamic batcher semantics
+  max_batch_size: 16
+  max_queue_delay_us: 300     # a lone request waits this long for company
+  max_queue_size: 256         # BUSY beyond this
+  instances: 1                # batch worker threads; the engine already uses every core in one batch
+status_period_ms: 1000

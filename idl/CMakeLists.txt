@@ -1,0 +1,34 @@
+# lit_wire: the types generated from lit.idl for both vendors and the transport interface with its two adapters.
+set(LIT_IDL ${CMAKE_CURRENT_SOURCE_DIR}/lit.idl)
+set(GEN ${CMAKE_CURRENT_BINARY_DIR}/gen)
+
+# Fast DDS: C++ classes (the interface types) and their TopicDataTypes. No -typeobject: Cyclone rejects it.
+set(GEN_FAST ${GEN}/fastdds/lit.h ${GEN}/fastdds/lit.cxx ${GEN}/fastdds/litPubSubTypes.h ${GEN}/fastdds/litPubSubTypes.cxx)
+add_custom_command(
+  OUTPUT ${GEN_FAST}
+  COMMAND ${CMAKE_COMMAND} -E make_directory ${GEN}/fastdds
+  COMMAND fastddsgen -replace -d ${GEN}/fastdds ${LIT_IDL}
+  DEPENDS ${LIT_IDL}
+  COMMENT "fastddsgen lit.idl")
+
+# Cyclone DDS: C structs and topic descriptors.
+set(GEN_CYC ${GEN}/cyclone/lit.h ${GEN}/cyclone/lit.c)
+add_custom_command(
+  OUTPUT ${GEN_CYC}
+  COMMAND ${CMAKE_COMMAND} -E make_directory ${GEN}/cyclone
+  COMMAND ${CMAKE_COMMAND} -E chdir ${GEN}/cyclone idlc ${LIT_IDL}
+  DEPENDS ${LIT_IDL}
+  COMMENT "idlc lit.idl")
+
+enable_language(C)
+add_library(lit_wire
+  src/wire.cpp
+  src/fastdds_transport.cpp
+  src/cyclone_transport.cpp
+  ${GEN_FAST} ${GEN_CYC})
+# generated code is not ours to warn about
+set_source_files_properties(${GEN_FAST} ${GEN_CYC} PROPERTIES COMPILE_OPTIONS "-w")
+target_include_directories(lit_wire PUBLIC include ${GEN})
+target_link_libraries(lit_wire
+  PUBLIC fastcdr
+  PRIVATE fastrtps CycloneDDS::ddsc spdlog::spdlog)

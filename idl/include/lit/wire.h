@@ -1,0 +1,114 @@
+// lit/wire.h - the transport between lit clients and lit-server, on Fast DDS or Cyclone DDS.
+//
+//   auto dds = lit::wire::Participant::create({.vendor = lit::wire::Vendor::cyclone, .domain = 7});
+//   auto requests = dds->writer<lit::msg::Request>();
+//   auto replies = dds->reader<lit::msg::Reply>([](const lit::msg::Reply& r) { ... });
+//
+// Samples are the IDL's C++ mapping (fastddsgen, lit::msg::*). Each type travels on exactly one topic
+// with one QoS (configs/qos/), so the type alone picks both. Callbacks run on the vendor's listener thread:
+// keep them short and never block in them.
+#pragma once
+
+#include "fastdds/lit.h"
+
+#include <functional>
+#include <memory>
+#include <string>
+
+namespace lit::wire {
+
+enum class Vendor { fastdds, cyclone };
+Vendor parse_vendor(const std::string& name);  // "fastdds" | "cyclone"; throws std::invalid_argument
+std::string to_string(Vendor v);
+
+struct Options {
+    Vendor vendor = Vendor::fastdds;
+    int domain = 0;
+    // each vendor reads its own; empty: that vendor's defaults (Cyclone then honours CYCLONEDDS_URI).
+    std::string fastdds_profiles;  // XML profiles: participant "lit_participant", "<topic>_writer"/"_reader"
+    std::string cyclone_config;    // a Cyclone config file or inline XML
+};
+
+// the topics, in the ROS 2 service naming convention.
+enum class Topic { policy_request, policy_reply, control_request, control_reply, metadata, status };
+const char* topic_name(Topic t);
+
+// the QoS of each topic. Fast DDS reads it from the XML profiles (which must agree), Cyclone from here.
+struct TopicQos {
+    bool reliable;
+    bool transient_local;  // metadata: late joiners get the last sample of every server
+    int depth;             // keep-last history depth
+};
+TopicQos topic_qos(Topic t);
+
+template <class T> struct topic_of;
+template <> struct topic_of<msg::Request> { static constexpr Topic value = Topic::policy_request; };
+template <> struct topic_of<msg::Reply> { static constexpr Topic value = Topic::policy_reply; };
+template <> struct topic_of<msg::ControlRequest> { static constexpr Topic value = Topic::control_request; };
+template <> struct topic_of<msg::ControlReply> { static constexpr Topic value = Topic::control_reply; };
+template <> struct topic_of<msg::Metadata> { static constexpr Topic value = Topic::metadata; };
+template <> struct topic_of<msg::ServerStatus> { static constexpr Topic value = Topic::status; };
+
+// type-erased endpoints: the adapters deal in void* samples of the topic's type.
+class RawWriter {
+public:
+    virtual ~RawWriter() = default;
+    virtual bool write(const void* sample) = 0;
+    virtual int matched() const = 0;  // matched readers
+    // waits until every matched reliable reader acknowledged what was written (before a clean exit).
+    virtual void flush(int timeout_ms) = 0;
+};
+class RawReader {
+public:
+    virtual ~RawReader() = default;
+    virtual int matched() const = 0;  // matched writers
+};
+using RawCallback = std::function<void(const void* sample)>;
+
+template <class T> class Writer {
+public:
+    explicit Writer(std::unique_ptr<RawWriter> raw) : raw_(std::move(raw)) {}
+    bool write(const T& sample) { return raw_->write(&sample); }
+    int matched() const { return raw_->matched(); }
+    void flush(int timeout_ms) { raw_->flush(timeout_ms); }
+
+private:
+    std::unique_ptr<RawWriter> raw_;
+};
+
+class Participant {
+public:
+    // throws std::runtime_error naming what failed (bad config file, no participant).
+    static std::shared_ptr<Participant> create(const Options& options);
+    virtual ~Participant() = default;
+    virtual Vendor vendor() const = 0;
+
+    template <class T> std::unique_ptr<Writer<T>> writer() {
+        return std::make_unique<Writer<T>>(raw_writer(topic_of<T>::value));
+    }
+    // the callback gets each valid sample; it must not outlive what it captures (destroy the reader first).
+    template <class T> std::unique_ptr<RawReader> reader(std::function<void(const T&)> on_sample) {
+        return raw_reader(topic_of<T>::value,
+                          [cb = std::move(on_sample)](const void* s) { cb(*static_cast<const T*>(s)); });
+    }
+
+    virtual std::unique_ptr<RawWriter> raw_writer(Topic topic) = 0;
+    virtual std::unique_ptr<RawReader> raw_reader(Topic topic, RawCallback on_sample) = 0;
+};
+
+// the two adapters (wire.cpp's create() picks one).
+std::shared_ptr<Participant> make_fastdds_participant(const Options& options);
+std::shared_ptr<Participant> make_cyclone_participant(const Options& options);
+
+// the status code's IDL name ("OK", "BUSY", ...).
+const char* to_string(msg::StatusCode s);
+constexpr int n_status_codes = 6;
+
+// checks a request against a model's metadata without decoding anything: cameras, sizes, state length.
+// Returns the problem or empty. Clients run it before sending, the server on arrival; the engine checks the rest.
+std::string check_request(const msg::ModelInfo& model, const msg::Request& request);
+
+// nanoseconds since the epoch on the system clock, the time base of Request::deadline_ns.
+int64_t now_ns();
+
+}  // namespace lit::wire

@@ -1,0 +1,82 @@
+// wire.cpp - vendor choice, topic names and small shared helpers of the transport.
+#include "lit/wire.h"
+
+#include <algorithm>
+#include <chrono>
+#include <stdexcept>
+
+namespace lit::wire {
+
+Vendor parse_vendor(const std::string& name) {
+    if (name == "fastdds" || name == "fast") return Vendor::fastdds;
+    if (name == "cyclone" || name == "cyclonedds") return Vendor::cyclone;
+    throw std::invalid_argument("unknown DDS vendor '" + name + "' (expected fastdds or cyclone)");
+}
+
+std::string to_string(Vendor v) { return v == Vendor::fastdds ? "fastdds" : "cyclone"; }
+
+const char* topic_name(Topic t) {
+    switch (t) {
+        case Topic::policy_request: return "rq/lit/policyRequest";
+        case Topic::policy_reply: return "rr/lit/policyReply";
+        case Topic::control_request: return "rq/lit/controlRequest";
+        case Topic::control_reply: return "rr/lit/controlReply";
+        case Topic::metadata: return "lit/metadata";
+        case Topic::status: return "lit/status";
+    }
+    return "";
+}
+
+TopicQos topic_qos(Topic t) {
+    switch (t) {
+        case Topic::metadata: return {true, true, 1};
+        case Topic::status: return {false, false, 8};  // published every second; a lost one is replaced soon
+        default: return {true, false, 256};            // requests and replies: never lost, many in flight
+    }
+}
+
+std::shared_ptr<Participant> Participant::create(const Options& options) {
+    return options.vendor == Vendor::fastdds ? make_fastdds_participant(options) : make_cyclone_participant(options);
+}
+
+const char* to_string(msg::StatusCode s) {
+    switch (s) {
+        case msg::OK: return "OK";
+        case msg::INVALID_ARGUMENT: return "INVALID_ARGUMENT";
+        case msg::UNKNOWN_MODEL: return "UNKNOWN_MODEL";
+        case msg::BUSY: return "BUSY";
+        case msg::DEADLINE_EXCEEDED: return "DEADLINE_EXCEEDED";
+        case msg::INTERNAL: return "INTERNAL";
+    }
+    return "?";
+}
+
+std::string check_request(const msg::ModelInfo& model, const msg::Request& r) {
+    if (r.state().size() != model.state_dim())
+        return "state has " + std::to_string(r.state().size()) + " values, expected " + std::to_string(model.state_dim());
+    for (const auto& img : r.images()) {
+        if (std::find(model.cameras().begin(), model.cameras().end(), img.camera()) == model.cameras().end())
+            return "unknown camera '" + img.camera() + "'";
+        if (img.data().empty()) return "camera '" + img.camera() + "' has no image data";
+        if (img.encoding() == msg::RAW_RGB8 && size_t(img.width()) * img.height() * 3 != img.data().size())
+            return "camera '" + img.camera() + "': raw RGB8 image of " + std::to_string(img.width()) + "x" +
+                   std::to_string(img.height()) + " needs " + std::to_string(size_t(img.width()) * img.height() * 3) +
+                   " bytes, got " + std::to_string(img.data().size());
+        if (img.encoding() > msg::PNG) return "camera '" + img.camera() + "': unknown encoding";
+    }
+    for (const auto& cam : model.cameras()) {
+        const auto n = std::count_if(r.images().begin(), r.images().end(),
+                                     [&](const msg::Image& i) { return i.camera() == cam; });
+        if (n == 0) return "camera '" + cam + "' is missing";
+        if (n > 1) return "camera '" + cam + "' is given twice";
+    }
+    if (r.instruction().empty()) return "the instruction is empty";
+    return {};
+}
+
+int64_t now_ns() {
+    return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::system_clock::now().time_since_epoch())
+        .count();
+}
+
+}  // namespace lit::wire

@@ -1,0 +1,71 @@
+// lit-server: host LIT policies over DDS with dynamic batching.
+//   lit-server --config configs/server.yaml [--vendor cyclone] [--model small=ckpt.safetensors] ...
+// Command-line flags override the YAML. SIGTERM or SIGINT: finish queued work, then exit.
+#include "service.h"
+
+#include <CLI/CLI.hpp>
+#include <spdlog/spdlog.h>
+
+#include <csignal>
+
+int main(int argc, char** argv) {
+    CLI::App app{"lit-server: serve LIT policies over DDS"};
+    std::string config, vendor, fastdds_profiles, cyclone_config, repository, server_id, log_level = "info";
+    std::vector<std::string> models;
+    int domain = -1, max_batch = 0, max_queue = 0, instances = 0;
+    int64_t max_delay_us = -1;
+    bool watch = false;
+    app.add_option("--config", config, "server YAML (configs/server.yaml)");
+    app.add_option("--vendor", vendor, "fastdds or cyclone");
+    app.add_option("--domain", domain, "DDS domain id");
+    app.add_option("--fastdds-profiles", fastdds_profiles, "Fast DDS XML profiles");
+    app.add_option("--cyclone-config", cyclone_config, "Cyclone DDS config file");
+    app.add_option("--repository", repository, "folder of <name>.safetensors");
+    app.add_option("--model", models, "name=checkpoint.safetensors, repeatable");
+    app.add_option("--server-id", server_id, "replica name");
+    app.add_option("--max-batch-size", max_batch);
+    app.add_option("--max-queue-delay-us", max_delay_us);
+    app.add_option("--max-queue-size", max_queue);
+    app.add_option("--instances", instances, "batch worker threads");
+    app.add_flag("--watch", watch, "reload repository checkpoints that change");
+    app.add_option("--log-level", log_level, "trace, debug, info, warn, error");
+    CLI11_PARSE(app, argc, argv);
+    spdlog::set_level(spdlog::level::from_str(log_level));
+
+    // block the stop signals before any thread starts, so only sigwait below receives them
+    sigset_t stop;
+    sigemptyset(&stop);
+    sigaddset(&stop, SIGTERM);
+    sigaddset(&stop, SIGINT);
+    pthread_sigmask(SIG_BLOCK, &stop, nullptr);
+
+    try {
+        lit::server::ServerOptions o = config.empty() ? lit::server::ServerOptions{} : lit::server::load_server_options(config);
+        if (!vendor.empty()) o.dds.vendor = lit::wire::parse_vendor(vendor);
+        if (domain >= 0) o.dds.domain = domain;
+        if (!fastdds_profiles.empty()) o.dds.fastdds_profiles = fastdds_profiles;
+        if (!cyclone_config.empty()) o.dds.cyclone_config = cyclone_config;
+        if (!repository.empty()) o.repository = repository;
+        if (!server_id.empty()) o.server_id = server_id;
+        for (const auto& m : models) {
+            const auto eq = m.find('=');
+            if (eq == std::string::npos) throw lit::Error("--model expects name=path, got '" + m + "'");
+            o.models.emplace_back(m.substr(0, eq), m.substr(eq + 1));
+        }
+        if (max_batch > 0) o.batching.max_batch_size = max_batch;
+        if (max_delay_us >= 0) o.batching.max_queue_delay = std::chrono::microseconds(max_delay_us);
+        if (max_queue > 0) o.batching.max_queue_size = size_t(max_queue);
+        if (instances > 0) o.batching.instances = instances;
+        o.watch |= watch;
+
+        lit::server::Server server(std::move(o));
+        int sig = 0;
+        sigwait(&stop, &sig);
+        spdlog::info("signal {}", sig);
+        server.shutdown();
+    } catch (const std::exception& e) {
+        spdlog::critical("{}", e.what());
+        return 1;
+    }
+    return 0;
+}

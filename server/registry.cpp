@@ -1,0 +1,120 @@
+// registry.cpp - model loading, versioning by content hash, atomic swap, repository scan.
+#include "registry.h"
+
+#include <cstdio>
+#include <fstream>
+
+namespace lit::server {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+msg::ModelInfo info_of(const Model& model) {
+    const ModelConfig& c = model.policy->config();
+    msg::ModelInfo m;
+    m.name(model.name);
+    m.version(model.version);
+    m.cameras(c.cameras);
+    m.image_size(uint32_t(c.image_size));
+    m.state_dim(uint32_t(c.state_dim));
+    m.action_dim(uint32_t(c.action_dim));
+    m.horizon(uint32_t(c.horizon));
+    return m;
+}
+
+}  // namespace
+
+std::string content_hash(const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    if (!in) throw Error("cannot read " + path);
+    uint64_t h = 14695981039346656037ull;
+    std::vector<char> buf(1 << 20);
+    while (in) {
+        in.read(buf.data(), std::streamsize(buf.size()));
+        for (std::streamsize i = 0; i < in.gcount(); ++i) h = (h ^ uint8_t(buf[size_t(i)])) * 1099511628211ull;
+    }
+    char hex[17];
+    std::snprintf(hex, sizeof hex, "%016llx", static_cast<unsigned long long>(h));
+    return hex;
+}
+
+std::shared_ptr<const Model> Registry::get(const std::string& name) const {
+    std::lock_guard lock(mutex_);
+    const std::string& n = name.empty() ? (default_.empty() && !models_.empty() ? models_.begin()->first : default_)
+                                        : name;
+    auto it = models_.find(n);
+    return it == models_.end() ? nullptr : it->second;
+}
+
+std::shared_ptr<const Model> Registry::load(const std::string& name, const std::string& path) {
+    if (name.empty()) throw Error("a model needs a name");
+    auto m = std::make_shared<Model>();
+    m->name = name;
+    m->path = path;
+    m->version = content_hash(path);
+    m->policy = Policy::load(path);  // throws Error naming the problem; the old version stays
+    m->info = info_of(*m);
+    std::lock_guard lock(mutex_);
+    models_[name] = m;
+    return m;
+}
+
+bool Registry::unload(const std::string& name) {
+    std::lock_guard lock(mutex_);
+    return models_.erase(name) > 0;
+}
+
+std::vector<std::shared_ptr<const Model>> Registry::list() const {
+    std::lock_guard lock(mutex_);
+    std::vector<std::shared_ptr<const Model>> v;
+    for (const auto& [_, m] : models_) v.push_back(m);
+    return v;
+}
+
+std::vector<msg::ModelInfo> Registry::infos() const {
+    std::vector<msg::ModelInfo> v;
+    for (const auto& m : list()) v.push_back(m->info);
+    return v;
+}
+
+std::vector<std::string> Registry::names() const {
+    std::vector<std::string> v;
+    for (const auto& m : list()) v.push_back(m->name);
+    return v;
+}
+
+void Registry::set_default(const std::string& name) {
+    std::lock_guard lock(mutex_);
+    default_ = name;
+}
+
+std::string Registry::default_name() const {
+    std::lock_guard lock(mutex_);
+    return default_.empty() && !models_.empty() ? models_.begin()->first : default_;
+}
+
+Registry::ScanResult Registry::scan(const std::string& dir) {
+    ScanResult r;
+    std::error_code ec;
+    for (const auto& entry : fs::directory_iterator(dir, ec)) {
+        if (entry.path().extension() != ".safetensors" || !entry.is_regular_file()) continue;
+        const std::string name = entry.path().stem().string(), path = entry.path().string();
+        // each file state is tried once: a broken file is reported once, not every scan
+        const Stamp stamp{entry.last_write_time(ec), entry.file_size(ec)};
+        if (ec || seen_[path] == stamp) continue;
+        seen_[path] = stamp;
+        try {
+            const auto old = get(name);
+            if (old && old->path == path && old->version == content_hash(path)) continue;
+            load(name, path);
+            r.loaded.push_back(name);
+        } catch (const std::exception& e) {
+            r.errors.push_back(e.what());
+        }
+    }
+    if (ec) r.errors.push_back("cannot list " + dir + ": " + ec.message());
+    return r;
+}
+
+}  // namespace lit::server

@@ -1,0 +1,57 @@
+// registry.h - the models a server hosts: name -> the current version of its policy, swapped atomically.
+// Loading happens off the hot path (control thread); readers take a shared_ptr and keep the version they
+// got for as long as they use it, so a swap never disturbs a batch in flight.
+#pragma once
+
+#include "lit/policy.h"
+#include "lit/wire.h"
+
+#include <filesystem>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <vector>
+
+namespace lit::server {
+
+struct Model {
+    std::string name;
+    std::string version;  // content hash of the checkpoint file
+    std::string path;
+    std::shared_ptr<const Policy> policy;
+    msg::ModelInfo info;  // what clients see in the metadata
+};
+
+// 64-bit FNV-1a of the file's bytes as 16 hex digits. Throws lit::Error when unreadable.
+std::string content_hash(const std::string& path);
+
+class Registry {
+public:
+    // "" names the default model. Null when unknown.
+    std::shared_ptr<const Model> get(const std::string& name) const;
+    // loads and validates path, then replaces the model atomically. Throws lit::Error and keeps the old one.
+    std::shared_ptr<const Model> load(const std::string& name, const std::string& path);
+    bool unload(const std::string& name);
+    std::vector<std::shared_ptr<const Model>> list() const;
+    std::vector<msg::ModelInfo> infos() const;
+    std::vector<std::string> names() const;
+    void set_default(const std::string& name);
+    std::string default_name() const;  // the configured default, else the first model by name
+
+    // loads every <name>.safetensors in dir that is new or whose file changed (size or mtime, then content).
+    struct ScanResult {
+        std::vector<std::string> loaded;
+        std::vector<std::string> errors;
+    };
+    ScanResult scan(const std::string& dir);
+
+private:
+    mutable std::mutex mutex_;
+    std::map<std::string, std::shared_ptr<const Model>> models_;
+    std::string default_;
+    using Stamp = std::pair<std::filesystem::file_time_type, uintmax_t>;  // mtime, size
+    std::map<std::string, Stamp> seen_;  // scan() only (control thread)
+};
+
+}  // namespace lit::server

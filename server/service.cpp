@@ -1,0 +1,259 @@
+// service.cpp - the request path, control and status of lit-server.
+#include "service.h"
+
+#include "control.h"
+
+#include <spdlog/spdlog.h>
+#include <unistd.h>
+
+namespace lit::server {
+
+namespace {
+
+double ms_between(Clock::time_point a, Clock::time_point b) {
+    return std::chrono::duration<double, std::milli>(b - a).count();
+}
+
+ImageEncoding encoding_of(msg::Encoding e) {
+    return e == msg::JPEG ? ImageEncoding::jpeg : e == msg::PNG ? ImageEncoding::png : ImageEncoding::raw_rgb8;
+}
+
+// the engine's view of a request; image bytes stay in the request.
+Observation observation_of(const msg::Request& r) {
+    Observation o;
+    for (const auto& img : r.images())
+        o.images.push_back({img.camera(), encoding_of(img.encoding()), int(img.width()), int(img.height()),
+                            std::span<const uint8_t>(img.data())});
+    o.instruction = r.instruction();
+    o.state = r.state();
+    o.seed = r.seed();
+    return o;
+}
+
+msg::StatusCode code_of(Status s) {
+    return s == Status::ok ? msg::OK : s == Status::invalid_argument ? msg::INVALID_ARGUMENT : msg::INTERNAL;
+}
+
+std::string default_server_id() {
+    char host[256] = {};
+    gethostname(host, sizeof host - 1);
+    return std::string(host) + "-" + std::to_string(getpid());
+}
+
+std::string joined(const std::vector<std::string>& v) {
+    std::string s;
+    for (const auto& x : v) s += (s.empty() ? "" : ", ") + x;
+    return s.empty() ? "none" : s;
+}
+
+}  // namespace
+
+Server::Server(ServerOptions options) : o_(std::move(options)) {
+    if (o_.server_id.empty()) o_.server_id = default_server_id();
+    if (!o_.repository.empty())
+        for (const auto& e : registry_.scan(o_.repository).errors) spdlog::error("model refused: {}", e);
+    for (const auto& [name, path] : o_.models) registry_.load(name, path);  // a named checkpoint must load
+    registry_.set_default(o_.default_model);
+    if (registry_.list().empty()) throw Error("no model to serve (repository '" + o_.repository + "', no --model)");
+    if (!o_.default_model.empty() && !registry_.get(o_.default_model))
+        throw Error("default model '" + o_.default_model + "' is not loaded");
+    for (const auto& m : registry_.list()) spdlog::info("serving {} version {} from {}", m->name, m->version, m->path);
+
+    dds_ = wire::Participant::create(o_.dds);
+    replies_ = dds_->writer<msg::Reply>();
+    metadata_ = dds_->writer<msg::Metadata>();
+    status_ = dds_->writer<msg::ServerStatus>();
+    control_replies_ = dds_->writer<msg::ControlReply>();
+    queue_ = std::make_unique<Queue>(
+        o_.batching, [this](std::vector<Queue::Item>&& b) { run_batch(std::move(b)); },
+        [this](Queue::Item&& i) {
+            reply_error(i.job.request, msg::DEADLINE_EXCEEDED,
+                        "deadline passed after " + std::to_string(ms_between(i.arrival, Clock::now())) +
+                            " ms in the queue",
+                        i.arrival);
+        });
+    publish_metadata();
+    control_thread_ = std::thread([this] { control_loop(); });
+    status_thread_ = std::thread([this] { status_loop(); });
+    // readers last: their callbacks may run at once
+    control_requests_ = dds_->reader<msg::ControlRequest>([this](const msg::ControlRequest& c) {
+        std::lock_guard lock(mutex_);
+        commands_.push_back(c);
+        cv_.notify_all();
+    });
+    requests_ = dds_->reader<msg::Request>([this](const msg::Request& r) { on_request(r); });
+    spdlog::info("{} ready on {} domain {}: max_batch_size {}, max_queue_delay {} us, max_queue_size {}", o_.server_id,
+                 wire::to_string(o_.dds.vendor), o_.dds.domain, o_.batching.max_batch_size,
+                 o_.batching.max_queue_delay.count(), o_.batching.max_queue_size);
+}
+
+Server::~Server() { shutdown(); }
+
+void Server::shutdown() {
+    std::call_once(shutdown_once_, [this] {
+        spdlog::info("{} shutting down: finishing {} queued requests", o_.server_id, queue_->depth());
+        closed_ = true;
+        queue_->drain();
+        {
+            std::lock_guard lock(mutex_);
+            stopping_ = true;
+        }
+        cv_.notify_all();
+        control_thread_.join();
+        status_thread_.join();
+        requests_.reset();
+        control_requests_.reset();
+        replies_->flush(1000);
+        control_replies_->flush(1000);
+        const auto c = stats_.counts();
+        spdlog::info("{} stopped: {} OK, {} errors", o_.server_id, c[msg::OK],
+                     c[msg::INVALID_ARGUMENT] + c[msg::UNKNOWN_MODEL] + c[msg::BUSY] + c[msg::DEADLINE_EXCEEDED] +
+                         c[msg::INTERNAL]);
+    });
+}
+
+// listener thread: cheap checks only, then queue. Never blocks.
+void Server::on_request(const msg::Request& r) {
+    const auto arrival = Clock::now();
+    if (!r.server_id().empty() && r.server_id() != o_.server_id) return;  // addressed to another replica
+    if (closed_) return reply_error(r, msg::BUSY, "server is shutting down", arrival);
+    const auto model = registry_.get(r.model());
+    if (!model)
+        return reply_error(r, msg::UNKNOWN_MODEL,
+                           "unknown model '" + r.model() + "' (serving: " + joined(registry_.names()) + ")", arrival);
+    Queue::Item item{model->name, arrival, Clock::time_point::max(), {r}};
+    if (r.deadline_ns() != 0) {
+        const int64_t left_ns = r.deadline_ns() - wire::now_ns();
+        if (left_ns <= 0)
+            return reply_error(r, msg::DEADLINE_EXCEEDED,
+                               "deadline passed " + std::to_string(double(-left_ns) / 1e6) + " ms before arrival",
+                               arrival);
+        item.deadline = arrival + std::chrono::nanoseconds(left_ns);
+    }
+    if (auto problem = wire::check_request(model->info, r); !problem.empty())
+        return reply_error(r, msg::INVALID_ARGUMENT, std::move(problem), arrival);
+    if (!queue_->submit(item))
+        reply_error(r, msg::BUSY,
+                    closed_ ? "server is shutting down"
+                            : "queue full (" + std::to_string(o_.batching.max_queue_size) + " requests waiting)",
+                    arrival);
+}
+
+// batch worker: one engine pass; the version taken here answers the whole batch, even if swapped meanwhile.
+void Server::run_batch(std::vector<Queue::Item>&& batch) {
+    const auto start = Clock::now();
+    const auto model = registry_.get(batch.front().model);
+    if (!model) {
+        for (auto& i : batch)
+            reply_error(i.job.request, msg::UNKNOWN_MODEL, "model '" + i.model + "' was unloaded", i.arrival);
+        return;
+    }
+    std::vector<Observation> obs;
+    obs.reserve(batch.size());
+    for (const auto& i : batch) obs.push_back(observation_of(i.job.request));
+    std::vector<ActionChunk> results;
+    try {
+        results = model->policy->infer(obs);
+    } catch (const std::exception& e) {
+        for (auto& i : batch) reply_error(i.job.request, msg::INTERNAL, std::string("inference failed: ") + e.what(), i.arrival);
+        return;
+    }
+    stats_.record_batch(batch.size());
+    for (size_t k = 0; k < batch.size(); ++k) {
+        const msg::Request& rq = batch[k].job.request;
+        ActionChunk& res = results[k];
+        msg::Reply r;
+        r.client_id(rq.client_id());
+        r.request_id(rq.request_id());
+        r.status(code_of(res.status));
+        r.message(std::move(res.error));
+        r.model(model->name);
+        r.version(model->version);
+        r.horizon(uint32_t(res.horizon));
+        r.action_dim(uint32_t(res.action_dim));
+        r.actions(std::move(res.actions));
+        r.goal_pose(std::move(res.goal_pose));
+        r.timings().queue_ms(ms_between(batch[k].arrival, start));
+        r.timings().preprocess_ms(res.preprocess_ms);
+        r.timings().inference_ms(res.inference_ms);
+        r.timings().batch_size(uint32_t(batch.size()));
+        write_reply(r, batch[k].arrival);
+    }
+}
+
+void Server::reply_error(const msg::Request& rq, msg::StatusCode status, std::string message, Clock::time_point arrival) {
+    msg::Reply r;
+    r.client_id(rq.client_id());
+    r.request_id(rq.request_id());
+    r.status(status);
+    r.message(std::move(message));
+    r.model(rq.model());
+    spdlog::debug("{} {}/{}: {}", wire::to_string(status), rq.client_id(), rq.request_id(), r.message());
+    write_reply(r, arrival);
+}
+
+void Server::write_reply(msg::Reply& r, Clock::time_point arrival) {
+    r.server_id(o_.server_id);
+    replies_->write(r);
+    stats_.record_reply(r.status(), ms_between(arrival, Clock::now()));
+}
+
+void Server::publish_metadata() {
+    msg::Metadata m;
+    m.server_id(o_.server_id);
+    m.default_model(registry_.default_name());
+    m.models(registry_.infos());
+    metadata_->write(m);
+}
+
+// model changes are serialised here, off the request path: commands first, then the repository watch.
+void Server::control_loop() {
+    std::unique_lock lock(mutex_);
+    for (;;) {
+        const auto wait = o_.watch && !o_.repository.empty() ? o_.watch_interval : std::chrono::milliseconds(3600000);
+        cv_.wait_for(lock, wait, [this] { return stopping_ || !commands_.empty(); });
+        if (stopping_) return;
+        std::deque<msg::ControlRequest> todo;
+        todo.swap(commands_);
+        lock.unlock();
+        bool changed_any = false;
+        for (const auto& c : todo) {
+            bool changed = false;
+            msg::ControlReply r = handle_control(registry_, o_.repository, c, changed);
+            r.server_id(o_.server_id);
+            spdlog::info("control from {}: {}", c.client_id(), r.message().empty() ? "list" : r.message());
+            control_replies_->write(r);
+            changed_any |= changed;
+        }
+        if (o_.watch && !o_.repository.empty()) {
+            const auto scan = registry_.scan(o_.repository);
+            for (const auto& e : scan.errors) spdlog::error("changed checkpoint refused, old version keeps serving: {}", e);
+            for (const auto& name : scan.loaded)
+                spdlog::info("watch: now serving {} version {}", name, registry_.get(name)->version);
+            changed_any |= !scan.loaded.empty();
+        }
+        if (changed_any) publish_metadata();
+        lock.lock();
+    }
+}
+
+void Server::status_loop() {
+    std::unique_lock lock(mutex_);
+    while (!cv_.wait_for(lock, o_.status_period, [this] { return stopping_; })) {
+        lock.unlock();
+        msg::ServerStatus s;
+        s.server_id(o_.server_id);
+        s.stamp_ns(uint64_t(wire::now_ns()));
+        s.queue_depth(uint32_t(queue_->depth()));
+        s.max_queue_size(uint32_t(o_.batching.max_queue_size));
+        stats_.publish_into(s);
+        s.models(registry_.infos());
+        status_->write(s);
+        if (s.mean_batch_size() > 0)
+            spdlog::info("queue {} | batch {:.2f} | p50 {:.2f} p90 {:.2f} p99 {:.2f} ms | ok {}", s.queue_depth(),
+                         s.mean_batch_size(), s.p50_ms(), s.p90_ms(), s.p99_ms(), s.counts()[msg::OK]);
+        lock.lock();
+    }
+}
+
+}  // namespace lit::server

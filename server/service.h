@@ -1,0 +1,84 @@
+// service.h - lit-server: requests from DDS -> validation -> batcher -> engine -> one reply per request.
+//
+// Threads: the vendor's listener thread validates each request and queues it (bad ones are answered at
+// once); `instances` batch workers run the engine and write each reply as soon as its batch finishes;
+// one control thread loads and swaps models (commands and repository watching); one status thread.
+#pragma once
+
+#include "batcher.h"
+#include "registry.h"
+#include "stats.h"
+
+#include <atomic>
+#include <condition_variable>
+#include <deque>
+#include <memory>
+#include <string>
+#include <thread>
+#include <utility>
+#include <vector>
+
+namespace lit::server {
+
+struct ServerOptions {
+    std::string server_id;  // empty: host name and process id
+    wire::Options dds;
+    std::string repository;  // folder of <name>.safetensors; may be empty
+    std::vector<std::pair<std::string, std::string>> models;  // extra name -> checkpoint path
+    std::string default_model;  // empty: the first model by name
+    bool watch = false;         // reload repository files that change
+    std::chrono::milliseconds watch_interval{1000};
+    BatcherOptions batching;
+    std::chrono::milliseconds status_period{1000};
+};
+
+// reads configs/server.yaml (docs/serving.md lists the keys); throws lit::Error.
+ServerOptions load_server_options(const std::string& yaml_path);
+
+class Server {
+public:
+    // loads the models (throws lit::Error when none loads), then starts serving.
+    explicit Server(ServerOptions options);
+    ~Server();
+    // answers BUSY to new requests, finishes the queued ones, flushes replies, stops every thread.
+    void shutdown();
+
+    const std::string& id() const { return o_.server_id; }
+    Registry& registry() { return registry_; }
+    Stats& stats() { return stats_; }
+
+private:
+    struct Pending {
+        msg::Request request;
+    };
+    using Queue = Batcher<Pending>;
+
+    void on_request(const msg::Request& r);
+    void run_batch(std::vector<Queue::Item>&& batch);
+    void reply_error(const msg::Request& r, msg::StatusCode status, std::string message, Clock::time_point arrival);
+    void write_reply(msg::Reply& reply, Clock::time_point arrival);
+    void control_loop();
+    void status_loop();
+    void publish_metadata();
+
+    ServerOptions o_;
+    Registry registry_;
+    Stats stats_;
+    std::shared_ptr<wire::Participant> dds_;
+    std::unique_ptr<wire::Writer<msg::Reply>> replies_;
+    std::unique_ptr<wire::Writer<msg::Metadata>> metadata_;
+    std::unique_ptr<wire::Writer<msg::ServerStatus>> status_;
+    std::unique_ptr<wire::Writer<msg::ControlReply>> control_replies_;
+    std::unique_ptr<Queue> queue_;
+    std::unique_ptr<wire::RawReader> requests_, control_requests_;
+
+    std::atomic<bool> closed_{false};
+    std::mutex mutex_;  // control queue and stop flag of the control and status threads
+    std::condition_variable cv_;
+    std::deque<msg::ControlRequest> commands_;
+    bool stopping_ = false;
+    std::thread control_thread_, status_thread_;
+    std::once_flag shutdown_once_;
+};
+
+}  // namespace lit::server
