@@ -1,0 +1,154 @@
+// test_registry: versioned models, atomic swap, refused loads, repository scan, control commands.
+#include "control.h"
+#include "registry.h"
+
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <fstream>
+
+namespace {
+
+namespace fs = std::filesystem;
+using lit::server::Registry;
+
+const std::vector<std::string> vocab = {"<unk>", "pick", "up", "the", "red", "cube"};
+
+lit::ModelConfig tiny() {
+    lit::ModelConfig c;
+    c.d_model = 32, c.n_layers = 2, c.n_heads = 2, c.mlp_ratio = 2;
+    c.image_size = 16, c.patch_size = 8, c.max_lang_tokens = 8;
+    c.horizon = 4, c.n_latents = 8, c.n_goal_tokens = 2, c.flow_steps = 2;
+    return c;
+}
+
+class RegistryTest : public ::testing::Test {
+protected:
+    void SetUp() override {
+        dir_ = fs::temp_directory_path() /
+               ("lit_registry_" + std::to_string(getpid()) + "_" +
+                ::testing::UnitTest::GetInstance()->current_test_info()->name());
+        fs::create_directories(dir_);
+    }
+    void TearDown() override { fs::remove_all(dir_); }
+    std::string ckpt(const std::string& name, uint64_t seed) {
+        const auto p = (dir_ / (name + ".safetensors")).string();
+        lit::write_random_checkpoint(p, tiny(), vocab, seed);
+        return p;
+    }
+    fs::path dir_;
+};
+
+TEST_F(RegistryTest, VersionIsTheContentHash) {
+    Registry r;
+    const auto a = r.load("a", ckpt("a", 1));
+    EXPECT_EQ(a->version.size(), 16u);
+    EXPECT_EQ(a->version, lit::server::content_hash(a->path));
+    const auto b = r.load("b", ckpt("b", 1));
+    EXPECT_EQ(a->version, b->version);  // same bytes, same version
+    const auto c = r.load("c", ckpt("c", 2));
+    EXPECT_NE(a->version, c->version);
+    EXPECT_EQ(a->info.horizon(), 4u);
+    EXPECT_EQ(a->info.cameras(), (std::vector<std::string>{"agentview", "wrist"}));
+}
+
+TEST_F(RegistryTest, SwapIsAtomicAndOldVersionStaysUsable) {
+    Registry r;
+    const auto v1 = r.load("m", ckpt("m", 1));
+    const auto held = r.get("m");  // a batch in flight holds this
+    const auto v2 = r.load("m", ckpt("m", 2));
+    EXPECT_NE(v1->version, v2->version);
+    EXPECT_EQ(r.get("m")->version, v2->version);
+    EXPECT_EQ(held->version, v1->version);
+    EXPECT_EQ(held->policy->config().horizon, 4);  // still alive and whole
+}
+
+TEST_F(RegistryTest, FailedLoadKeepsTheOldVersion) {
+    Registry r;
+    const auto v1 = r.load("m", ckpt("m", 1));
+    const auto bad = (dir_ / "bad.safetensors").string();
+    std::ofstream(bad) << "not a checkpoint";
+    EXPECT_THROW(r.load("m", bad), lit::Error);
+    EXPECT_THROW(r.load("m", (dir_ / "missing.safetensors").string()), lit::Error);
+    EXPECT_EQ(r.get("m")->version, v1->version);
+}
+
+TEST_F(RegistryTest, DefaultModel) {
+    Registry r;
+    EXPECT_EQ(r.get(""), nullptr);
+    r.load("zeta", ckpt("zeta", 1));
+    r.load("alpha", ckpt("alpha", 2));
+    EXPECT_EQ(r.get("")->name, "alpha");  // first by name
+    r.set_default("zeta");
+    EXPECT_EQ(r.get("")->name, "zeta");
+    EXPECT_EQ(r.get("nope"), nullptr);
+}
+
+TEST_F(RegistryTest, ScanLoadsNewAndChangedFilesAndReportsBrokenOnesOnce) {
+    Registry r;
+    ckpt("a", 1);
+    ckpt("b", 2);
+    auto s = r.scan(dir_.string());
+    EXPECT_EQ(s.loaded.size(), 2u);
+    EXPECT_TRUE(s.errors.empty());
+    const auto a1 = r.get("a")->version;
+    EXPECT_TRUE(r.scan(dir_.string()).loaded.empty());  // nothing changed
+
+    ckpt("a", 3);  // written atomically (rename), new content
+    s = r.scan(dir_.string());
+    ASSERT_EQ(s.loaded, std::vector<std::string>{"a"});
+    EXPECT_NE(r.get("a")->version, a1);
+
+    const auto a3 = r.get("a")->version;
+    { std::ofstream(dir_ / "a.safetensors.tmp") << "garbage"; }
+    fs::rename(dir_ / "a.safetensors.tmp", dir_ / "a.safetensors");
+    s = r.scan(dir_.string());
+    EXPECT_TRUE(s.loaded.empty());
+    ASSERT_EQ(s.errors.size(), 1u);
+    EXPECT_EQ(r.get("a")->version, a3);  // the old version keeps serving
+    EXPECT_TRUE(r.scan(dir_.string()).errors.empty());  // reported once
+}
+
+TEST_F(RegistryTest, ControlCommands) {
+    Registry r;
+    r.load("m", ckpt("m", 1));
+    bool changed = false;
+    lit::msg::ControlRequest c;
+    c.client_id("admin");
+    c.request_id(5);
+    c.op(lit::msg::LIST);
+    auto reply = lit::server::handle_control(r, dir_.string(), c, changed);
+    EXPECT_EQ(reply.status(), lit::msg::OK);
+    EXPECT_EQ(reply.request_id(), 5u);
+    EXPECT_FALSE(changed);
+    ASSERT_EQ(reply.models().size(), 1u);
+    const auto v1 = reply.models()[0].version();
+
+    const auto other = (dir_ / "other.bin").string();
+    lit::write_random_checkpoint(other, tiny(), vocab, 9);
+    c.op(lit::msg::LOAD), c.model("m"), c.path(other);
+    reply = lit::server::handle_control(r, dir_.string(), c, changed);
+    EXPECT_EQ(reply.status(), lit::msg::OK) << reply.message();
+    EXPECT_TRUE(changed);
+    EXPECT_NE(r.get("m")->version, v1);
+
+    std::ofstream((dir_ / "broken.safetensors").string()) << "xx";
+    c.path((dir_ / "broken.safetensors").string());
+    reply = lit::server::handle_control(r, dir_.string(), c, changed);
+    EXPECT_EQ(reply.status(), lit::msg::INVALID_ARGUMENT);
+    EXPECT_NE(reply.message().find("old version keeps serving"), std::string::npos);
+    EXPECT_FALSE(changed);
+
+    c.op(lit::msg::LOAD), c.model("fresh"), c.path("");  // from the repository by name
+    lit::write_random_checkpoint((dir_ / "fresh.safetensors").string(), tiny(), vocab, 4);
+    reply = lit::server::handle_control(r, dir_.string(), c, changed);
+    EXPECT_EQ(reply.status(), lit::msg::OK) << reply.message();
+    EXPECT_EQ(reply.models().size(), 2u);
+
+    c.op(lit::msg::UNLOAD), c.model("m");
+    EXPECT_EQ(lit::server::handle_control(r, dir_.string(), c, changed).status(), lit::msg::OK);
+    EXPECT_EQ(r.get("m"), nullptr);
+    EXPECT_EQ(lit::server::handle_control(r, dir_.string(), c, changed).status(), lit::msg::UNKNOWN_MODEL);
+}
+
+}  // namespace
