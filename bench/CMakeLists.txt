@@ -4,4 +4,4 @@ find_path(OPENBLAS_INCLUDE_DIR cblas.h PATH_SUFFIXES x86_64-linux-gnu/openblas-p
 
 add_executable(bench_engine bench_engine.cpp)
 target_include_directories(bench_engine PRIVATE ${OPENBLAS_INCLUDE_DIR})
-target_link_libraries(bench_engine PRIVATE lit_engine benchmark::benchmark ${OPENBLAS_LIBRARY} OpenMP::OpenMP_CXX)
+target_link_libraries(bench_engine PRIVATE lit_engine benchmark::benchmark ${OPENBLAS_LIBRARY})

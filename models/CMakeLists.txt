@@ -16,7 +16,12 @@ target_include_directories(lit_engine
   PRIVATE src)
 target_link_libraries(lit_engine
   PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json
-  PRIVATE opencv_core opencv_imgproc opencv_imgcodecs OpenMP::OpenMP_CXX yaml-cpp)
+  PRIVATE opencv_core opencv_imgproc opencv_imgcodecs yaml-cpp)
+if(LIT_OPENMP)
+  target_link_libraries(lit_engine PUBLIC OpenMP::OpenMP_CXX)
+else()
+  target_compile_options(lit_engine PRIVATE -Wno-unknown-pragmas)
+endif()
 
 add_executable(lit-ckpt tools/lit_ckpt.cpp)
 target_link_libraries(lit-ckpt PRIVATE lit_engine CLI11::CLI11)

@@ -79,7 +79,9 @@ Checkpoint Checkpoint::open(const std::string& path) {
     const uint8_t* data = mapping->bytes + 8 + header_len;
     const uint64_t data_size = mapping->size - 8 - header_len;
     std::vector<std::pair<uint64_t, uint64_t>> ranges;
-    for (const auto& [name, entry] : header.items()) {
+    for (const auto& item : header.items()) {
+        const std::string& name = item.key();
+        const json& entry = item.value();
         if (name == "__metadata__") {
             if (!entry.is_object()) throw fail("__metadata__ is not an object");
             for (const auto& [k, v] : entry.items()) {
