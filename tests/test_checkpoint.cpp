@@ -116,6 +116,18 @@ TEST_F(CheckpointTest, RefusesMalformedFiles) {
     expect_refused(open(raw_file("meta", R"({"__metadata__":{"k":1}})", "")), "not a string");
 }
 
+TEST_F(CheckpointTest, RefusesFilesOverTheLimitsBeforeMapping) {
+    const std::vector<float> a(256, 1.0f);
+    lit::write_checkpoint(path("big.safetensors"), {{"a", {256}, a}, {"b", {16}, {a.data(), 16}}}, {});
+    lit::CheckpointLimits small_file;
+    small_file.max_file_bytes = 512;
+    expect_refused([&] { lit::Checkpoint::open(path("big.safetensors"), small_file); }, "over the limit of 512");
+    lit::CheckpointLimits one_tensor;
+    one_tensor.max_tensors = 1;
+    expect_refused([&] { lit::Checkpoint::open(path("big.safetensors"), one_tensor); }, "over the limit of 1 tensors");
+    EXPECT_NO_THROW(lit::Checkpoint::open(path("big.safetensors")));
+}
+
 // policy-level checks: a valid random checkpoint, rewritten with one thing broken.
 class PolicyCheckpointTest : public CheckpointTest {
 protected:

@@ -39,7 +39,7 @@ const TensorView& Checkpoint::tensor(const std::string& name) const {
     return it->second;
 }
 
-Checkpoint Checkpoint::open(const std::string& path) {
+Checkpoint Checkpoint::open(const std::string& path, const CheckpointLimits& limits) {
     auto fail = [&](const std::string& what) { return Error(path + ": " + what); };
 
     int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
@@ -48,6 +48,11 @@ Checkpoint Checkpoint::open(const std::string& path) {
     if (fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
         ::close(fd);
         throw fail("not a regular file");
+    }
+    if (uint64_t(st.st_size) > limits.max_file_bytes) {
+        ::close(fd);
+        throw fail("file is " + std::to_string(st.st_size) + " bytes, over the limit of " +
+                   std::to_string(limits.max_file_bytes));
     }
     auto mapping = std::make_shared<Mapping>();
     mapping->size = static_cast<size_t>(st.st_size);
@@ -73,6 +78,9 @@ Checkpoint Checkpoint::open(const std::string& path) {
         throw fail(std::string("header is not valid JSON: ") + e.what());
     }
     if (!header.is_object()) throw fail("header is not a JSON object");
+    if (header.size() > limits.max_tensors + 1)  // + __metadata__
+        throw fail("header lists " + std::to_string(header.size()) + " entries, over the limit of " +
+                   std::to_string(limits.max_tensors) + " tensors");
 
     Checkpoint ck;
     ck.path_ = path;

@@ -152,8 +152,8 @@ struct Policy::Impl {
 Policy::Policy(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 Policy::~Policy() = default;
 
-std::shared_ptr<const Policy> Policy::load(const std::string& path) {
-    Checkpoint ck = Checkpoint::open(path);
+std::shared_ptr<const Policy> Policy::load(const std::string& path, const CheckpointLimits& limits) {
+    Checkpoint ck = Checkpoint::open(path, limits);
     auto it = ck.metadata().find("format");
     if (it == ck.metadata().end() || it->second != "lit-serve/1")
         throw Error(path + ": __metadata__ 'format' must be 'lit-serve/1'");

@@ -19,10 +19,16 @@ struct TensorView {
     size_t numel = 0;
 };
 
+// bounds checked before a file is mapped or its header parsed, so a hostile file cannot exhaust memory.
+struct CheckpointLimits {
+    uint64_t max_file_bytes = uint64_t(4) << 30;
+    size_t max_tensors = 10000;
+};
+
 class Checkpoint {
 public:
     // maps the file and checks its structure: header, offsets, dtypes, finiteness. Throws Error.
-    static Checkpoint open(const std::string& path);
+    static Checkpoint open(const std::string& path, const CheckpointLimits& limits = {});
 
     const TensorView& tensor(const std::string& name) const;  // throws Error if missing
     const std::map<std::string, TensorView>& tensors() const { return tensors_; }
