@@ -161,7 +161,8 @@ msg::Request Client::encode(const Observation& obs) const {
     return r;
 }
 
-// the live server with the model and the fewest requests waiting (its queue plus ours in flight).
+// the live server with the fewest requests waiting (its queue plus ours in flight), among those that
+// announce the model; when none does, any live server, whose UNKNOWN_MODEL reply then says so.
 std::string Client::pick_server(const std::string& avoid) {
     std::lock_guard lock(mutex_);
     std::vector<std::pair<double, std::string>> candidates;
@@ -169,9 +170,9 @@ std::string Client::pick_server(const std::string& avoid) {
         if (!alive(s)) continue;
         const std::string& name = o_.model.empty() ? s.metadata.default_model() : o_.model;
         const auto& ms = s.metadata.models();
-        if (std::none_of(ms.begin(), ms.end(), [&](const msg::ModelInfo& m) { return m.name() == name; })) continue;
+        const bool has = std::any_of(ms.begin(), ms.end(), [&](const msg::ModelInfo& m) { return m.name() == name; });
         const double load = double(s.in_flight) + (s.status ? double(s.status->queue_depth()) : 0.0);
-        candidates.emplace_back(load + (id == avoid ? 1e9 : 0.0), id);
+        candidates.emplace_back(load + (has ? 0.0 : 1e12) + (id == avoid ? 1e9 : 0.0), id);
     }
     if (candidates.empty()) return {};
     // ties rotate, so equal replicas share the load
@@ -228,8 +229,7 @@ InferResult Client::send(msg::Request request) {
             std::this_thread::sleep_until(until);
             result.reply = msg::Reply();
             result.reply.status(msg::DEADLINE_EXCEEDED);
-            result.reply.message("no live server with model '" + (o_.model.empty() ? "<default>" : o_.model) +
-                                 "' within " + std::to_string(o_.timeout.count()) + " ms");
+            result.reply.message("no live server within " + std::to_string(o_.timeout.count()) + " ms");
         }
         result.reply.client_id(o_.client_id);
         if (result.attempts >= o_.max_attempts) return result;

@@ -1,0 +1,433 @@
+// test_server_loopback: lit-server processes and clients on loopback, one DDS domain per test.
+// Every reply is compared with the engine run directly on the same observation and seed.
+#include "loopback.h"
+#include "registry.h"
+
+#include <atomic>
+#include <fstream>
+#include <map>
+#include <set>
+#include <thread>
+
+namespace {
+
+using namespace std::chrono_literals;
+using namespace lit::test;
+using lit::wire::Vendor;
+namespace msg = lit::msg;
+
+std::string vendor_name(Vendor v) { return lit::wire::to_string(v); }
+
+// a repository with tiny.safetensors and the engine for it.
+struct Repo {
+    TempDir dir;
+    std::string path = dir.file("tiny.safetensors");
+    std::shared_ptr<const lit::Policy> policy;
+    std::string version;
+    explicit Repo(uint64_t seed = 1) {
+        lit::write_random_checkpoint(path, tiny_config(), vocab, seed);
+        policy = lit::Policy::load(path);
+        version = lit::server::content_hash(path);
+    }
+};
+
+std::vector<std::string> server_args(Vendor v, int domain, const Repo& repo, std::vector<std::string> extra = {}) {
+    std::vector<std::string> a = {"--config",     "configs/server.yaml", "--vendor",  vendor_name(v),
+                                  "--domain",     std::to_string(domain), "--repository", repo.dir.str(),
+                                  "--log-level", "warn"};
+    a.insert(a.end(), extra.begin(), extra.end());
+    return a;
+}
+
+lit::ClientOptions client_options(Vendor v, int domain, std::chrono::milliseconds timeout = 5000ms) {
+    return {.dds = loopback(v, domain), .timeout = timeout, .max_attempts = 1};
+}
+
+// ---- request/reply on each vendor pairing ----
+
+struct Pairing {
+    Vendor server, client;
+    int domain;
+};
+
+class RequestReply : public ::testing::TestWithParam<Pairing> {};
+
+TEST_P(RequestReply, RepliesEqualTheEngineAndNameTheVersion) {
+    const Pairing p = GetParam();
+    Repo repo;
+    ServerProcess server(server_args(p.server, p.domain, repo));
+    lit::Client client(client_options(p.client, p.domain));
+    ASSERT_TRUE(client.wait_for_server(20s));
+
+    const auto info = client.model_info();  // the metadata handshake
+    ASSERT_TRUE(info);
+    EXPECT_EQ(info->name(), "tiny");
+    EXPECT_EQ(info->version(), repo.version);
+    EXPECT_EQ(info->horizon(), 4u);
+    EXPECT_EQ(info->state_dim(), 8u);
+    EXPECT_EQ(info->cameras(), (std::vector<std::string>{"agentview", "wrist"}));
+
+    for (unsigned seed = 1; seed <= 3; ++seed) {
+        const Obs o = make_obs(seed);
+        EXPECT_EQ(client.check(o.obs), "");
+        const auto r = client.infer(o.obs);
+        expect_same_chunk(r.reply, repo.policy->infer(o.obs));
+        EXPECT_EQ(r.reply.version(), repo.version);
+        EXPECT_EQ(r.reply.model(), "tiny");
+        EXPECT_EQ(r.reply.timings().batch_size(), 1u);
+        EXPECT_EQ(r.attempts, 1);
+    }
+    Obs bad = make_obs(9);
+    bad.obs.state.pop_back();
+    EXPECT_NE(client.check(bad.obs).find("state has 7 values"), std::string::npos);
+    EXPECT_EQ(server.stop(SIGTERM), 0);
+}
+
+INSTANTIATE_TEST_SUITE_P(Vendors, RequestReply,
+                         ::testing::Values(Pairing{Vendor::fastdds, Vendor::fastdds, 120},
+                                           Pairing{Vendor::cyclone, Vendor::cyclone, 121},
+                                           Pairing{Vendor::fastdds, Vendor::cyclone, 122},
+                                           Pairing{Vendor::cyclone, Vendor::fastdds, 123}),
+                         [](const auto& info) {
+                             return vendor_name(info.param.server) + "_server_" + vendor_name(info.param.client) +
+                                    "_client";
+                         });
+
+// ---- concurrency and batching ----
+
+TEST(Server, ThirtyTwoConcurrentClientsEachGetTheirOwnReply) {
+    constexpr int domain = 124, n_clients = 32, per_client = 3;
+    Repo repo;
+    ServerProcess server(server_args(Vendor::fastdds, domain, repo, {"--max-batch-size", "8", "--max-queue-delay-us", "5000"}));
+    auto dds = lit::wire::Participant::create(loopback(Vendor::cyclone, domain));
+    std::vector<std::unique_ptr<lit::Client>> clients;
+    for (int c = 0; c < n_clients; ++c) {
+        auto o = client_options(Vendor::cyclone, domain);
+        o.participant = dds;
+        clients.push_back(std::make_unique<lit::Client>(o));
+    }
+    for (auto& c : clients) ASSERT_TRUE(c->wait_for_server(20s));
+
+    std::vector<Obs> obs;
+    std::vector<lit::ActionChunk> want;
+    for (int i = 0; i < n_clients * per_client; ++i) {
+        obs.push_back(make_obs(unsigned(i)));
+        want.push_back(repo.policy->infer(obs.back().obs));
+    }
+    std::vector<msg::Reply> got(obs.size());
+    std::vector<std::thread> threads;
+    for (int c = 0; c < n_clients; ++c)
+        threads.emplace_back([&, c] {
+            for (int k = 0; k < per_client; ++k) got[size_t(c * per_client + k)] = clients[size_t(c)]->infer(obs[size_t(c * per_client + k)].obs).reply;
+        });
+    for (auto& t : threads) t.join();
+    uint32_t largest = 0;
+    for (size_t i = 0; i < got.size(); ++i) {
+        SCOPED_TRACE("request " + std::to_string(i));
+        expect_same_chunk(got[i], want[i]);
+        EXPECT_EQ(got[i].client_id(), clients[i / per_client]->id());
+        largest = std::max(largest, got[i].timings().batch_size());
+    }
+    EXPECT_GT(largest, 1u);  // 32 clients at once share batches
+}
+
+TEST(Server, BatchesFormAcrossClients) {
+    constexpr int domain = 125;
+    Repo repo;
+    // a batch can only go full: the delay is far longer than the test
+    ServerProcess server(server_args(Vendor::cyclone, domain, repo, {"--max-batch-size", "4", "--max-queue-delay-us", "60000000"}));
+    auto dds = lit::wire::Participant::create(loopback(Vendor::fastdds, domain));
+    std::vector<std::unique_ptr<lit::Client>> clients;
+    for (int c = 0; c < 4; ++c) {
+        auto o = client_options(Vendor::fastdds, domain, 30000ms);
+        o.participant = dds;
+        clients.push_back(std::make_unique<lit::Client>(o));
+        ASSERT_TRUE(clients.back()->wait_for_server(20s));
+    }
+    std::vector<Obs> obs;
+    std::vector<std::future<lit::InferResult>> futures;
+    for (int c = 0; c < 4; ++c) obs.push_back(make_obs(unsigned(40 + c)));
+    for (int c = 0; c < 4; ++c) futures.push_back(clients[size_t(c)]->infer_async(obs[size_t(c)].obs));
+    for (int c = 0; c < 4; ++c) {
+        const auto r = futures[size_t(c)].get();
+        expect_same_chunk(r.reply, repo.policy->infer(obs[size_t(c)].obs));
+        EXPECT_EQ(r.reply.timings().batch_size(), 4u);
+    }
+}
+
+// ---- hot swap ----
+
+TEST(Server, HotSwapUnderLoadDropsNothing) {
+    constexpr int domain = 126, n_threads = 6, max_requests = 400;
+    Repo repo;
+    const std::string v3_path = repo.dir.file("outside.bin");
+    lit::write_random_checkpoint(v3_path, tiny_config(), vocab, 3);
+    std::map<std::string, std::shared_ptr<const lit::Policy>> engines = {{repo.version, repo.policy},
+                                                                         {lit::server::content_hash(v3_path), lit::Policy::load(v3_path)}};
+    ServerProcess server(server_args(Vendor::fastdds, domain, repo, {"--watch", "--max-batch-size", "4", "--max-queue-delay-us", "500"}));
+    lit::Client admin(client_options(Vendor::fastdds, domain));
+    ASSERT_TRUE(admin.wait_for_server(20s));
+
+    struct Seen {
+        std::string version;
+        unsigned seed;
+        msg::Reply reply;
+        int attempts;
+    };
+    std::vector<std::vector<Seen>> seen(n_threads);
+    std::atomic<bool> stop{false};
+    std::atomic<int> total{0};
+    std::vector<std::thread> threads;
+    for (int t = 0; t < n_threads; ++t)
+        threads.emplace_back([&, t] {
+            lit::Client c(client_options(t % 2 ? Vendor::cyclone : Vendor::fastdds, domain));
+            if (!c.wait_for_server(20s)) return;
+            for (int i = 0; i < max_requests && !stop; ++i) {
+                const unsigned seed = unsigned(t * 1000 + i);
+                const Obs o = make_obs(seed);
+                auto r = c.infer(o.obs);
+                seen[size_t(t)].push_back({r.reply.version(), seed, r.reply, r.attempts});
+                ++total;
+            }
+        });
+    auto wait_total = [&](int n) {
+        for (int i = 0; i < 2000 && total < n; ++i) std::this_thread::sleep_for(10ms);
+    };
+    wait_total(30);
+    // swap 1: the watched repository file changes (written atomically)
+    lit::write_random_checkpoint(repo.path, tiny_config(), vocab, 2);
+    const std::string v2 = lit::server::content_hash(repo.path);
+    engines[v2] = lit::Policy::load(repo.path);
+    auto wait_version = [&](const std::string& v) {
+        for (int i = 0; i < 2000; ++i) {
+            for (const auto& m : admin.control(msg::LIST, "", "", 2000ms))
+                if (!m.models().empty() && m.models()[0].version() == v) return true;
+            std::this_thread::sleep_for(10ms);
+        }
+        return false;
+    };
+    ASSERT_TRUE(wait_version(v2));
+    wait_total(total + 30);
+    // swap 2: a control command
+    const auto replies = admin.control(msg::LOAD, "tiny", v3_path, 10000ms);
+    ASSERT_EQ(replies.size(), 1u);
+    EXPECT_EQ(replies[0].status(), msg::OK) << replies[0].message();
+    wait_total(total + 30);
+    stop = true;
+    for (auto& t : threads) t.join();
+
+    std::set<std::string> versions;
+    for (const auto& per_thread : seen) {
+        ASSERT_FALSE(per_thread.empty());
+        std::vector<std::string> order;  // a thread never goes back to an older version
+        for (const auto& s : per_thread) {
+            ASSERT_EQ(s.reply.status(), msg::OK) << s.reply.message();
+            EXPECT_EQ(s.attempts, 1);  // nothing was dropped and retried
+            ASSERT_TRUE(engines.count(s.version)) << "unknown version " << s.version;
+            expect_same_chunk(s.reply, engines[s.version]->infer(make_obs(s.seed).obs));
+            if (order.empty() || order.back() != s.version) order.push_back(s.version);
+            versions.insert(s.version);
+        }
+        EXPECT_EQ(std::set<std::string>(order.begin(), order.end()).size(), order.size()) << "version went back";
+    }
+    EXPECT_EQ(versions.size(), 3u);  // v1, then the watched file's v2, then the commanded v3
+}
+
+TEST(Server, BadCheckpointIsRefusedWhileServing) {
+    constexpr int domain = 127;
+    Repo repo;
+    ServerProcess server(server_args(Vendor::cyclone, domain, repo, {"--watch"}));
+    lit::Client client(client_options(Vendor::cyclone, domain));
+    ASSERT_TRUE(client.wait_for_server(20s));
+    const std::string bad = repo.dir.file("bad.bin");
+    std::ofstream(bad) << "this is not a safetensors file";
+    auto replies = client.control(msg::LOAD, "tiny", bad, 10000ms);
+    ASSERT_EQ(replies.size(), 1u);
+    EXPECT_EQ(replies[0].status(), msg::INVALID_ARGUMENT);
+    EXPECT_NE(replies[0].message().find("old version keeps serving"), std::string::npos) << replies[0].message();
+    ASSERT_EQ(replies[0].models().size(), 1u);
+    EXPECT_EQ(replies[0].models()[0].version(), repo.version);
+    // a broken file in the watched repository is refused too
+    { std::ofstream(repo.dir.file("tmp")) << "garbage"; }
+    fs::rename(repo.dir.file("tmp"), repo.path);
+    for (int i = 0; i < 3; ++i) {
+        const Obs o = make_obs(unsigned(i));
+        const auto r = client.infer(o.obs);
+        expect_same_chunk(r.reply, repo.policy->infer(o.obs));
+        EXPECT_EQ(r.reply.version(), repo.version);
+        std::this_thread::sleep_for(300ms);  // let the watcher see the file (not asserted on time)
+    }
+}
+
+// ---- error statuses ----
+
+TEST(Server, EveryBadRequestGetsItsOwnError) {
+    constexpr int domain = 128;
+    Repo repo;
+    // batches of two only, so the good and the undecodable request below share one
+    ServerProcess server(server_args(Vendor::fastdds, domain, repo, {"--max-batch-size", "2", "--max-queue-delay-us", "60000000"}));
+    lit::Client client(client_options(Vendor::fastdds, domain, 30000ms));
+    ASSERT_TRUE(client.wait_for_server(20s));
+    auto expect_error = [&](const Obs& o, msg::StatusCode code, const std::string& words) {
+        const auto r = client.infer(o.obs);
+        EXPECT_EQ(r.reply.status(), code) << r.reply.message();
+        EXPECT_NE(r.reply.message().find(words), std::string::npos) << r.reply.message();
+    };
+    {
+        Obs o = make_obs(1);
+        o.obs.images.pop_back();
+        expect_error(o, msg::INVALID_ARGUMENT, "camera 'wrist' is missing");
+    }
+    {
+        Obs o = make_obs(2);
+        o.obs.images[1].camera = "top";
+        expect_error(o, msg::INVALID_ARGUMENT, "unknown camera 'top'");
+    }
+    {
+        Obs o = make_obs(3);
+        o.obs.state.resize(3);
+        expect_error(o, msg::INVALID_ARGUMENT, "state has 3 values, expected 8");
+    }
+    {
+        Obs o = make_obs(4);
+        o.obs.images[0].width = 15;
+        expect_error(o, msg::INVALID_ARGUMENT, "15x16 needs 720 bytes, got 768");
+    }
+    {
+        Obs o = make_obs(5);
+        o.obs.instruction = "";
+        expect_error(o, msg::INVALID_ARGUMENT, "instruction is empty");
+    }
+    {
+        lit::ClientOptions opt = client_options(Vendor::fastdds, domain);
+        opt.model = "nope";
+        lit::Client other(opt);
+        ASSERT_TRUE(other.wait_for_server(20s));
+        const Obs o = make_obs(6);
+        const auto r = other.infer(o.obs);
+        EXPECT_EQ(r.reply.status(), msg::UNKNOWN_MODEL);
+        EXPECT_NE(r.reply.message().find("unknown model 'nope' (serving: tiny)"), std::string::npos) << r.reply.message();
+    }
+    // an undecodable PNG passes the cheap checks and fails in the engine, inside a batch with a good request
+    Obs good = make_obs(7), bad = make_obs(8);
+    const std::vector<uint8_t> junk = {0x89, 'P', 'N', 'G', 1, 2, 3};
+    bad.obs.images[0] = {"agentview", lit::ImageEncoding::png, 0, 0, junk};
+    auto fb = client.infer_async(bad.obs);
+    auto fg = client.infer_async(good.obs);
+    const auto rb = fb.get(), rg = fg.get();
+    EXPECT_EQ(rb.reply.status(), msg::INVALID_ARGUMENT);
+    EXPECT_NE(rb.reply.message().find("agentview"), std::string::npos) << rb.reply.message();
+    expect_same_chunk(rg.reply, repo.policy->infer(good.obs));
+    EXPECT_EQ(rg.reply.timings().batch_size(), 2u);
+}
+
+// raw requests with hand-made deadlines, answered on the reply topic.
+struct RawPeer {
+    std::shared_ptr<lit::wire::Participant> dds;
+    std::unique_ptr<lit::wire::Writer<msg::Request>> writer;
+    std::mutex mutex;
+    std::condition_variable cv;
+    std::map<uint64_t, msg::Reply> replies;
+    std::unique_ptr<lit::wire::RawReader> reader;
+    explicit RawPeer(std::shared_ptr<lit::wire::Participant> p) : dds(std::move(p)) {
+        writer = dds->writer<msg::Request>();
+        reader = dds->reader<msg::Reply>([this](const msg::Reply& r) {
+            if (r.client_id() != "raw") return;
+            std::lock_guard lock(mutex);
+            replies[r.request_id()] = r;
+            cv.notify_all();
+        });
+    }
+    void send(uint64_t id, const Obs& o, int64_t deadline_ns) {
+        msg::Request r;
+        r.client_id("raw");
+        r.request_id(id);
+        for (const auto& img : o.obs.images) {
+            msg::Image m;
+            m.camera(img.camera);
+            m.encoding(msg::RAW_RGB8);
+            m.width(uint32_t(img.width)), m.height(uint32_t(img.height));
+            m.data(std::vector<uint8_t>(img.bytes.begin(), img.bytes.end()));
+            r.images().push_back(m);
+        }
+        r.state(o.obs.state);
+        r.instruction(o.obs.instruction);
+        r.seed(o.obs.seed);
+        r.deadline_ns(deadline_ns);
+        writer->write(r);
+    }
+    std::optional<msg::Reply> wait(uint64_t id, std::chrono::seconds timeout = 30s) {
+        std::unique_lock lock(mutex);
+        if (!cv.wait_for(lock, timeout, [&] { return replies.count(id) > 0; })) return std::nullopt;
+        return replies[id];
+    }
+};
+
+TEST(Server, BusyDeadlineExceededAndGracefulDrain) {
+    constexpr int domain = 129;
+    Repo repo;
+    // nothing runs before SIGTERM: batches of 64 with a minute of delay; three requests fit in the queue
+    ServerProcess server(server_args(Vendor::fastdds, domain, repo,
+                                     {"--max-batch-size", "64", "--max-queue-delay-us", "60000000", "--max-queue-size", "3"}));
+    auto dds = lit::wire::Participant::create(loopback(Vendor::cyclone, domain));
+    lit::ClientOptions co = client_options(Vendor::cyclone, domain);
+    co.participant = dds;
+    lit::Client handshake(co);
+    ASSERT_TRUE(handshake.wait_for_server(20s));
+    RawPeer peer(dds);
+    for (int i = 0; i < 2000 && (peer.writer->matched() < 1 || peer.reader->matched() < 1); ++i) std::this_thread::sleep_for(5ms);
+
+    const Obs a = make_obs(1), b = make_obs(2), c = make_obs(3);
+    peer.send(1, a, 0);
+    peer.send(2, b, 0);
+    peer.send(3, c, lit::wire::now_ns() + 300'000'000);  // expires in the queue after 300 ms
+    peer.send(4, c, 0);                                   // the queue holds 3: BUSY
+    peer.send(5, c, lit::wire::now_ns() - 1'000'000);     // already past at arrival
+    const auto busy = peer.wait(4), late = peer.wait(5), expired = peer.wait(3);
+    ASSERT_TRUE(busy && late && expired);
+    EXPECT_EQ(busy->status(), msg::BUSY);
+    EXPECT_NE(busy->message().find("queue full"), std::string::npos) << busy->message();
+    EXPECT_EQ(late->status(), msg::DEADLINE_EXCEEDED);
+    EXPECT_NE(late->message().find("before arrival"), std::string::npos) << late->message();
+    EXPECT_EQ(expired->status(), msg::DEADLINE_EXCEEDED);
+    EXPECT_NE(expired->message().find("in the queue"), std::string::npos) << expired->message();
+    EXPECT_TRUE(expired->actions().empty());  // not computed
+
+    // SIGTERM: the queued requests are finished, then the server exits cleanly
+    std::thread term([&] { EXPECT_EQ(server.stop(SIGTERM), 0); });
+    const auto ra = peer.wait(1), rb = peer.wait(2);
+    term.join();
+    ASSERT_TRUE(ra && rb);
+    expect_same_chunk(*ra, repo.policy->infer(a.obs));
+    expect_same_chunk(*rb, repo.policy->infer(b.obs));
+    EXPECT_EQ(ra->timings().batch_size(), 2u);
+}
+
+// ---- failure and recovery ----
+
+TEST(Server, ClientsRecoverWhenTheServerIsKilledAndRestarted) {
+    constexpr int domain = 130;
+    Repo repo;
+    lit::ClientOptions co = client_options(Vendor::cyclone, domain, 1000ms);
+    co.max_attempts = 30;
+    co.backoff = 50ms;
+    lit::Client client(co);
+    std::string first_id;
+    {
+        ServerProcess server(server_args(Vendor::fastdds, domain, repo));
+        ASSERT_TRUE(client.wait_for_server(20s));
+        const Obs o = make_obs(1);
+        const auto r = client.infer(o.obs);
+        expect_same_chunk(r.reply, repo.policy->infer(o.obs));
+        first_id = r.reply.server_id();
+        server.stop(SIGKILL);
+    }
+    ServerProcess restarted(server_args(Vendor::fastdds, domain, repo));
+    const Obs o = make_obs(2);
+    const auto r = client.infer(o.obs);  // retries until the new server answers
+    expect_same_chunk(r.reply, repo.policy->infer(o.obs));
+    EXPECT_NE(r.reply.server_id(), first_id);
+    EXPECT_EQ(restarted.stop(SIGTERM), 0);
+}
+
+}  // namespace
