@@ -1,0 +1,56 @@
+// lit-echo: answers every policy request at once with an empty OK reply, computing nothing. It announces
+// a model like the server does, so lit-load measures the raw DDS round trip of the same payload with it.
+//   lit-echo --vendor fastdds --cameras agentview,wrist --state-dim 8
+#include "common.h"
+
+#include <csignal>
+#include <cstdio>
+
+int main(int argc, char** argv) {
+    CLI::App app{"lit-echo: a responder with no model (raw DDS round trip)"};
+    lit::tools::DdsFlags dds;
+    dds.add(app);
+    std::vector<std::string> cameras = {"agentview", "wrist"};
+    uint32_t state_dim = 8;
+    app.add_option("--cameras", cameras)->delimiter(',')->capture_default_str();
+    app.add_option("--state-dim", state_dim)->capture_default_str();
+    CLI11_PARSE(app, argc, argv);
+
+    sigset_t stop;
+    sigemptyset(&stop);
+    sigaddset(&stop, SIGTERM);
+    sigaddset(&stop, SIGINT);
+    pthread_sigmask(SIG_BLOCK, &stop, nullptr);
+    try {
+        const std::string id = "echo-" + std::to_string(getpid());
+        auto p = lit::wire::Participant::create(dds.get());
+        auto replies = p->writer<lit::msg::Reply>();
+        auto control_replies = p->writer<lit::msg::ControlReply>();
+        auto metadata = p->writer<lit::msg::Metadata>();
+        lit::msg::ModelInfo info;
+        info.name("echo"), info.version("none"), info.cameras(cameras), info.state_dim(state_dim);
+        lit::msg::Metadata m;
+        m.server_id(id), m.default_model("echo"), m.models({info});
+        metadata->write(m);
+        auto requests = p->reader<lit::msg::Request>([&](const lit::msg::Request& r) {
+            lit::msg::Reply rep;
+            rep.client_id(r.client_id()), rep.request_id(r.request_id()), rep.server_id(id), rep.model("echo");
+            rep.status(lit::msg::OK);
+            replies->write(rep);
+        });
+        auto control = p->reader<lit::msg::ControlRequest>([&](const lit::msg::ControlRequest& c) {
+            lit::msg::ControlReply rep;
+            rep.client_id(c.client_id()), rep.request_id(c.request_id()), rep.server_id(id);
+            rep.status(lit::msg::OK), rep.models({info});
+            control_replies->write(rep);
+        });
+        std::printf("%s echoing on %s domain %d\n", id.c_str(), dds.vendor.c_str(), dds.options.domain);
+        std::fflush(stdout);
+        int sig = 0;
+        sigwait(&stop, &sig);
+    } catch (const std::exception& e) {
+        std::fprintf(stderr, "lit-echo: %s\n", e.what());
+        return 1;
+    }
+    return 0;
+}

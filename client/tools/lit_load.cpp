@@ -1,0 +1,248 @@
+// lit-load: a load generator in the spirit of Triton's perf_analyzer.
+//   lit-load --concurrency 1,4,16,32 --duration-s 10          closed loop: N requests always in flight
+//   lit-load --rate 50,100 --duration-s 10                    open loop: Poisson arrivals at R requests/s
+//   lit-load --engine ckpt.safetensors --concurrency 1,4,16   the engine alone, batch = concurrency
+// Real payloads (image files, instruction, state); each request its own noise seed. Reports p50/p90/p95/p99,
+// throughput and counts by status per step, as a table and optionally JSON and CSV. No retries: what the
+// server answers is what is counted. Every loop is bounded by --duration-s and --max-requests.
+#include "common.h"
+
+#include <nlohmann/json.hpp>
+
+#include <atomic>
+#include <cmath>
+#include <cstdio>
+#include <deque>
+#include <numeric>
+#include <random>
+#include <thread>
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+using lit::InferResult;
+
+struct Sample {
+    lit::msg::StatusCode status;
+    double latency_ms, queue_ms, inference_ms;
+    uint32_t batch_size;
+};
+
+struct Step {
+    std::string mode;  // closed, open, engine
+    double load;       // concurrency or rate
+    double seconds = 0;
+    std::vector<Sample> samples;
+};
+
+double pct(std::vector<double> v, double q) {
+    if (v.empty()) return 0;
+    std::sort(v.begin(), v.end());
+    return v[std::min(v.size() - 1, size_t(std::ceil(q * double(v.size()))) - 1)];
+}
+
+nlohmann::json summarize(const Step& s) {
+    std::vector<double> lat;
+    double queue = 0, inference = 0, batch = 0;
+    std::array<uint64_t, lit::wire::n_status_codes> counts{};
+    for (const auto& x : s.samples) {
+        ++counts[size_t(x.status)];
+        if (x.status != lit::msg::OK) continue;
+        lat.push_back(x.latency_ms);
+        queue += x.queue_ms, inference += x.inference_ms, batch += x.batch_size;
+    }
+    const double n = double(lat.size());
+    nlohmann::json j = {{"mode", s.mode},
+                        {"load", s.load},
+                        {"seconds", s.seconds},
+                        {"requests", s.samples.size()},
+                        {"throughput_rps", s.seconds > 0 ? n / s.seconds : 0.0},
+                        {"p50_ms", pct(lat, 0.50)},
+                        {"p90_ms", pct(lat, 0.90)},
+                        {"p95_ms", pct(lat, 0.95)},
+                        {"p99_ms", pct(lat, 0.99)},
+                        {"mean_ms", n ? std::accumulate(lat.begin(), lat.end(), 0.0) / n : 0.0},
+                        {"server_queue_ms", n ? queue / n : 0.0},
+                        {"server_inference_ms", n ? inference / n : 0.0},
+                        {"mean_batch_size", n ? batch / n : 0.0}};
+    for (int c = 0; c < lit::wire::n_status_codes; ++c)
+        j["status"][lit::wire::to_string(lit::msg::StatusCode(c))] = counts[size_t(c)];
+    return j;
+}
+
+Sample sample_of(const InferResult& r) {
+    const auto& t = r.reply.timings();
+    return {r.reply.status(), r.latency_ms, t.queue_ms(), t.inference_ms(), t.batch_size()};
+}
+
+// closed loop: `concurrency` threads, each sending its next request when the last one is answered.
+Step closed_loop(lit::Client& client, const lit::Observation& obs, int concurrency, double seconds, size_t max_requests) {
+    Step step{"closed", double(concurrency)};
+    std::mutex mutex;
+    std::atomic<size_t> sent{0};
+    std::atomic<uint64_t> seed{obs.seed};
+    const auto start = Clock::now();
+    const auto end = start + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(seconds));
+    std::vector<std::thread> threads;
+    for (int t = 0; t < concurrency; ++t)
+        threads.emplace_back([&] {
+            lit::Observation o = obs;
+            while (Clock::now() < end && sent++ < max_requests) {
+                o.seed = seed++;
+                const Sample s = sample_of(client.infer(o));
+                std::lock_guard lock(mutex);
+                step.samples.push_back(s);
+            }
+        });
+    for (auto& t : threads) t.join();
+    step.seconds = std::chrono::duration<double>(Clock::now() - start).count();
+    return step;
+}
+
+// open loop: Poisson arrivals at `rate` per second, whatever the replies do (at most 1024 in flight).
+Step open_loop(lit::Client& client, const lit::Observation& obs, double rate, double seconds, size_t max_requests) {
+    Step step{"open", rate};
+    std::mt19937_64 rng(obs.seed);
+    std::exponential_distribution<double> gap(rate);
+    std::deque<std::future<InferResult>> in_flight;
+    lit::Observation o = obs;
+    const auto start = Clock::now();
+    const auto end = start + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(seconds));
+    auto next = start;
+    auto collect = [&](bool all) {
+        while (!in_flight.empty() &&
+               (all || in_flight.front().wait_for(std::chrono::seconds(0)) == std::future_status::ready)) {
+            step.samples.push_back(sample_of(in_flight.front().get()));
+            in_flight.pop_front();
+        }
+    };
+    for (size_t i = 0; i < max_requests; ++i) {
+        next += std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(gap(rng)));
+        if (next >= end) break;
+        std::this_thread::sleep_until(next);
+        collect(false);
+        if (in_flight.size() >= 1024) collect(true);
+        ++o.seed;
+        in_flight.push_back(client.infer_async(o));
+    }
+    collect(true);
+    step.seconds = std::chrono::duration<double>(Clock::now() - start).count();
+    return step;
+}
+
+// the engine alone: batches of `batch` observations back to back, each request counted once.
+Step engine_loop(const lit::Policy& policy, const lit::Observation& obs, int batch, double seconds, size_t max_requests) {
+    Step step{"engine", double(batch)};
+    std::vector<lit::Observation> b(size_t(batch), obs);
+    const auto start = Clock::now();
+    const auto end = start + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(seconds));
+    while (Clock::now() < end && step.samples.size() < max_requests) {
+        for (auto& o : b) ++o.seed;
+        const auto t0 = Clock::now();
+        const auto results = policy.infer(b);
+        const double ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+        for (const auto& r : results)
+            step.samples.push_back({r.ok() ? lit::msg::OK : lit::msg::INTERNAL, ms, 0, r.inference_ms, uint32_t(batch)});
+    }
+    step.seconds = std::chrono::duration<double>(Clock::now() - start).count();
+    return step;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+    CLI::App app{"lit-load: load generator for lit-server"};
+    lit::tools::DdsFlags dds;
+    dds.add(app);
+    std::vector<std::string> images = {"agentview=examples/obs/agentview.png", "wrist=examples/obs/wrist.png"};
+    std::string instruction = "pick up the red cube and place it on the plate", state = "0,0,0,0,0,0,0,0";
+    std::string model, engine, json_out, csv_out, label;
+    std::vector<int> concurrency;
+    std::vector<double> rates;
+    double duration = 10, warmup = 1;
+    size_t max_requests = 1000000;
+    int timeout_ms = 5000, wait_ms = 10000;
+    app.add_option("--image", images, "camera=path.png|jpg, once per camera")->capture_default_str();
+    app.add_option("--instruction", instruction)->capture_default_str();
+    app.add_option("--state", state)->capture_default_str();
+    app.add_option("--model", model, "model name; empty: the server's default");
+    app.add_option("--concurrency", concurrency, "closed-loop sweep, e.g. 1,4,16,32")->delimiter(',');
+    app.add_option("--rate", rates, "open-loop Poisson rates in requests/s, e.g. 20,50")->delimiter(',');
+    app.add_option("--engine", engine, "run this checkpoint in-process instead (batch size = concurrency)");
+    app.add_option("--duration-s", duration, "per step")->capture_default_str();
+    app.add_option("--warmup-s", warmup, "unmeasured load before each step")->capture_default_str();
+    app.add_option("--max-requests", max_requests, "per step, a bound on top of the duration")->capture_default_str();
+    app.add_option("--timeout-ms", timeout_ms, "per request")->capture_default_str();
+    app.add_option("--wait-ms", wait_ms, "how long to wait for a server")->capture_default_str();
+    app.add_option("--label", label, "a name for this run in the JSON/CSV output");
+    app.add_option("--json", json_out, "write the results as JSON");
+    app.add_option("--csv", csv_out, "write the results as CSV");
+    CLI11_PARSE(app, argc, argv);
+    if (concurrency.empty() && rates.empty()) concurrency = {1, 4, 16, 32};
+
+    try {
+        std::vector<std::vector<uint8_t>> buffers;
+        const lit::Observation obs = lit::tools::observation_from_files(images, instruction, state, 1, buffers);
+        std::vector<Step> steps;
+        if (!engine.empty()) {
+            const auto policy = lit::Policy::load(engine);
+            for (int b : concurrency) {
+                engine_loop(*policy, obs, b, warmup, max_requests);
+                steps.push_back(engine_loop(*policy, obs, b, duration, max_requests));
+            }
+        } else {
+            lit::Client client({.dds = dds.get(), .model = model, .timeout = std::chrono::milliseconds(timeout_ms),
+                                .max_attempts = 1});
+            if (!client.wait_for_server(std::chrono::milliseconds(wait_ms))) {
+                std::fprintf(stderr, "lit-load: no server on %s domain %d\n", dds.vendor.c_str(), dds.options.domain);
+                return 3;
+            }
+            if (auto problem = client.check(obs); !problem.empty()) {
+                std::fprintf(stderr, "lit-load: the observation does not fit the model: %s\n", problem.c_str());
+                return 2;
+            }
+            for (int c : concurrency) {
+                closed_loop(client, obs, c, warmup, max_requests);
+                steps.push_back(closed_loop(client, obs, c, duration, max_requests));
+            }
+            for (double r : rates) {
+                open_loop(client, obs, r, warmup, max_requests);
+                steps.push_back(open_loop(client, obs, r, duration, max_requests));
+            }
+        }
+        nlohmann::json all = nlohmann::json::array();
+        std::printf("%-7s %7s %9s %9s %9s %9s %9s %10s %7s %s\n", "mode", "load", "requests", "p50 ms", "p90 ms",
+                    "p95 ms", "p99 ms", "req/s", "batch", "status");
+        for (const auto& s : steps) {
+            auto j = summarize(s);
+            if (!label.empty()) j["label"] = label;
+            std::string status;
+            for (const auto& [k, v] : j["status"].items())
+                if (v.get<uint64_t>() > 0) status += k + "=" + std::to_string(v.get<uint64_t>()) + " ";
+            std::printf("%-7s %7g %9zu %9.2f %9.2f %9.2f %9.2f %10.1f %7.2f %s\n", s.mode.c_str(), s.load,
+                        s.samples.size(), j["p50_ms"].get<double>(), j["p90_ms"].get<double>(),
+                        j["p95_ms"].get<double>(), j["p99_ms"].get<double>(), j["throughput_rps"].get<double>(),
+                        j["mean_batch_size"].get<double>(), status.c_str());
+            all.push_back(j);
+        }
+        if (!json_out.empty()) std::ofstream(json_out) << all.dump(2) << "\n";
+        if (!csv_out.empty()) {
+            std::ofstream csv(csv_out);
+            csv << "label,mode,load,requests,throughput_rps,p50_ms,p90_ms,p95_ms,p99_ms,mean_batch_size";
+            for (int c = 0; c < lit::wire::n_status_codes; ++c) csv << "," << lit::wire::to_string(lit::msg::StatusCode(c));
+            csv << "\n";
+            for (const auto& j : all) {
+                csv << label << "," << j["mode"].get<std::string>() << "," << j["load"] << "," << j["requests"] << ","
+                    << j["throughput_rps"] << "," << j["p50_ms"] << "," << j["p90_ms"] << "," << j["p95_ms"] << ","
+                    << j["p99_ms"] << "," << j["mean_batch_size"];
+                for (int c = 0; c < lit::wire::n_status_codes; ++c)
+                    csv << "," << j["status"][lit::wire::to_string(lit::msg::StatusCode(c))];
+                csv << "\n";
+            }
+        }
+    } catch (const std::exception& e) {
+        std::fprintf(stderr, "lit-load: %s\n", e.what());
+        return 1;
+    }
+    return 0;
+}
