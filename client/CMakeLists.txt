@@ -1,5 +1,5 @@
 # lit_client: the client library (client, broker) and the tools lit-client, lit-load, lit-admin.
-add_library(lit_client client.cpp)
+add_library(lit_client client.cpp broker.cpp)
 target_include_directories(lit_client PUBLIC include)
 # the engine's headers only (Observation): clients do not link the engine
 target_include_directories(lit_client PUBLIC $<TARGET_PROPERTY:lit_engine,INTERFACE_INCLUDE_DIRECTORIES>)

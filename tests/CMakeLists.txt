@@ -17,6 +17,7 @@ target_include_directories(test_policy PRIVATE ${PROJECT_SOURCE_DIR}/models/src)
 if(LIT_WITH_DDS)
   lit_add_test(test_batcher SOURCES test_batcher.cpp LIBS lit_server)
   lit_add_test(test_registry SOURCES test_registry.cpp LIBS lit_server)
+  lit_add_test(test_broker SOURCES test_broker.cpp LIBS lit_client)
   # real lit-server processes on loopback; each test on its own domain so ctest -j works
   lit_add_test(test_server_loopback SOURCES integration/test_server_loopback.cpp LIBS lit_server lit_client)
   target_compile_definitions(test_server_loopback PRIVATE LIT_SERVER_BIN="$<TARGET_FILE:lit-server>")
