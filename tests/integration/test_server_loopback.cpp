@@ -403,6 +403,32 @@ TEST(Server, BusyDeadlineExceededAndGracefulDrain) {
     EXPECT_EQ(ra->timings().batch_size(), 2u);
 }
 
+TEST(Server, ReplicasShareTheLoad) {
+    constexpr int domain = 131;
+    Repo repo;
+    ServerProcess a(server_args(Vendor::fastdds, domain, repo, {"--server-id", "replica-a"}));
+    ServerProcess b(server_args(Vendor::cyclone, domain, repo, {"--server-id", "replica-b"}));
+    lit::Client client(client_options(Vendor::cyclone, domain));
+    ASSERT_TRUE(client.wait_for_server(20s, 2));
+    EXPECT_EQ(client.servers(), (std::vector<std::string>{"replica-a", "replica-b"}));
+    std::map<std::string, int> answered;
+    for (unsigned i = 0; i < 8; ++i) {
+        const Obs o = make_obs(i);
+        const auto r = client.infer(o.obs);
+        expect_same_chunk(r.reply, repo.policy->infer(o.obs));
+        ++answered[r.reply.server_id()];
+    }
+    EXPECT_EQ(answered.size(), 2u);  // equally idle replicas take turns
+    // only the addressed replica computes: the two status counts add up to the 8 requests
+    auto ok_count = [&](const std::string& id) {
+        const auto st = client.status(id);
+        return st && !st->counts().empty() ? st->counts()[msg::OK] : 0;
+    };
+    for (int i = 0; i < 500 && ok_count("replica-a") + ok_count("replica-b") < 8; ++i) std::this_thread::sleep_for(10ms);
+    EXPECT_EQ(ok_count("replica-a"), uint64_t(answered["replica-a"]));
+    EXPECT_EQ(ok_count("replica-b"), uint64_t(answered["replica-b"]));
+}
+
 // ---- failure and recovery ----
 
 TEST(Server, ClientsRecoverWhenTheServerIsKilledAndRestarted) {
