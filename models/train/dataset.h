@@ -1,0 +1,73 @@
+// dataset.h - LIBERO-style HDF5 demonstrations, decoded once into memory, and the batches the trainer draws.
+#pragma once
+
+#include "train_config.h"
+
+#include <torch/torch.h>
+
+#include <cstdint>
+#include <span>
+#include <string>
+#include <vector>
+
+namespace lit::train {
+
+// a batch in model units: everything normalised, images as patch rows in [-1, 1].
+struct Batch {
+    torch::Tensor tokens;      // (B, T) int64, padded with 0 past each instruction
+    torch::Tensor lang_mask;   // (B, T) bool, true for real tokens
+    torch::Tensor state;       // (B, S)
+    torch::Tensor patches;     // (B, n_cam P, patch_dim); undefined for image-free batches
+    torch::Tensor actions;     // (B, H, A) target chunk a_t .. a_{t+H-1} (repeats the last action past the end)
+    torch::Tensor goal;        // (B, S) g_t = state at t + H, clamped to the episode's last step
+    torch::Tensor goal_valid;  // (B) 1 where t + H lies inside the episode, 0 where the goal was clamped
+
+    Batch to(const torch::Device& device) const;
+};
+
+// one demonstration in memory.
+struct Demo {
+    int task = 0;                 // index into Dataset::instructions
+    int length = 0;               // T
+    std::vector<float> states;    // (T, S) raw
+    std::vector<float> actions;   // (T, A) raw
+    std::vector<uint8_t> images;  // (T, n_cam P, patch_dim) pixels in patch order; empty if not loaded
+};
+
+class Dataset {
+public:
+    // reads every data/demo_* of every file (one file per task). With load_images false the cameras are
+    // not decoded at all. Throws Error naming the file, the demo and the key for a malformed dataset.
+    static Dataset load(const std::vector<std::string>& files, const DataOptions& options, const ModelConfig& model,
+                        bool load_images);
+
+    // vocabulary of the instructions: "<unk>" then the sorted words.
+    std::vector<std::string> build_vocabulary() const;
+    // z-score statistics of every step's state and action (std floored at 1e-4, docs/model.md).
+    Normalization compute_statistics() const;
+    // token ids of each task's instruction under a vocabulary; call before batch().
+    void set_vocabulary(const std::vector<std::string>& vocabulary);
+
+    // samples are (demo, t) pairs over every step of every demo.
+    int64_t size() const { return int64_t(index_.size()); }
+    Batch batch(std::span<const int64_t> samples, const Normalization& norm, bool with_images) const;
+
+    const std::vector<std::string>& instructions() const { return instructions_; }
+    const std::vector<Demo>& demos() const { return demos_; }
+    bool has_images() const { return has_images_; }
+
+private:
+    ModelConfig model_;
+    std::vector<std::string> instructions_;
+    std::vector<std::vector<int64_t>> task_tokens_;
+    std::vector<Demo> demos_;
+    std::vector<std::pair<int, int>> index_;  // sample -> (demo, t)
+    bool has_images_ = false;
+};
+
+// resizes one (h, w, 3) RGB8 image to image_size^2 with INTER_AREA as the engine does (optionally rotated
+// 180 degrees first) and writes its pixels in the engine's patch order: (P, 3 patch_size^2).
+void image_to_patch_pixels(const uint8_t* rgb, int height, int width, const ModelConfig& model, bool flip,
+                           uint8_t* out);
+
+}  // namespace lit::train

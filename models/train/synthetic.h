@@ -1,0 +1,25 @@
+// synthetic.h - small LIBERO-layout HDF5 files for tests and smoke runs.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace lit::train {
+
+// a reaching task: the end effector moves towards a target drawn in both cameras, so images carry the
+// information the actions need. Faults can be injected to exercise the dataset's errors.
+struct SyntheticSpec {
+    std::string instruction = "pick up the red cube";
+    int demos = 4;
+    int steps = 24;        // T per demo
+    int image_size = 32;   // stored side (the trainer resizes to the model's image_size)
+    uint64_t seed = 0;
+    std::vector<std::string> omit;  // keys not to write: "problem_info", "obs/ee_pos", "obs/agentview_rgb", "actions", ...
+    std::string widen;     // a key written with one column (channel for images) too many
+    int empty_demo = -1;   // this demo is written with 0 steps
+};
+
+void write_synthetic_libero(const std::string& path, const SyntheticSpec& spec);
+
+}  // namespace lit::train

@@ -1,0 +1,54 @@
+// trainer.h - runs a variant's stages: data, optimiser, schedule, checkpoints, resume (docs/training.md).
+#pragma once
+
+#include "dataset.h"
+#include "model.h"
+#include "report.h"
+#include "train_config.h"
+
+#include <functional>
+#include <string>
+#include <vector>
+
+namespace lit::train {
+
+struct TrainOptions {
+    std::vector<std::string> data_files;
+    std::string out_dir;
+    std::string device = "cpu";
+    int threads = 0;          // 0: one per core
+    bool resume = false;      // continue from out_dir/resume
+    int64_t stop_after = -1;  // stop after this global step as if interrupted (resume state written); -1: never
+    bool progress = true;     // the progress bar on stderr
+    // called when a stage starts fresh (not when resumed), after its initialisation; tests watch the trainer here
+    std::function<void(const StageSpec&, TorchPolicy&)> on_stage_start;
+};
+
+// timing of one stage, for docs/performance.md
+struct StageTiming {
+    std::string stage;
+    int64_t steps = 0;
+    double seconds_per_step = 0, samples_per_s = 0;  // samples = observations; x flow_samples_per_obs chunks
+};
+
+struct TrainResult {
+    std::vector<std::string> stage_checkpoints;  // out_dir/<stage>.safetensors, in stage order
+    std::string final_checkpoint;                // out_dir/model.safetensors (the last stage), empty if stopped
+    std::vector<LogRow> log;
+    std::vector<StageTiming> timing;
+    bool stopped = false;  // interrupted (stop_after or request_stop) before the end
+};
+
+// the model of stage k: fresh DiT-style initialisation from the run's seed, the backbone from backbone_init if
+// given, then the backbone and expert carried over from the previous stage (the paper's Stage 2 start).
+TorchPolicy build_stage_model(const TrainConfig& cfg, int stage, int vocab_size, TorchPolicy* previous);
+
+// peak lr * linear warm-up, then cosine decay to min_lr_ratio * lr over the stage.
+double learning_rate(const TrainConfig& cfg, int64_t step, int64_t stage_steps);
+
+TrainResult run_training(const TrainConfig& cfg, const TrainOptions& options);
+
+// asks a running run_training() to write its resume state and return (e.g. from a SIGINT handler).
+void request_stop();
+
+}  // namespace lit::train

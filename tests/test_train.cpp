@@ -1,0 +1,468 @@
+// test_train.cpp - the LibTorch trainer: data, stages, ablation architectures, resume, and parity with the engine.
+#include "dataset.h"
+#include "model.h"
+#include "synthetic.h"
+#include "trainer.h"
+
+#include "lit/policy.h"
+#include "noise.h"
+#include "tokenizer.h"
+
+#include <gtest/gtest.h>
+#include <opencv2/imgcodecs.hpp>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <set>
+
+namespace fs = std::filesystem;
+using namespace lit;
+using namespace lit::train;
+
+namespace {
+
+struct TempDir {
+    fs::path path;
+    TempDir() {
+        static int counter = 0;
+        path = fs::temp_directory_path() / ("lit_train_" + std::to_string(::getpid()) + "_" + std::to_string(counter++));
+        fs::create_directories(path);
+    }
+    ~TempDir() { fs::remove_all(path); }
+    std::string operator/(const std::string& name) const { return (path / name).string(); }
+};
+
+ModelConfig tiny() { return config_from_yaml_file("configs/models/tiny.yaml"); }
+
+// a variant's config with tiny sizes and a budget of a few steps
+TrainConfig tiny_variant(const std::string& variant, int64_t steps = 6) {
+    TrainConfig cfg = train_config_from_yaml_file("configs/train/" + variant + ".yaml");
+    cfg.model = tiny();
+    cfg.steps = steps, cfg.batch_size = 8, cfg.flow_samples_per_obs = 2, cfg.warmup_steps = 2, cfg.log_every = 1;
+    cfg.checkpoint_every = 1000;
+    return cfg;
+}
+
+// two tasks with instructions of different lengths (so batches are padded)
+std::vector<std::string> two_tasks(const TempDir& dir, std::vector<std::string> omit = {}) {
+    SyntheticSpec a, b;
+    a.demos = b.demos = 3, a.steps = b.steps = 12, a.image_size = b.image_size = 24;
+    a.instruction = "pick up the red cube", b.instruction = "put the bowl on the plate next to the stove";
+    a.seed = 1, b.seed = 2, a.omit = b.omit = omit;
+    write_synthetic_libero(dir / "a.hdf5", a);
+    write_synthetic_libero(dir / "b.hdf5", b);
+    return {dir / "a.hdf5", dir / "b.hdf5"};
+}
+
+TrainOptions quiet(const std::vector<std::string>& files, const std::string& out) {
+    TrainOptions o;
+    o.data_files = files, o.out_dir = out, o.threads = 1, o.progress = false;
+    return o;
+}
+
+std::map<std::string, torch::Tensor> snapshot(TorchPolicy& p, const std::string& prefix) {
+    std::map<std::string, torch::Tensor> out;
+    for (auto& [name, t] : named_tensors(p))
+        if (name.rfind(prefix, 0) == 0) out[name] = t.detach().clone();
+    return out;
+}
+
+torch::Tensor from_view(const TensorView& v) {
+    return torch::from_blob(const_cast<float*>(v.data), v.shape, torch::kFloat32).clone();
+}
+
+// non-trivial values for every tensor (the trainer's init zeroes the adaLN gates, which would hide paths)
+void randomise(TorchPolicy& p, uint64_t seed) {
+    torch::NoGradGuard g;
+    torch::manual_seed(seed);
+    for (auto& [name, t] : named_tensors(p)) {
+        if (t.dim() == 2) t.normal_(0.0, 1.0 / std::sqrt(double(t.size(1))));
+        else if (name.find(".ln") != std::string::npos && name.ends_with(".weight")) t.normal_(1.0, 0.1);
+        else t.normal_(0.0, 0.1);
+    }
+}
+
+}  // namespace
+
+TEST(TrainData, ReadsLiberoLayoutWithGoalsAndStatistics) {
+    TempDir dir;
+    const auto files = two_tasks(dir);
+    const ModelConfig m = tiny();
+    Dataset d = Dataset::load(files, DataOptions{}, m, true);
+    ASSERT_EQ(d.instructions().size(), 2u);
+    EXPECT_EQ(d.instructions()[1], "put the bowl on the plate next to the stove");
+    EXPECT_EQ(d.demos().size(), 6u);
+    EXPECT_EQ(d.size(), 6 * 12);
+    const auto vocab = d.build_vocabulary();
+    EXPECT_EQ(vocab[0], "<unk>");
+    EXPECT_TRUE(std::count(vocab.begin(), vocab.end(), "stove") == 1 && std::count(vocab.begin(), vocab.end(), "the") == 1);
+
+    const Normalization n = d.compute_statistics();
+    double mean0 = 0;
+    for (const auto& demo : d.demos())
+        for (int t = 0; t < demo.length; ++t) mean0 += demo.states[size_t(t) * 8];
+    EXPECT_NEAR(n.state_mean[0], mean0 / 72, 1e-5);
+    EXPECT_FLOAT_EQ(n.action_std[4], 1e-4f);  // a constant action dimension is floored, not zero
+
+    d.set_vocabulary(vocab);
+    const int H = m.horizon, T = 12;
+    const int64_t first = 0, last = T - 1, near_end = T - 3, other_task = 3 * T;
+    const std::vector<int64_t> idx = {first, last, near_end, other_task};
+    const Batch b = d.batch(idx, n, true);
+    EXPECT_EQ(b.patches.sizes(), (std::vector<int64_t>{4, m.visual_tokens(), m.patch_dim()}));
+    EXPECT_LE(b.patches.max().item<float>(), 1.0f);
+    EXPECT_GE(b.patches.min().item<float>(), -1.0f);
+    EXPECT_EQ(b.tokens.size(1), 10);  // the longer instruction; the shorter one is padded
+    EXPECT_EQ(b.lang_mask[0].sum().item<int>(), 5);
+    EXPECT_EQ(b.lang_mask[3].sum().item<int>(), 10);
+    const Demo& demo0 = d.demos()[0];
+    auto norm_state = [&](int t, int s) { return (demo0.states[size_t(t) * 8 + s] - n.state_mean[s]) / n.state_std[s]; };
+    EXPECT_NEAR(b.goal[0][0].item<float>(), norm_state(H, 0), 1e-5);  // g_t = s_{t+H}
+    EXPECT_EQ(b.goal_valid[0].item<float>(), 1.0f);
+    EXPECT_NEAR(b.goal[1][0].item<float>(), norm_state(T - 1, 0), 1e-5);  // clamped at the episode end
+    EXPECT_EQ(b.goal_valid[1].item<float>(), 0.0f);
+    EXPECT_EQ(b.goal_valid[2].item<float>(), 0.0f);
+    EXPECT_TRUE(torch::equal(b.actions[1][0], b.actions[1][H - 1]));  // the last action repeats past the end
+}
+
+TEST(TrainData, FlipRotatesImages180Degrees) {
+    ModelConfig m = tiny();
+    std::vector<uint8_t> img(16 * 16 * 3);
+    for (size_t i = 0; i < img.size(); ++i) img[i] = uint8_t(i * 7 % 251);
+    std::vector<uint8_t> plain(size_t(m.patches_per_camera()) * m.patch_dim()), flipped(plain.size());
+    image_to_patch_pixels(img.data(), 16, 16, m, false, plain.data());
+    image_to_patch_pixels(img.data(), 16, 16, m, true, flipped.data());
+    // patch 0's first pixel is image pixel (0, 0); flipped it is pixel (15, 15)
+    for (int c = 0; c < 3; ++c) {
+        EXPECT_EQ(plain[c], img[c]);
+        EXPECT_EQ(flipped[c], img[(15 * 16 + 15) * 3 + c]);
+    }
+}
+
+TEST(TrainData, BadDatasetsNameTheProblem) {
+    TempDir dir;
+    const ModelConfig m = tiny();
+    auto error_of = [&](SyntheticSpec spec) -> std::string {
+        spec.demos = 2, spec.steps = 6;
+        const std::string path = dir / "bad.hdf5";
+        write_synthetic_libero(path, spec);
+        try {
+            Dataset::load({path}, DataOptions{}, m, true);
+        } catch (const Error& e) {
+            return e.what();
+        }
+        return "no error";
+    };
+    SyntheticSpec s;
+    s.omit = {"problem_info"};
+    EXPECT_NE(error_of(s).find("problem_info"), std::string::npos);
+    s = {}, s.omit = {"obs/ee_pos"};
+    EXPECT_NE(error_of(s).find("missing dataset 'ee_pos'"), std::string::npos);
+    s = {}, s.omit = {"obs/eye_in_hand_rgb"};
+    EXPECT_NE(error_of(s).find("eye_in_hand_rgb"), std::string::npos);
+    s = {}, s.widen = "actions";
+    EXPECT_NE(error_of(s).find("data/demo_0/actions: expected shape (T, 7), got (6, 8)"), std::string::npos);
+    s = {}, s.widen = "obs/ee_ori";
+    EXPECT_NE(error_of(s).find("state keys give 9 values"), std::string::npos);
+    s = {}, s.widen = "obs/agentview_rgb";
+    EXPECT_NE(error_of(s).find("(T, H, W, 3)"), std::string::npos);
+    s = {}, s.empty_demo = 1;
+    EXPECT_NE(error_of(s).find("data/demo_1: demo is empty"), std::string::npos);
+    s = {}, s.instruction = "...";
+    EXPECT_NE(error_of(s).find("has no word"), std::string::npos);
+    std::ofstream(dir / "text.hdf5") << "not hdf5";
+    EXPECT_THROW(Dataset::load({dir / "text.hdf5"}, DataOptions{}, m, true), Error);
+}
+
+TEST(TrainConfigs, EveryVariantBuildsTheArchitectureItsNameSays) {
+    struct Stage {
+        Conditioning cond;
+        PoseDecoder pose;
+        bool frozen;
+    };
+    const std::map<std::string, std::vector<Stage>> expected = {
+        {"baseline", {{Conditioning::baseline, PoseDecoder::none, false}}},
+        {"lit", {{Conditioning::stage1, PoseDecoder::none, true}, {Conditioning::lit, PoseDecoder::latent, false}}},
+        {"lit_no_stage1", {{Conditioning::lit, PoseDecoder::latent, false}}},
+        {"lit_no_pose", {{Conditioning::stage1, PoseDecoder::none, true}, {Conditioning::lit, PoseDecoder::none, false}}},
+        {"lit_direct_visual",
+         {{Conditioning::stage1, PoseDecoder::none, true}, {Conditioning::lit_direct_visual, PoseDecoder::latent, false}}},
+        {"lit_no_stage1_no_pose", {{Conditioning::lit, PoseDecoder::none, false}}},
+        {"la4vla",
+         {{Conditioning::language_state, PoseDecoder::none, true}, {Conditioning::baseline, PoseDecoder::none, false}}},
+        {"baseline_pose", {{Conditioning::baseline, PoseDecoder::backbone, false}}},
+    };
+    std::set<std::string> seen;
+    for (const auto& entry : fs::directory_iterator("configs/train")) {
+        const TrainConfig cfg = train_config_from_yaml_file(entry.path().string());
+        SCOPED_TRACE(entry.path().string());
+        ASSERT_TRUE(expected.count(cfg.variant)) << "unknown variant " << cfg.variant;
+        seen.insert(cfg.variant);
+        const auto& want = expected.at(cfg.variant);
+        ASSERT_EQ(cfg.stages.size(), want.size());
+        const auto steps = cfg.stage_steps();
+        EXPECT_EQ(std::accumulate(steps.begin(), steps.end(), int64_t(0)), cfg.steps);
+        if (want.size() == 2) EXPECT_NEAR(double(steps[0]) / double(cfg.steps), 1.0 / 3.0, 1e-3);
+        for (size_t k = 0; k < want.size(); ++k) {
+            EXPECT_EQ(cfg.stages[k].conditioning, want[k].cond);
+            EXPECT_EQ(cfg.stages[k].pose_decoder, want[k].pose);
+            EXPECT_EQ(cfg.stages[k].freeze_backbone, want[k].frozen);
+            // the model built for the stage has exactly the parts of the checkpoint format for that config
+            ModelConfig c = cfg.stage_model(cfg.stages[k]);
+            c.vocab_size = 5;
+            TorchPolicy p(c);
+            const auto names = named_tensors(p);
+            EXPECT_EQ(names.count("interface.latents"), c.uses_interface() ? 1u : 0u);
+            EXPECT_EQ(names.count("goal_encoder.fc1.weight"), c.conditioning == Conditioning::stage1 ? 1u : 0u);
+            EXPECT_EQ(names.count("pose_decoder.fc2.weight"), want[k].pose != PoseDecoder::none ? 1u : 0u);
+        }
+    }
+    EXPECT_EQ(seen.size(), expected.size());
+}
+
+TEST(TrainModel, VariantsStartFromTheSameBackbone) {
+    const TrainConfig base = tiny_variant("baseline"), lit_cfg = tiny_variant("lit");
+    TorchPolicy a = build_stage_model(base, 0, 20, nullptr), b = build_stage_model(lit_cfg, 0, 20, nullptr);
+    const auto ta = snapshot(a, "backbone."), tb = snapshot(b, "backbone.");
+    ASSERT_EQ(ta.size(), tb.size());
+    for (const auto& [name, t] : ta) EXPECT_TRUE(torch::equal(t, tb.at(name))) << name;
+    // DiT-style zero init: gates and the output layer start at zero
+    EXPECT_EQ(named_tensors(a).at("expert.action_out.weight").abs().sum().item<float>(), 0.0f);
+    EXPECT_EQ(named_tensors(a).at("expert.layers.0.ada.weight").abs().sum().item<float>(), 0.0f);
+}
+
+TEST(TrainModel, LitHasNoDirectVisualPath) {
+    // with the interface's cross-attentions silenced, the latents no longer read the backbone and a lit expert
+    // no longer sees the images (they reach it only through the latents); with direct visual access it still does
+    for (auto cond : {Conditioning::lit, Conditioning::lit_direct_visual}) {
+        ModelConfig c = tiny();
+        c.conditioning = cond, c.vocab_size = 10;
+        TorchPolicy p(c);
+        randomise(p, 3);
+        Batch b;
+        b.tokens = torch::tensor({{1, 2, 3}}, torch::kInt64);
+        b.lang_mask = torch::ones({1, 3}, torch::kBool);
+        b.state = torch::randn({1, 8});
+        b.goal = torch::randn({1, 8});
+        b.patches = torch::rand({1, c.visual_tokens(), c.patch_dim()});
+        const torch::Tensor noise = torch::randn({1, c.horizon, c.action_dim});
+        auto image_effect = [&] {
+            Batch other = b;
+            other.patches = -b.patches;
+            return (p->sample(b, noise) - p->sample(other, noise)).abs().max().item<float>();
+        };
+        EXPECT_GT(image_effect(), 1e-4);
+        {
+            torch::NoGradGuard g;
+            for (auto& [name, t] : named_tensors(p))
+                if (name.find(".ca_vis.out.") != std::string::npos || name.find(".ca_sem.out.") != std::string::npos)
+                    t.zero_();
+        }
+        if (cond == Conditioning::lit) EXPECT_EQ(image_effect(), 0.0f);
+        else EXPECT_GT(image_effect(), 1e-4);
+        EXPECT_EQ(p->encode(b, true).cond.kv[0].size(1), c.n_latents + (cond == Conditioning::lit ? 0 : c.visual_tokens()));
+    }
+}
+
+TEST(TrainRun, FewStepsLowerTheLoss) {
+    TempDir dir;
+    const auto files = two_tasks(dir);
+    TrainConfig cfg = tiny_variant("baseline", 60);
+    cfg.lr = 2e-3;
+    Dataset d = Dataset::load(files, cfg.data, cfg.model, true);
+    const Normalization norm = d.compute_statistics();
+    d.set_vocabulary(d.build_vocabulary());
+    std::vector<int64_t> idx(d.size());
+    std::iota(idx.begin(), idx.end(), 0);
+    const Batch eval = d.batch(idx, norm, true);
+    std::optional<TorchPolicy> model;
+    auto eval_loss = [&] {
+        torch::NoGradGuard g;
+        torch::manual_seed(7);
+        return (*model)->loss(eval, 4, cfg.pose_weight, false).action.item<double>();
+    };
+    double before = 0;
+    TrainOptions o = quiet(files, dir / "run");
+    o.on_stage_start = [&](const StageSpec&, TorchPolicy& p) { model.emplace(p), before = eval_loss(); };
+    const TrainResult r = run_training(cfg, o);
+    const double after = eval_loss();
+    EXPECT_LT(after, 0.8 * before) << "before " << before << " after " << after;
+    EXPECT_EQ(r.log.size(), 60u);
+    EXPECT_TRUE(fs::exists(r.final_checkpoint));
+}
+
+TEST(TrainRun, Stage1FreezesTheBackboneAndNeedsNoImages) {
+    TempDir dir;
+    // no camera in the files at all: Stage 1 must not read them
+    const auto files = two_tasks(dir, {"obs/agentview_rgb", "obs/eye_in_hand_rgb"});
+    TrainConfig cfg = tiny_variant("lit", 9);
+    cfg.stages.resize(1);  // Stage 1 alone
+    cfg.stages[0].fraction = 1.0;
+    std::map<std::string, torch::Tensor> at_start;
+    TrainOptions o = quiet(files, dir / "run");
+    o.on_stage_start = [&](const StageSpec&, TorchPolicy& p) { at_start = snapshot(p, ""); };
+    const TrainResult r = run_training(cfg, o);
+    const Checkpoint ck = Checkpoint::open(r.stage_checkpoints.at(0));
+    int backbone = 0, moved = 0;
+    for (const auto& [name, t] : at_start) {
+        const torch::Tensor now = from_view(ck.tensor(name));
+        if (name.rfind("backbone.", 0) == 0) {
+            EXPECT_TRUE(torch::equal(now, t)) << name << " changed";
+            ++backbone;
+        } else {
+            moved += !torch::equal(now, t);
+        }
+    }
+    EXPECT_GT(backbone, 10);
+    EXPECT_GT(moved, 10);  // the expert and goal encoder did train
+    EXPECT_EQ(ck.tensors().count("goal_encoder.fc3.weight"), 1u);
+    // the full lit run needs the cameras for Stage 2 and says so
+    EXPECT_THROW(run_training(tiny_variant("lit", 9), quiet(files, dir / "run2")), Error);
+}
+
+TEST(TrainRun, Stage2StartsFromTheStage1Expert) {
+    TempDir dir;
+    const auto files = two_tasks(dir);
+    const TrainConfig cfg = tiny_variant("lit", 6);
+    int checked = 0;
+    TrainOptions o = quiet(files, dir / "run");
+    o.on_stage_start = [&](const StageSpec& s, TorchPolicy& p) {
+        if (s.name != "stage2") return;
+        const Checkpoint stage1 = Checkpoint::open(dir / "run/stage1.safetensors");
+        for (auto& [name, t] : named_tensors(p))
+            if (name.rfind("expert.", 0) == 0 || name.rfind("backbone.", 0) == 0) {
+                EXPECT_TRUE(torch::equal(t.detach(), from_view(stage1.tensor(name)))) << name;
+                ++checked;
+            }
+        // and the Stage-1 expert really trained (it is not the zero init)
+        EXPECT_GT(from_view(stage1.tensor("expert.action_out.weight")).abs().sum().item<float>(), 0.0f);
+    };
+    const TrainResult r = run_training(cfg, o);
+    EXPECT_GT(checked, 40);
+    ASSERT_EQ(r.stage_checkpoints.size(), 2u);
+    const Checkpoint final_ck = Checkpoint::open(r.final_checkpoint);
+    EXPECT_EQ(final_ck.metadata().at("variant"), "lit");
+    EXPECT_EQ(final_ck.metadata().at("stage"), "stage2");
+    EXPECT_EQ(final_ck.metadata().at("step"), "6");
+}
+
+TEST(TrainRun, ResumeAfterInterruptionGivesTheSameModel) {
+    TempDir dir;
+    const auto files = two_tasks(dir);
+    TrainConfig cfg = tiny_variant("lit", 8);
+    cfg.checkpoint_every = 2;
+    const TrainResult whole = run_training(cfg, quiet(files, dir / "whole"));
+    const Checkpoint ref = Checkpoint::open(whole.final_checkpoint);
+    for (int64_t stop : {1, 3, 5}) {  // inside stage 1, at its end, inside stage 2
+        SCOPED_TRACE(stop);
+        const std::string out = dir / ("cut" + std::to_string(stop));
+        TrainOptions o = quiet(files, out);
+        o.stop_after = stop;
+        EXPECT_TRUE(run_training(cfg, o).stopped);
+        o.stop_after = -1, o.resume = true;
+        const TrainResult r = run_training(cfg, o);
+        const Checkpoint ck = Checkpoint::open(r.final_checkpoint);
+        for (const auto& [name, v] : ref.tensors())
+            EXPECT_TRUE(torch::allclose(from_view(ck.tensor(name)), from_view(v), 1e-6, 1e-7)) << name;
+        EXPECT_EQ(read_log(out + "/train_log.jsonl", 1000).size(), 8u);  // one row per step, none twice
+    }
+    // what a person gets: log, plot, periodic checkpoints
+    EXPECT_FALSE(cv::imread(dir / "whole/loss.png").empty());
+    EXPECT_TRUE(fs::exists(dir / "whole/checkpoints/stage2_step2.safetensors"));
+}
+
+TEST(TrainParity, EveryVariantMatchesTheEngine) {
+    // every stage model of every variant, in both couplings: random weights, written by the trainer, loaded by
+    // the engine, and both forwards run on the same raw inputs and noise seeds
+    TempDir dir;
+    const std::vector<std::string> vocab = {"<unk>", "cube", "on", "pick", "plate", "put", "red", "the", "up"};
+    const Tokenizer tok(vocab);
+    const std::vector<std::string> instructions = {"pick up the red cube", "put the cube on the plate please", "cube"};
+    Normalization norm;
+    for (int i = 0; i < 8; ++i) norm.state_mean.push_back(0.1f * i), norm.state_std.push_back(0.5f + 0.1f * i);
+    for (int i = 0; i < 7; ++i) norm.action_mean.push_back(-0.05f * i), norm.action_std.push_back(0.3f + 0.2f * i);
+    const int side = 24;  // larger than image_size: both sides resize with INTER_AREA
+    std::set<std::string> seen;
+    int models = 0;
+    for (const auto& entry : fs::directory_iterator("configs/train")) {
+        const TrainConfig cfg = train_config_from_yaml_file(entry.path().string());
+        for (const auto& stage : cfg.stages)
+            for (auto coupling : {Coupling::cross, Coupling::joint}) {
+                ModelConfig c = tiny();
+                c.conditioning = stage.conditioning, c.pose_decoder = stage.pose_decoder, c.coupling = coupling;
+                c.vocab_size = int(vocab.size());
+                const std::string key = to_string(c.conditioning) + "/" + to_string(c.pose_decoder) + "/" + to_string(coupling);
+                if (!seen.insert(key).second) continue;
+                SCOPED_TRACE(key);
+                TorchPolicy p(c);
+                randomise(p, 11 + uint64_t(models++));
+                const std::string path = dir / "parity.safetensors";
+                save_policy(p, path, norm, vocab, {{"variant", cfg.variant}});
+                const auto engine = Policy::load(path);
+
+                const int B = int(instructions.size()), S = 8;
+                std::vector<std::vector<uint8_t>> pixels;
+                std::vector<Observation> obs(B);
+                Batch b;
+                int T = 0;
+                for (const auto& s : instructions) T = std::max(T, int(tok.encode(s, c.max_lang_tokens).size()));
+                b.tokens = torch::zeros({B, T}, torch::kInt64);
+                b.lang_mask = torch::zeros({B, T}, torch::kBool);
+                b.state = torch::empty({B, S}), b.goal = torch::empty({B, S});
+                b.patches = torch::empty({B, c.visual_tokens(), c.patch_dim()});
+                torch::Tensor noise = torch::empty({B, c.horizon, c.action_dim});
+                std::vector<uint8_t> patch_px(size_t(c.patches_per_camera()) * c.patch_dim());
+                for (int i = 0; i < B; ++i) {
+                    Observation& o = obs[i];
+                    o.instruction = instructions[i];
+                    o.seed = 1000 + uint64_t(i);
+                    std::vector<float> r(2 * S);
+                    gaussian_noise(77 + uint64_t(i), r.data(), r.size());
+                    o.state.assign(r.begin(), r.begin() + S);
+                    o.goal = std::vector<float>(r.begin() + S, r.end());
+                    const auto ids = tok.encode(o.instruction, c.max_lang_tokens);
+                    for (size_t t = 0; t < ids.size(); ++t) b.tokens[i][int64_t(t)] = ids[t], b.lang_mask[i][int64_t(t)] = true;
+                    for (int s = 0; s < S; ++s) {
+                        b.state[i][s] = (o.state[s] - norm.state_mean[s]) / norm.state_std[s];
+                        b.goal[i][s] = ((*o.goal)[s] - norm.state_mean[s]) / norm.state_std[s];
+                    }
+                    for (size_t cam = 0; cam < c.cameras.size(); ++cam) {
+                        std::vector<uint8_t> img(size_t(side) * side * 3);
+                        for (size_t k = 0; k < img.size(); ++k) img[k] = uint8_t((k * 31 + i * 17 + cam * 101) % 256);
+                        image_to_patch_pixels(img.data(), side, side, c, false, patch_px.data());
+                        const int P = c.patches_per_camera();
+                        b.patches[i].slice(0, int64_t(cam) * P, int64_t(cam + 1) * P) =
+                            torch::from_blob(patch_px.data(), {P, c.patch_dim()}, torch::kUInt8).to(torch::kFloat32) / 127.5f - 1.0f;
+                        pixels.push_back(std::move(img));
+                        o.images.push_back({c.cameras[cam], ImageEncoding::raw_rgb8, side, side, pixels.back()});
+                    }
+                    gaussian_noise(o.seed, noise[i].data_ptr<float>(), size_t(c.horizon) * c.action_dim);
+                }
+                // pixels may have reallocated: rebind the spans
+                for (int i = 0, k = 0; i < B; ++i)
+                    for (auto& img : obs[i].images) img.bytes = pixels[size_t(k++)];
+
+                torch::Tensor goal_hat;
+                const torch::Tensor actions = p->sample(b, noise, &goal_hat);
+                const auto chunks = engine->infer(obs);
+                // the comparison is not vacuous: requests give clearly different chunks
+                EXPECT_GT((actions[0] - actions[1]).abs().max().item<float>(), 1e-2);
+                for (int i = 0; i < B; ++i) {
+                    ASSERT_TRUE(chunks[i].ok()) << chunks[i].error;
+                    float worst = 0;
+                    for (int h = 0; h < c.horizon; ++h)
+                        for (int a = 0; a < c.action_dim; ++a) {
+                            const float mine = actions[i][h][a].item<float>() * norm.action_std[a] + norm.action_mean[a];
+                            worst = std::max(worst, std::abs(mine - chunks[i].actions[size_t(h) * c.action_dim + a]));
+                        }
+                    EXPECT_LT(worst, 1e-4) << "request " << i;
+                    ASSERT_EQ(chunks[i].goal_pose.empty(), c.pose_decoder == PoseDecoder::none);
+                    for (int s = 0; s < S && goal_hat.defined(); ++s)
+                        EXPECT_NEAR(goal_hat[i][s].item<float>() * norm.state_std[s] + norm.state_mean[s],
+                                    chunks[i].goal_pose[size_t(s)], 1e-4);
+                }
+            }
+    }
+    EXPECT_EQ(seen.size(), 2u * 7);  // 7 distinct stage models across the variants, two couplings each
+}
