@@ -1,0 +1,138 @@
+#include "dataset.h"
+
+#include "expert.h"
+
+#include <H5Cpp.h>
+
+#include <cstring>
+#include <stdexcept>
+
+namespace lit::sim {
+
+namespace {
+
+template <class T> const H5::PredType& h5_type();
+template <> const H5::PredType& h5_type<float>() { return H5::PredType::NATIVE_FLOAT; }
+template <> const H5::PredType& h5_type<uint8_t>() { return H5::PredType::NATIVE_UINT8; }
+
+// writes a row-major array; images are chunked per frame and compressed, small arrays are stored plain.
+template <class T>
+void write(H5::Group& g, const std::string& name, std::vector<hsize_t> dims, const std::vector<T>& data) {
+    H5::DataSpace space(int(dims.size()), dims.data());
+    H5::DSetCreatPropList props;
+    if (dims.size() == 4) {
+        std::vector<hsize_t> chunk = dims;
+        chunk[0] = 1;
+        props.setChunk(int(chunk.size()), chunk.data());
+        props.setDeflate(1);
+    }
+    H5::DataSet ds = g.createDataSet(name, h5_type<T>(), space, props);
+    ds.write(data.data(), h5_type<T>());
+}
+
+template <class Row, class F> std::vector<float> rows(const std::vector<Row>& v, size_t width, F get) {
+    std::vector<float> out;
+    out.reserve(v.size() * width);
+    for (const auto& r : v) {
+        auto x = get(r);
+        out.insert(out.end(), x.begin(), x.begin() + width);
+    }
+    return out;
+}
+
+void attr(H5::H5Object& o, const std::string& name, const std::string& value) {
+    H5::StrType t(H5::PredType::C_S1, value.size() + 1);
+    o.createAttribute(name, t, H5::DataSpace(H5S_SCALAR)).write(t, value.c_str());
+}
+void attr(H5::H5Object& o, const std::string& name, long value) {
+    o.createAttribute(name, H5::PredType::NATIVE_LONG, H5::DataSpace(H5S_SCALAR)).write(H5::PredType::NATIVE_LONG, &value);
+}
+
+}  // namespace
+
+struct DatasetWriter::File {
+    H5::H5File file;
+    H5::Group data;
+    explicit File(const std::string& path) : file(path, H5F_ACC_TRUNC), data(file.createGroup("data")) {}
+};
+
+DatasetWriter::DatasetWriter(const std::string& path, const Task& task, const nlohmann::json& env_args)
+    : task_(task), env_args_(env_args) {
+    H5::Exception::dontPrint();
+    try {
+        f_ = std::make_unique<File>(path);
+    } catch (const H5::Exception& e) {
+        throw std::runtime_error("HDF5: cannot create " + path + ": " + e.getDetailMsg());
+    }
+}
+
+DatasetWriter::~DatasetWriter() {
+    if (f_) close();
+}
+
+void DatasetWriter::add(const Demo& d) {
+    const hsize_t T = d.obs.size(), S = hsize_t(d.obs.at(0).size);
+    if (d.actions.size() != T || d.states.size() != T || d.robot_states.size() != T)
+        throw std::runtime_error("demo arrays differ in length");
+    H5::Group demo = f_->data.createGroup("demo_" + std::to_string(n_demos_));
+    H5::Group obs = demo.createGroup("obs");
+    std::vector<uint8_t> agent, wrist;
+    agent.reserve(T * S * S * 3), wrist.reserve(T * S * S * 3);
+    for (const auto& o : d.obs) {
+        agent.insert(agent.end(), o.agentview.begin(), o.agentview.end());
+        wrist.insert(wrist.end(), o.wrist.begin(), o.wrist.end());
+    }
+    write(obs, "agentview_rgb", {T, S, S, 3}, agent);
+    write(obs, "eye_in_hand_rgb", {T, S, S, 3}, wrist);
+    write(obs, "ee_pos", {T, 3}, rows(d.obs, 3, [](const Obs& o) { return o.ee_pos; }));
+    write(obs, "ee_ori", {T, 3}, rows(d.obs, 3, [](const Obs& o) { return o.ee_ori; }));
+    write(obs, "ee_states", {T, 6}, rows(d.obs, 6, [](const Obs& o) { return o.state(); }));
+    write(obs, "gripper_states", {T, 2}, rows(d.obs, 2, [](const Obs& o) { return o.gripper; }));
+    write(obs, "joint_states", {T, 7}, rows(d.obs, 7, [](const Obs& o) { return o.joints; }));
+    write(demo, "actions", {T, 7}, rows(d.actions, 7, [](const Action& a) { return a; }));
+    const hsize_t n_state = d.states[0].size();
+    write(demo, "states", {T, n_state}, rows(d.states, n_state, [](const std::vector<float>& s) { return s; }));
+    write(demo, "robot_states", {T, 9}, rows(d.robot_states, 9, [](const std::array<float, 9>& s) { return s; }));
+    std::vector<uint8_t> rewards(T, 0), dones(T, 0);
+    rewards.back() = dones.back() = 1;  // only successful demonstrations are kept: the last step succeeds
+    write(demo, "rewards", {T}, rewards);
+    write(demo, "dones", {T}, dones);
+    attr(demo, "num_samples", long(T));
+    ++n_demos_;
+    total_ += long(T);
+}
+
+void DatasetWriter::close() {
+    nlohmann::json problem = {{"problem_name", task_.suite}, {"task_name", task_.name},
+                              {"language_instruction", task_.instruction}};
+    attr(f_->data, "problem_info", problem.dump());
+    attr(f_->data, "env_args", env_args_.dump());
+    attr(f_->data, "bddl_file_name", "lit-sim:" + task_.name);
+    attr(f_->data, "image_convention", "upright: row 0 is the top of the image (LIBERO stores OpenGL order, upside-down)");
+    attr(f_->data, "num_demos", long(n_demos_));
+    attr(f_->data, "total", total_);
+    f_->data.close();
+    f_->file.close();
+    f_.reset();
+}
+
+int collect_demos(Env& env, const Task& task, int demos, uint64_t seed, DatasetWriter& writer) {
+    ExpertPlanner expert(env, seed);
+    Demo d;
+    auto record = [&](const Obs& o, const Action& a) {
+        d.obs.push_back(o);
+        d.actions.push_back(a);
+        d.states.push_back(env.full_state());
+        d.robot_states.push_back(env.robot_state());
+    };
+    int attempt = 0;
+    for (int kept = 0; kept < demos && attempt < 3 * demos; ++attempt) {
+        d.clear();
+        if (!run_episode(env, make_episode(task, seed * 1000003ull + uint64_t(attempt)), expert, 1, record).success) continue;
+        writer.add(d);
+        ++kept;
+    }
+    return attempt;
+}
+
+}  // namespace lit::sim

@@ -1,0 +1,34 @@
+// expert.h - the scripted expert: hover, descend, close, lift, carry, descend, open, retreat, for every goal.
+//
+// It reads object poses from the simulator (privileged state) and draws its style from a seed: speed,
+// hover and carry heights, grasp and place offsets, closing time and a little action noise.
+#pragma once
+
+#include "eval.h"
+
+namespace lit::sim {
+
+class ExpertPlanner : public Planner {
+public:
+    ExpertPlanner(const Env& env, uint64_t seed) : env_(env), seed_(seed) {}
+    void reset(const Episode& ep) override;
+    std::vector<Action> plan(const Obs& obs, const std::string& instruction) override;
+
+private:
+    enum class Phase { hover, descend, close, lift, carry, lower, open, retreat, done };
+    const Env& env_;
+    uint64_t seed_;
+    Rng rng_{0};
+    const Task* task_ = nullptr;
+    size_t goal_ = 0;
+    Phase phase_ = Phase::hover;
+    int phase_steps_ = 0;
+    double speed_ = 0.6, hover_h_ = 0.08, carry_h_ = 0.12, noise_ = 0.02;
+    int close_steps_ = 7;
+    std::array<float, 3> hold_{};  // where the gripper was when the phase began
+    double grip_to_bottom_ = 0.02;  // grip point above the held object's bottom, measured after lifting
+    double grasp_dx_ = 0, grasp_dy_ = 0, place_dx_ = 0, place_dy_ = 0, yaw_goal_ = 0;
+    void next(Phase p);
+};
+
+}  // namespace lit::sim

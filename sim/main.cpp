@@ -1,0 +1,203 @@
+// lit-sim: the LIBERO-style tabletop benchmark.
+//   lit-sim collect    --suite all --demos 50 --out data/sim        scripted demonstrations, LIBERO-layout HDF5
+//   lit-sim manifest   --per-level 1 --out configs/sim_perturb.json  perturbation instances (seven dimensions)
+//   lit-sim eval-local --checkpoint m.safetensors [--manifest M]     in-process evaluation with lit::Policy
+//   lit-sim render     --task goal_red_cube_plate --out /tmp/frames  one episode's first frames as PNG
+#include "dataset.h"
+#include "env.h"
+#include "eval.h"
+#include "expert.h"
+#include "perturb.h"
+#include "tasks.h"
+
+#include <CLI/CLI.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <mutex>
+#include <thread>
+
+namespace fs = std::filesystem;
+using namespace lit::sim;
+using nlohmann::json;
+
+namespace {
+
+// demonstrations use layout seeds seed * 1000003 + attempt (collect_demos); evaluation seeds come from the
+// manifest or start far above them.
+constexpr uint64_t eval_seed_base = 1ull << 40;
+
+struct CollectArgs {
+    std::string suite = "all", task, out = "data/sim";
+    int demos = 50, size = 128, jobs = 2;
+    uint64_t seed = 0;
+};
+
+void collect(const CollectArgs& a) {
+    std::vector<const Task*> tasks = a.task.empty() ? suite_tasks(a.suite) : std::vector<const Task*>{&find_task(a.task)};
+    fs::create_directories(a.out);
+    std::atomic<size_t> next{0};
+    std::mutex print;
+    auto t0 = std::chrono::steady_clock::now();
+    std::atomic<long> steps{0};
+    auto worker = [&] {
+        Env env(a.size);
+        for (size_t i; (i = next++) < tasks.size();) {
+            const Task& t = *tasks[i];
+            json env_args = {{"env_name", "lit-sim"}, {"type", "mujoco"},
+                             {"env_kwargs", {{"camera_heights", a.size}, {"camera_widths", a.size}, {"control_freq", control_hz},
+                                             {"camera_names", {"agentview", "robot0_eye_in_hand"}}, {"seed", a.seed}}}};
+            DatasetWriter w((fs::path(a.out) / (t.name + "_demo.hdf5")).string(), t, env_args);
+            int attempts = collect_demos(env, t, a.demos, a.seed, w);
+            steps += w.steps();
+            std::lock_guard lock(print);
+            std::printf("%-34s %d demos kept of %d attempts\n", t.name.c_str(), w.demos(), attempts);
+            std::fflush(stdout);
+        }
+    };
+    std::vector<std::thread> pool;
+    for (int j = 0; j < std::max(1, std::min<int>(a.jobs, int(tasks.size()))); ++j) pool.emplace_back(worker);
+    for (auto& t : pool) t.join();
+    double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    std::printf("%ld steps in %.1f s (%.0f steps/s) with %d workers at %dx%d\n", long(steps), s, steps / s, a.jobs, a.size, a.size);
+}
+
+struct EvalArgs {
+    std::string checkpoint, manifest, suite = "all", dimension, out = "sim_eval";
+    bool expert = false;
+    int episodes = -1, exec = 4, jobs = 2, size = 128, max_instances = 0;
+    uint64_t seed = 0;
+};
+
+void eval_local(const EvalArgs& a) {
+    if (a.expert == !a.checkpoint.empty()) throw std::runtime_error("give exactly one of --checkpoint and --expert");
+    std::vector<Job> jobs;
+    int nominal = a.episodes >= 0 ? a.episodes : (a.manifest.empty() ? 10 : 0);
+    for (const Task* t : suite_tasks(a.suite))
+        for (int k = 0; k < nominal; ++k) jobs.push_back({make_episode(*t, eval_seed_base + a.seed * 1000003ull + k)});
+    if (!a.manifest.empty()) {
+        std::ifstream in(a.manifest);
+        if (!in) throw std::runtime_error("cannot read " + a.manifest);
+        int taken = 0;
+        for (const Instance& i : manifest_from_json(json::parse(in))) {
+            if ((a.suite != "all" && find_task(i.task).suite != a.suite) || (!a.dimension.empty() && i.dimension != a.dimension))
+                continue;
+            if (a.max_instances > 0 && taken++ >= a.max_instances) break;
+            jobs.push_back({instantiate(i), i.dimension, i.level});
+        }
+    }
+    PlannerFactory make;
+    if (a.expert) {
+        make = [seed = a.seed](const Env& env) { return std::make_unique<ExpertPlanner>(env, seed); };
+    } else {
+        auto policy = lit::Policy::load(a.checkpoint);
+        make = [policy](const Env&) { return std::make_unique<PolicyPlanner>(policy); };
+    }
+    auto t0 = std::chrono::steady_clock::now();
+    std::vector<Outcome> outcomes = evaluate(jobs, make, a.expert ? 1 : a.exec, a.jobs, a.size, true);
+    json summary = summarize(outcomes);
+    summary["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    summary["planner"] = a.expert ? "scripted expert" : a.checkpoint;
+    summary["n_exec"] = a.expert ? 1 : a.exec;
+    std::ofstream(a.out + ".json") << summary.dump(2) << "\n";
+    std::string md = to_markdown(summary);
+    std::ofstream(a.out + ".md") << md;
+    std::printf("%s\nwrote %s.md and %s.json\n", md.c_str(), a.out.c_str(), a.out.c_str());
+}
+
+void render(const std::string& task, uint64_t seed, const std::string& manifest, const std::string& instance, int size,
+            const std::string& out) {
+    Episode ep = make_episode(find_task(task), seed);
+    if (!manifest.empty()) {
+        std::ifstream in(manifest);
+        bool found = false;
+        for (const Instance& i : manifest_from_json(json::parse(in)))
+            if (i.id == instance) ep = instantiate(i), found = true;
+        if (!found) throw std::runtime_error("no instance " + instance + " in " + manifest);
+    }
+    Env env(size);
+    env.load(ep.scene);
+    Obs o = env.observe();
+    corrupt(ep.noise, o.agentview, o.size);
+    fs::create_directories(out);
+    for (auto [name, img] : {std::pair{"agentview", &o.agentview}, std::pair{"wrist", &o.wrist}}) {
+        cv::Mat rgb(size, size, CV_8UC3, img->data()), bgr;
+        cv::cvtColor(rgb, bgr, cv::COLOR_RGB2BGR);
+        cv::imwrite((fs::path(out) / (std::string(name) + ".png")).string(), bgr);
+    }
+    std::printf("%s\n", ep.instruction.c_str());
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+    CLI::App app{"lit-sim: LIBERO-style MuJoCo benchmark with LIBERO-Plus perturbations"};
+    app.require_subcommand(1);
+
+    CollectArgs ca;
+    auto* c = app.add_subcommand("collect", "scripted demonstrations as LIBERO-layout HDF5, one file per task");
+    c->add_option("--suite", ca.suite, "spatial, object, goal, long or all")->capture_default_str();
+    c->add_option("--task", ca.task, "one task by name instead of a suite");
+    c->add_option("--demos", ca.demos, "successful demonstrations per task")->capture_default_str();
+    c->add_option("--out", ca.out, "output directory")->capture_default_str();
+    c->add_option("--size", ca.size, "image side in pixels")->capture_default_str()->check(CLI::Range(8, 1024));
+    c->add_option("--seed", ca.seed, "layout and expert seed")->capture_default_str();
+    c->add_option("--jobs", ca.jobs, "tasks collected in parallel")->capture_default_str();
+
+    std::string m_suite = "all", m_out = "configs/sim_perturb.json";
+    int m_per_level = 1;
+    uint64_t m_seed = 0;
+    auto* m = app.add_subcommand("manifest", "perturbation instances: 7 dimensions x 5 levels x tasks x per-level");
+    m->add_option("--suite", m_suite)->capture_default_str();
+    m->add_option("--per-level", m_per_level, "instances per (dimension, level, task)")->capture_default_str();
+    m->add_option("--seed", m_seed)->capture_default_str();
+    m->add_option("--out", m_out)->capture_default_str();
+
+    EvalArgs ea;
+    auto* e = app.add_subcommand("eval-local", "evaluate a checkpoint in-process (lit::Policy, no DDS)");
+    e->add_option("--checkpoint", ea.checkpoint, "LIT checkpoint (.safetensors)");
+    e->add_flag("--expert", ea.expert, "evaluate the scripted expert instead (a reference for the episode loop)");
+    e->add_option("--manifest", ea.manifest, "perturbation manifest (lit-sim manifest)");
+    e->add_option("--suite", ea.suite)->capture_default_str();
+    e->add_option("--dimension", ea.dimension, "only this perturbation dimension");
+    e->add_option("--max-instances", ea.max_instances, "at most this many manifest instances (0: all)");
+    e->add_option("--episodes", ea.episodes, "unperturbed episodes per task (default 10, 0 with --manifest)");
+    e->add_option("--exec", ea.exec, "actions executed from each chunk before replanning")->capture_default_str();
+    e->add_option("--jobs", ea.jobs, "simulated robots in parallel")->capture_default_str();
+    e->add_option("--size", ea.size, "image side in pixels")->capture_default_str();
+    e->add_option("--seed", ea.seed)->capture_default_str();
+    e->add_option("--out", ea.out, "report prefix: writes PREFIX.md and PREFIX.json")->capture_default_str();
+
+    std::string r_task = "goal_red_cube_plate", r_manifest, r_instance, r_out = "sim_frames";
+    uint64_t r_seed = 0;
+    int r_size = 256;
+    auto* r = app.add_subcommand("render", "write an episode's first agentview and wrist frames as PNG");
+    r->add_option("--task", r_task)->capture_default_str();
+    r->add_option("--seed", r_seed)->capture_default_str();
+    r->add_option("--manifest", r_manifest);
+    r->add_option("--instance", r_instance, "instance id in the manifest");
+    r->add_option("--size", r_size)->capture_default_str();
+    r->add_option("--out", r_out)->capture_default_str();
+
+    CLI11_PARSE(app, argc, argv);
+    try {
+        if (c->parsed()) collect(ca);
+        if (m->parsed()) {
+            auto inst = make_manifest(suite_tasks(m_suite), m_per_level, m_seed);
+            if (fs::path(m_out).has_parent_path()) fs::create_directories(fs::path(m_out).parent_path());
+            std::ofstream(m_out) << manifest_to_json(inst, m_seed).dump(1) << "\n";
+            std::printf("%zu instances written to %s\n", inst.size(), m_out.c_str());
+        }
+        if (e->parsed()) eval_local(ea);
+        if (r->parsed()) render(r_task, r_seed, r_manifest, r_instance, r_size, r_out);
+    } catch (const std::exception& ex) {
+        std::fprintf(stderr, "lit-sim: %s\n", ex.what());
+        return 1;
+    }
+    return 0;
+}

@@ -1,0 +1,96 @@
+// test_sim_dataset: collected demonstrations read back with HDF5 in LIBERO's layout (keys, shapes, types,
+// attributes), and only successful ones are kept.
+#include "dataset.h"
+#include "tasks.h"
+
+#include <H5Cpp.h>
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include <filesystem>
+
+namespace {
+
+using namespace lit::sim;
+namespace fs = std::filesystem;
+
+std::vector<hsize_t> dims(const H5::DataSet& ds) {
+    H5::DataSpace s = ds.getSpace();
+    std::vector<hsize_t> d(s.getSimpleExtentNdims());
+    s.getSimpleExtentDims(d.data());
+    return d;
+}
+
+std::string str_attr(const H5::Group& g, const std::string& name) {
+    H5::Attribute a = g.openAttribute(name);
+    std::string v;
+    a.read(a.getStrType(), v);
+    return v;
+}
+
+long long_attr(const H5::Group& g, const std::string& name) {
+    long v = 0;
+    g.openAttribute(name).read(H5::PredType::NATIVE_LONG, &v);
+    return v;
+}
+
+TEST(SimDataset, LiberoLayoutReadsBack) {
+    const int S = 16;
+    fs::path dir = fs::temp_directory_path() / ("lit_sim_ds_" + std::to_string(::getpid()));
+    fs::create_directories(dir);
+    std::string path = (dir / "goal_red_cube_plate_demo.hdf5").string();
+    const Task& task = find_task("goal_red_cube_plate");
+    {
+        Env env(S);
+        DatasetWriter w(path, task, {{"env_name", "lit-sim"}});
+        int attempts = collect_demos(env, task, 2, 0, w);
+        EXPECT_GE(attempts, 2);
+        EXPECT_EQ(w.demos(), 2);
+    }
+    H5::H5File f(path, H5F_ACC_RDONLY);
+    H5::Group data = f.openGroup("data");
+    auto info = nlohmann::json::parse(str_attr(data, "problem_info"));
+    EXPECT_EQ(info["language_instruction"], task.instruction);
+    EXPECT_EQ(nlohmann::json::parse(str_attr(data, "env_args"))["env_name"], "lit-sim");
+    EXPECT_EQ(long_attr(data, "num_demos"), 2);
+    EXPECT_NE(str_attr(data, "image_convention").find("upright"), std::string::npos);
+    long total = 0;
+    for (int i = 0; i < 2; ++i) {
+        H5::Group demo = data.openGroup("demo_" + std::to_string(i));
+        H5::Group obs = demo.openGroup("obs");
+        hsize_t T = dims(demo.openDataSet("actions"))[0];
+        EXPECT_GT(T, 20u);
+        total += long(T);
+        EXPECT_EQ(long_attr(demo, "num_samples"), long(T));
+        for (const char* cam : {"agentview_rgb", "eye_in_hand_rgb"}) {
+            H5::DataSet ds = obs.openDataSet(cam);
+            EXPECT_EQ(dims(ds), (std::vector<hsize_t>{T, S, S, 3})) << cam;
+            EXPECT_EQ(ds.getDataType(), H5::PredType::NATIVE_UINT8) << cam;
+        }
+        for (auto [name, w] : std::vector<std::pair<const char*, hsize_t>>{
+                 {"ee_pos", 3}, {"ee_ori", 3}, {"ee_states", 6}, {"gripper_states", 2}, {"joint_states", 7}})
+            EXPECT_EQ(dims(obs.openDataSet(name)), (std::vector<hsize_t>{T, w})) << name;
+        EXPECT_EQ(dims(demo.openDataSet("actions")), (std::vector<hsize_t>{T, 7}));
+        EXPECT_EQ(dims(demo.openDataSet("robot_states")), (std::vector<hsize_t>{T, 9}));
+        EXPECT_EQ(dims(demo.openDataSet("states"))[0], T);
+        // ee_states = ee_pos + ee_ori; the last step succeeds
+        std::vector<float> pos(T * 3), ee(T * 6), act(T * 7);
+        obs.openDataSet("ee_pos").read(pos.data(), H5::PredType::NATIVE_FLOAT);
+        obs.openDataSet("ee_states").read(ee.data(), H5::PredType::NATIVE_FLOAT);
+        demo.openDataSet("actions").read(act.data(), H5::PredType::NATIVE_FLOAT);
+        for (hsize_t t = 0; t < T; ++t)
+            for (int k = 0; k < 3; ++k) EXPECT_EQ(ee[t * 6 + k], pos[t * 3 + k]);
+        for (hsize_t t = 0; t < T; ++t) EXPECT_LE(std::abs(act[t * 7 + 6]), 1.0f);  // gripper command in [-1, 1]
+        std::vector<uint8_t> rewards(T), dones(T);
+        demo.openDataSet("rewards").read(rewards.data(), H5::PredType::NATIVE_UINT8);
+        demo.openDataSet("dones").read(dones.data(), H5::PredType::NATIVE_UINT8);
+        EXPECT_EQ(rewards.back(), 1);
+        EXPECT_EQ(dones.back(), 1);
+        EXPECT_EQ(rewards.front(), 0);
+    }
+    EXPECT_EQ(long_attr(data, "total"), total);
+    f.close();
+    fs::remove_all(dir);
+}
+
+}  // namespace

@@ -1,0 +1,181 @@
+// test_sim_perturb: the manifest is deterministic and complete, and each of the seven dimensions changes what
+// it claims (and, where it matters, nothing else).
+#include "env.h"
+#include "perturb.h"
+#include "tasks.h"
+
+#include <gtest/gtest.h>
+#include <mujoco/mujoco.h>
+
+#include <cmath>
+#include <regex>
+
+namespace {
+
+using namespace lit::sim;
+
+constexpr int size = 24;
+
+std::vector<Instance> instances(const std::string& dimension, const std::string& task = "spatial_left_cube_plate") {
+    std::vector<Instance> out;
+    for (auto& i : make_manifest({&find_task(task)}, 2, 5))
+        if (i.dimension == dimension) out.push_back(i);
+    return out;
+}
+
+double mean_abs_diff(const std::vector<uint8_t>& a, const std::vector<uint8_t>& b) {
+    double s = 0;
+    for (size_t i = 0; i < a.size(); ++i) s += std::abs(int(a[i]) - int(b[i]));
+    return s / a.size();
+}
+
+// first observation of the nominal episode and of the perturbed one (sensor noise applied as the loop does).
+std::pair<Obs, Obs> first_frames(Env& env, const Instance& inst) {
+    env.load(make_episode(find_task(inst.task), inst.seed).scene);
+    Obs nominal = env.observe();
+    Episode ep = instantiate(inst);
+    env.load(ep.scene);
+    Obs perturbed = env.observe();
+    corrupt(ep.noise, perturbed.agentview, size);
+    return {nominal, perturbed};
+}
+
+TEST(SimPerturb, ManifestIsDeterministicAndComplete) {
+    auto tasks = suite_tasks("goal");
+    auto a = make_manifest(tasks, 2, 11), b = make_manifest(tasks, 2, 11), c = make_manifest(tasks, 2, 12);
+    EXPECT_EQ(a.size(), 7u * 5 * tasks.size() * 2);
+    EXPECT_EQ(manifest_to_json(a, 11), manifest_to_json(b, 11));
+    EXPECT_NE(manifest_to_json(a, 11)["instances"], manifest_to_json(c, 12)["instances"]);
+    auto back = manifest_from_json(manifest_to_json(a, 11));
+    ASSERT_EQ(back.size(), a.size());
+    for (size_t i = 0; i < a.size(); ++i) {
+        EXPECT_EQ(back[i].id, a[i].id);
+        EXPECT_EQ(back[i].params, a[i].params);
+        EXPECT_EQ(instantiate(back[i]).instruction, instantiate(a[i]).instruction);
+    }
+    std::set<std::string> dims;
+    for (const auto& p : perturbations()) dims.insert(p->name());
+    EXPECT_EQ(dims, (std::set<std::string>{"camera", "robot_init", "language", "lighting", "background", "sensor_noise",
+                                           "layout"}));
+}
+
+TEST(SimPerturb, CameraMovesOnlyTheAgentview) {
+    Env env(size);
+    int cam = -1;
+    for (const auto& inst : instances("camera")) {
+        auto [nominal, perturbed] = first_frames(env, inst);
+        cam = mj_name2id(env.model(), mjOBJ_CAMERA, "agentview");
+        Scene s = make_episode(find_task(inst.task), inst.seed).scene;
+        Vec3 pos, x, y;
+        camera_pose(s.agentview, pos, x, y);
+        const double* moved = env.model()->cam_pos + 3 * cam;
+        double shift = std::hypot(moved[0] - pos[0], moved[1] - pos[1], moved[2] - pos[2]);
+        if (inst.params["kind"] != "turn") {
+            EXPECT_GT(shift, 0.01) << inst.id;  // a turn rotates in place
+        }
+        EXPECT_GT(mean_abs_diff(nominal.agentview, perturbed.agentview), 1.0) << inst.id;
+        EXPECT_EQ(nominal.wrist, perturbed.wrist) << inst.id;
+    }
+}
+
+TEST(SimPerturb, RobotInitMovesTheStartPoseByTheLevel) {
+    Env env(0);
+    for (const auto& inst : instances("robot_init")) {
+        env.load(make_episode(find_task(inst.task), inst.seed).scene);
+        Obs nominal = env.observe_state();
+        env.load(instantiate(inst).scene);
+        Obs moved = env.observe_state();
+        double d = std::hypot(moved.ee_pos[0] - nominal.ee_pos[0], moved.ee_pos[1] - nominal.ee_pos[1],
+                              moved.ee_pos[2] - nominal.ee_pos[2]);
+        double dyaw = std::abs(moved.ee_ori[2] - nominal.ee_ori[2]);
+        EXPECT_NEAR(inst.params["norm"].get<double>(), 0.1 * inst.level, 1e-12);
+        EXPECT_GT(d / 0.3 + dyaw, 0.02 * inst.level) << inst.id;  // clamping keeps most of the displacement
+        EXPECT_LT(d, 0.3 * 0.1 * inst.level + 0.01) << inst.id;
+    }
+}
+
+TEST(SimPerturb, LanguageRewritesKeepTheTaskWords) {
+    for (const std::string task : {"spatial_left_cube_plate", "long_red_bowl_blue_plate"}) {
+        const Task& t = find_task(task);
+        for (const auto& inst : instances("language", task)) {
+            std::string s = instantiate(inst).instruction;
+            EXPECT_NE(s, t.instruction) << inst.id;
+            for (const char* w : {"left", "red", "blue"}) {  // where and which colour are never rewritten
+                std::regex word(std::string("\\b") + w + "\\b");
+                if (std::regex_search(t.instruction, word)) {
+                    EXPECT_TRUE(std::regex_search(s, word)) << s;
+                }
+            }
+            if (inst.level >= 4) {
+                EXPECT_GT(s.size(), t.instruction.size() + 20) << s;  // padded
+            }
+        }
+    }
+}
+
+TEST(SimPerturb, LightingChangesPixelsNotLayout) {
+    Env env(size);
+    for (const auto& inst : instances("lighting")) {
+        auto [nominal, perturbed] = first_frames(env, inst);
+        EXPECT_GT(mean_abs_diff(nominal.agentview, perturbed.agentview), 1.0) << inst.id;
+        EXPECT_EQ(nominal.state(), perturbed.state()) << inst.id;
+    }
+}
+
+TEST(SimPerturb, BackgroundSwapsTableAndWallTextures) {
+    Env env(size);
+    for (const auto& inst : instances("background")) {
+        auto [nominal, perturbed] = first_frames(env, inst);
+        EXPECT_GT(mean_abs_diff(nominal.agentview, perturbed.agentview), 1.0) << inst.id;
+        Scene s = instantiate(inst).scene, n;
+        EXPECT_NE(s.table.rgb1, n.table.rgb1);
+        EXPECT_EQ(s.wall.rgb1 != n.wall.rgb1, inst.level >= 3) << inst.id;
+    }
+}
+
+TEST(SimPerturb, SensorNoiseCorruptsAgentviewOnly) {
+    Env env(size);
+    std::set<std::string> kinds;
+    for (const std::string task : {"spatial_left_cube_plate", "goal_red_cube_plate", "object_green_cube_bowl"})
+        for (const auto& inst : instances("sensor_noise", task)) {
+            auto [nominal, perturbed] = first_frames(env, inst);
+            EXPECT_GT(mean_abs_diff(nominal.agentview, perturbed.agentview), 0.5) << inst.id;
+            EXPECT_EQ(nominal.wrist, perturbed.wrist) << inst.id;
+            kinds.insert(inst.params["kind"]);
+        }
+    EXPECT_GE(kinds.size(), 4u);
+}
+
+TEST(SimPerturb, StrongerNoiseDeviatesMore) {
+    Env env(size);
+    env.load(make_episode(find_task("goal_red_cube_plate"), 0).scene);
+    const Obs clean = env.observe();
+    for (const char* kind : {"motion", "gaussian", "zoom", "fog", "glass"}) {
+        auto weak = clean.agentview, strong = clean.agentview;
+        corrupt({kind, 1, 9}, weak, size);
+        corrupt({kind, 5, 9}, strong, size);
+        EXPECT_GT(mean_abs_diff(clean.agentview, strong), mean_abs_diff(clean.agentview, weak)) << kind;
+    }
+}
+
+TEST(SimPerturb, LayoutAddsDistractorsOrJittersPlacement) {
+    for (const auto& inst : instances("layout")) {
+        const Task& t = find_task(inst.task);
+        Scene nominal = make_episode(t, inst.seed).scene, s = instantiate(inst).scene;
+        int distractors = inst.params["distractors"];
+        if (distractors > 0) {
+            EXPECT_EQ(s.objects.size(), t.objects.size() + distractors) << inst.id;
+            for (size_t i = t.objects.size(); i < s.objects.size(); ++i)
+                for (size_t j = 0; j < i; ++j)
+                    EXPECT_GT(std::hypot(s.objects[i].x - s.objects[j].x, s.objects[i].y - s.objects[j].y),
+                              s.objects[i].size + s.objects[j].size);
+        } else {
+            double moved = 0;
+            for (size_t i = 0; i < t.objects.size(); ++i)
+                moved += std::hypot(s.objects[i].x - nominal.objects[i].x, s.objects[i].y - nominal.objects[i].y);
+            EXPECT_GT(moved, 0.01) << inst.id;
+        }
+    }
+}
+
+}  // namespace
