@@ -1,5 +1,5 @@
 // lit-echo: answers every policy request at once with an empty OK reply, computing nothing. It announces
-// a model like the server does, so lit-load measures the raw DDS round trip of the same payload with it.
+// a model and a status like the server does, so lit-load measures the raw DDS round trip of the same payload with it.
 //   lit-echo --vendor fastdds --cameras agentview,wrist --state-dim 8
 #include "common.h"
 
@@ -46,8 +46,14 @@ int main(int argc, char** argv) {
         });
         std::printf("%s echoing on %s domain %d\n", id.c_str(), dds.vendor.c_str(), dds.options.domain);
         std::fflush(stdout);
-        int sig = 0;
-        sigwait(&stop, &sig);
+        // a status every second, as lit-server does: clients take a server without one for gone
+        auto status = p->writer<lit::msg::ServerStatus>();
+        const timespec period{1, 0};
+        do {
+            lit::msg::ServerStatus st;
+            st.server_id(id), st.stamp_ns(uint64_t(lit::wire::now_ns())), st.models({info});
+            status->write(st);
+        } while (sigtimedwait(&stop, nullptr, &period) < 0);
     } catch (const std::exception& e) {
         std::fprintf(stderr, "lit-echo: %s\n", e.what());
         return 1;

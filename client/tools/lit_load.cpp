@@ -24,7 +24,7 @@ using lit::InferResult;
 
 struct Sample {
     lit::msg::StatusCode status;
-    double latency_ms, queue_ms, inference_ms;
+    double latency_ms, queue_ms, engine_ms;  // engine_ms: this request's preprocessing + its batch's forward pass
     uint32_t batch_size;
 };
 
@@ -42,14 +42,15 @@ double pct(std::vector<double> v, double q) {
 }
 
 nlohmann::json summarize(const Step& s) {
-    std::vector<double> lat;
-    double queue = 0, inference = 0, batch = 0;
+    std::vector<double> lat, outside;  // outside: latency not spent in the engine (transport, queue, server)
+    double queue = 0, engine = 0, batch = 0;
     std::array<uint64_t, lit::wire::n_status_codes> counts{};
     for (const auto& x : s.samples) {
         ++counts[size_t(x.status)];
         if (x.status != lit::msg::OK) continue;
         lat.push_back(x.latency_ms);
-        queue += x.queue_ms, inference += x.inference_ms, batch += x.batch_size;
+        outside.push_back(x.latency_ms - x.engine_ms);
+        queue += x.queue_ms, engine += x.engine_ms, batch += x.batch_size;
     }
     const double n = double(lat.size());
     nlohmann::json j = {{"mode", s.mode},
@@ -63,7 +64,8 @@ nlohmann::json summarize(const Step& s) {
                         {"p99_ms", pct(lat, 0.99)},
                         {"mean_ms", n ? std::accumulate(lat.begin(), lat.end(), 0.0) / n : 0.0},
                         {"server_queue_ms", n ? queue / n : 0.0},
-                        {"server_inference_ms", n ? inference / n : 0.0},
+                        {"engine_ms", n ? engine / n : 0.0},
+                        {"outside_engine_p50_ms", pct(outside, 0.50)},
                         {"mean_batch_size", n ? batch / n : 0.0}};
     for (int c = 0; c < lit::wire::n_status_codes; ++c)
         j["status"][lit::wire::to_string(lit::msg::StatusCode(c))] = counts[size_t(c)];
@@ -72,7 +74,7 @@ nlohmann::json summarize(const Step& s) {
 
 Sample sample_of(const InferResult& r) {
     const auto& t = r.reply.timings();
-    return {r.reply.status(), r.latency_ms, t.queue_ms(), t.inference_ms(), t.batch_size()};
+    return {r.reply.status(), r.latency_ms, t.queue_ms(), t.preprocess_ms() + t.inference_ms(), t.batch_size()};
 }
 
 // closed loop: `concurrency` threads, each sending its next request when the last one is answered.
@@ -142,7 +144,7 @@ Step engine_loop(const lit::Policy& policy, const lit::Observation& obs, int bat
         const auto results = policy.infer(b);
         const double ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
         for (const auto& r : results)
-            step.samples.push_back({r.ok() ? lit::msg::OK : lit::msg::INTERNAL, ms, 0, r.inference_ms, uint32_t(batch)});
+            step.samples.push_back({r.ok() ? lit::msg::OK : lit::msg::INTERNAL, ms, 0, ms, uint32_t(batch)});
     }
     step.seconds = std::chrono::duration<double>(Clock::now() - start).count();
     return step;
