@@ -9,13 +9,23 @@
 #include <CLI/CLI.hpp>
 #include <spdlog/spdlog.h>
 
+#include <unistd.h>
+
 #include <csignal>
+#include <cstdlib>
 
 namespace {
 void on_interrupt(int) { lit::train::request_stop(); }
 }  // namespace
 
 int main(int argc, char** argv) {
+    // OpenMP threads that spin while waiting made steps up to 20x slower on this shared 2-core machine
+    // (docs/performance.md); libgomp reads the policy when it loads, so re-exec once with it set.
+    // OMP_WAIT_POLICY=ACTIVE in the environment keeps spinning (best on an idle machine).
+    if (!std::getenv("OMP_WAIT_POLICY")) {
+        setenv("OMP_WAIT_POLICY", "PASSIVE", 1);
+        execv("/proc/self/exe", argv);  // returns only on failure: then run as we are
+    }
     CLI::App app{"lit-train: Latent Interface Training of LIT policies (LibTorch)"};
     app.require_subcommand(1);
 
