@@ -176,12 +176,16 @@ TEST(Server, HotSwapUnderLoadDropsNothing) {
     };
     std::vector<std::vector<Seen>> seen(n_threads);
     std::atomic<bool> stop{false};
-    std::atomic<int> total{0};
+    std::atomic<int> total{0}, started{0}, lost{0};
     std::vector<std::thread> threads;
     for (int t = 0; t < n_threads; ++t)
         threads.emplace_back([&, t] {
             lit::Client c(client_options(t % 2 ? Vendor::cyclone : Vendor::fastdds, domain));
-            if (!c.wait_for_server(20s)) return;
+            if (!c.wait_for_server(20s)) {
+                ++lost;
+                return;
+            }
+            ++started;
             for (int i = 0; i < max_requests && !stop; ++i) {
                 const unsigned seed = unsigned(t * 1000 + i);
                 const Obs o = make_obs(seed);
@@ -193,7 +197,20 @@ TEST(Server, HotSwapUnderLoadDropsNothing) {
     auto wait_total = [&](int n) {
         for (int i = 0; i < 2000 && total < n; ++i) std::this_thread::sleep_for(10ms);
     };
-    wait_total(30);
+    // an assertion below must not leave the threads running on this frame
+    struct Joiner {
+        std::atomic<bool>& stop;
+        std::vector<std::thread>& threads;
+        ~Joiner() {
+            stop = true;
+            for (auto& t : threads)
+                if (t.joinable()) t.join();
+        }
+    } joiner{stop, threads};
+    // every client is sending before the first swap
+    for (int i = 0; i < 3000 && started + lost < n_threads; ++i) std::this_thread::sleep_for(10ms);
+    ASSERT_EQ(lost, 0);
+    wait_total(total + 30);
     // swap 1: the watched repository file changes (written atomically)
     lit::write_random_checkpoint(repo.path, tiny_config(), vocab, 2);
     const std::string v2 = lit::server::content_hash(repo.path);
