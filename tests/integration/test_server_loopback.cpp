@@ -77,6 +77,10 @@ TEST_P(RequestReply, RepliesEqualTheEngineAndNameTheVersion) {
         EXPECT_EQ(r.reply.timings().batch_size(), 1u);
         EXPECT_EQ(r.attempts, 1);
     }
+    // large samples cross too: two 256x256 raw images, a 393 KB request
+    const Obs big = make_obs(7, 256);
+    const auto r = client.infer(big.obs);
+    expect_same_chunk(r.reply, repo.policy->infer(big.obs));
     Obs bad = make_obs(9);
     bad.obs.state.pop_back();
     EXPECT_NE(client.check(bad.obs).find("state has 7 values"), std::string::npos);
