@@ -15,3 +15,10 @@ target_link_libraries(lit_sim
 
 add_executable(lit-sim main.cpp)
 target_link_libraries(lit-sim PRIVATE lit_sim CLI11::CLI11 opencv_core opencv_imgproc opencv_imgcodecs)
+
+# lit-sim eval: the robots as clients of lit-server, when the DDS client library is built
+if(LIT_WITH_DDS)
+  target_sources(lit-sim PRIVATE remote.cpp)
+  target_link_libraries(lit-sim PRIVATE lit_client)
+  target_compile_definitions(lit-sim PRIVATE LIT_SIM_REMOTE)
+endif()

@@ -70,8 +70,12 @@ std::string to_markdown(const json& s) {
         return std::string(b);
     };
     o << "# lit-sim evaluation\n\n" << s["episodes"].get<int>() << " episodes.\n\n";
-    if (s.contains("overall")) o << "**Overall** (unweighted mean of the perturbation dimensions): "
-                                 << 100 * s["overall"].get<double>() << "%\n\n";
+    if (s.contains("overall")) {
+        char b[96];
+        std::snprintf(b, sizeof b, "**Overall** (unweighted mean of the perturbation dimensions): %.1f%%\n\n",
+                      100 * s["overall"].get<double>());
+        o << b;
+    }
     o << "| dimension | success | L1 | L2 | L3 | L4 | L5 |\n|---|---|---|---|---|---|---|\n";
     for (const auto& [k, v] : s["dimensions"].items()) {
         o << "| " << k << " | " << pct(v);
@@ -92,20 +96,29 @@ std::string to_markdown(const json& s) {
 
 namespace lit::sim {
 
-std::vector<Action> PolicyPlanner::plan(const Obs& obs, const std::string& instruction) {
+lit::Observation to_observation(const Obs& obs, const std::string& instruction, uint64_t seed) {
     lit::Observation o;
     o.images = {{"agentview", lit::ImageEncoding::raw_rgb8, obs.size, obs.size, obs.agentview},
                 {"wrist", lit::ImageEncoding::raw_rgb8, obs.size, obs.size, obs.wrist}};
     o.instruction = instruction;
     auto s = obs.state();
     o.state.assign(s.begin(), s.end());
-    o.seed = seed_ * 100003 + calls_++;
-    lit::ActionChunk c = policy_->infer(o);
-    if (!c.ok()) throw std::runtime_error("policy: " + c.error);
-    std::vector<Action> out(c.horizon);
-    for (int h = 0; h < c.horizon; ++h)
-        for (int i = 0; i < 7; ++i) out[h][i] = c.actions[h * c.action_dim + i];
+    o.seed = seed;
+    return o;
+}
+
+std::vector<Action> to_actions(const float* chunk, int horizon, int action_dim) {
+    if (action_dim != 7) throw std::runtime_error("the policy's action_dim is " + std::to_string(action_dim) + ", not 7");
+    std::vector<Action> out(horizon);
+    for (int h = 0; h < horizon; ++h)
+        for (int i = 0; i < 7; ++i) out[h][i] = chunk[h * action_dim + i];
     return out;
+}
+
+std::vector<Action> PolicyPlanner::plan(const Obs& obs, const std::string& instruction) {
+    lit::ActionChunk c = policy_->infer(to_observation(obs, instruction, seed_ * 100003 + calls_++));
+    if (!c.ok()) throw std::runtime_error("policy: " + c.error);
+    return to_actions(c.actions.data(), c.horizon, c.action_dim);
 }
 
 std::vector<Outcome> evaluate(const std::vector<Job>& jobs, const PlannerFactory& make, int n_exec, int threads,

@@ -57,6 +57,11 @@ using PlannerFactory = std::function<std::unique_ptr<Planner>(const Env& env)>;
 std::vector<Outcome> evaluate(const std::vector<Job>& jobs, const PlannerFactory& make, int n_exec, int threads,
                               int image_size, bool progress);
 
+// the engine's observation of one step: both cameras as raw RGB (borrowing obs's bytes), the 8-D state.
+lit::Observation to_observation(const Obs& obs, const std::string& instruction, uint64_t seed);
+// a (horizon, action_dim) row-major chunk as actions.
+std::vector<Action> to_actions(const float* chunk, int horizon, int action_dim);
+
 // asks a checkpoint in-process (lit::Policy, no DDS) for chunks.
 class PolicyPlanner : public Planner {
 public:

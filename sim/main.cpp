@@ -2,13 +2,17 @@
 //   lit-sim collect    --suite all --demos 50 --out data/sim        scripted demonstrations, LIBERO-layout HDF5
 //   lit-sim manifest   --per-level 1 --out configs/sim_perturb.json  perturbation instances (seven dimensions)
 //   lit-sim eval-local --checkpoint m.safetensors [--manifest M]     in-process evaluation with lit::Policy
-//   lit-sim render     --task goal_red_cube_plate --out /tmp/frames  one episode's first frames as PNG
+//   lit-sim eval       --manifest M [--vendor cyclone]               the same episodes through lit-server (DDS builds)
+//   lit-sim render     --task goal_red_cube_plate --out /tmp/frames  one episode's first frames as PNG (--repeat: timing)
 #include "dataset.h"
 #include "env.h"
 #include "eval.h"
 #include "expert.h"
 #include "perturb.h"
 #include "tasks.h"
+#ifdef LIT_SIM_REMOTE
+#include "remote.h"
+#endif
 
 #include <CLI/CLI.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -74,8 +78,7 @@ struct EvalArgs {
     uint64_t seed = 0;
 };
 
-void eval_local(const EvalArgs& a) {
-    if (a.expert == !a.checkpoint.empty()) throw std::runtime_error("give exactly one of --checkpoint and --expert");
+std::vector<Job> make_jobs(const EvalArgs& a) {
     std::vector<Job> jobs;
     int nominal = a.episodes >= 0 ? a.episodes : (a.manifest.empty() ? 10 : 0);
     for (const Task* t : suite_tasks(a.suite))
@@ -91,27 +94,64 @@ void eval_local(const EvalArgs& a) {
             jobs.push_back({instantiate(i), i.dimension, i.level});
         }
     }
-    PlannerFactory make;
-    if (a.expert) {
-        make = [seed = a.seed](const Env& env) { return std::make_unique<ExpertPlanner>(env, seed); };
-    } else {
-        auto policy = lit::Policy::load(a.checkpoint);
-        make = [policy](const Env&) { return std::make_unique<PolicyPlanner>(policy); };
-    }
+    return jobs;
+}
+
+// the episodes of eval-local and eval: the same jobs, the same loop, only the planner differs.
+void run_and_report(const EvalArgs& a, const PlannerFactory& make, const std::string& planner, int n_exec) {
+    std::vector<Job> jobs = make_jobs(a);
     auto t0 = std::chrono::steady_clock::now();
-    std::vector<Outcome> outcomes = evaluate(jobs, make, a.expert ? 1 : a.exec, a.jobs, a.size, true);
+    std::vector<Outcome> outcomes = evaluate(jobs, make, n_exec, a.jobs, a.size, true);
     json summary = summarize(outcomes);
     summary["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    summary["planner"] = a.expert ? "scripted expert" : a.checkpoint;
-    summary["n_exec"] = a.expert ? 1 : a.exec;
+    summary["planner"] = planner;
+    summary["n_exec"] = n_exec;
     std::ofstream(a.out + ".json") << summary.dump(2) << "\n";
     std::string md = to_markdown(summary);
     std::ofstream(a.out + ".md") << md;
     std::printf("%s\nwrote %s.md and %s.json\n", md.c_str(), a.out.c_str(), a.out.c_str());
 }
 
+void eval_local(const EvalArgs& a) {
+    if (a.expert == !a.checkpoint.empty()) throw std::runtime_error("give exactly one of --checkpoint and --expert");
+    if (a.size == 0 && !a.expert) throw std::runtime_error("--size 0 (no cameras) only suits the scripted expert");
+    if (a.expert) {
+        run_and_report(a, [seed = a.seed](const Env& env) { return std::make_unique<ExpertPlanner>(env, seed); },
+                       "scripted expert", 1);
+        return;
+    }
+    auto policy = lit::Policy::load(a.checkpoint);
+    run_and_report(a, [policy](const Env&) { return std::make_unique<PolicyPlanner>(policy); }, a.checkpoint, a.exec);
+}
+
+#ifdef LIT_SIM_REMOTE
+struct RemoteArgs {
+    std::string vendor = "fastdds", fastdds_profiles = "configs/qos/fastdds_loopback.xml",
+                cyclone_config = "configs/qos/cyclone_loopback.xml", model;
+    int domain = 0, timeout_ms = 2000, wait_ms = 10000;
+};
+
+// every simulated robot is its own lit::Client (own id, own requests); they share one DDS participant.
+void eval_remote(const EvalArgs& a, const RemoteArgs& r) {
+    if (a.size == 0) throw std::runtime_error("the served policy needs images: --size 0 is for the scripted expert");
+    lit::wire::Options dds{lit::wire::parse_vendor(r.vendor), r.domain, r.fastdds_profiles, r.cyclone_config};
+    auto participant = lit::wire::Participant::create(dds);
+    auto client = [&] {
+        return std::make_unique<lit::Client>(lit::ClientOptions{
+            .dds = dds, .participant = participant, .client_id = {}, .model = r.model, .timeout = std::chrono::milliseconds(r.timeout_ms)});
+    };
+    if (!client()->wait_for_server(std::chrono::milliseconds(r.wait_ms)))
+        throw std::runtime_error("no lit-server on " + r.vendor + " domain " + std::to_string(r.domain));
+    run_and_report(a, [&](const Env&) {
+        auto c = client();
+        c->wait_for_server(std::chrono::milliseconds(r.wait_ms));
+        return std::make_unique<ClientPlanner>(std::move(c));
+    }, "lit-server " + (r.model.empty() ? std::string("default model") : r.model), a.exec);
+}
+#endif
+
 void render(const std::string& task, uint64_t seed, const std::string& manifest, const std::string& instance, int size,
-            const std::string& out) {
+            int repeat, const std::string& out) {
     Episode ep = make_episode(find_task(task), seed);
     if (!manifest.empty()) {
         std::ifstream in(manifest);
@@ -123,6 +163,12 @@ void render(const std::string& task, uint64_t seed, const std::string& manifest,
     Env env(size);
     env.load(ep.scene);
     Obs o = env.observe();
+    auto t0 = std::chrono::steady_clock::now();
+    for (int i = 0; i < repeat; ++i) env.observe();
+    if (repeat > 0)
+        std::printf("%.2f ms per observation (agentview + wrist, %dx%d), mean of %d\n",
+                    std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count() / repeat,
+                    size, size, repeat);
     corrupt(ep.noise, o.agentview, o.size);
     fs::create_directories(out);
     for (auto [name, img] : {std::pair{"agentview", &o.agentview}, std::pair{"wrist", &o.wrist}}) {
@@ -159,29 +205,47 @@ int main(int argc, char** argv) {
     m->add_option("--out", m_out)->capture_default_str();
 
     EvalArgs ea;
+    auto eval_options = [&ea](CLI::App* e) {
+        e->add_option("--manifest", ea.manifest, "perturbation manifest (lit-sim manifest)");
+        e->add_option("--suite", ea.suite)->capture_default_str();
+        e->add_option("--dimension", ea.dimension, "only this perturbation dimension");
+        e->add_option("--max-instances", ea.max_instances, "at most this many manifest instances (0: all)");
+        e->add_option("--episodes", ea.episodes, "unperturbed episodes per task (default 10, 0 with --manifest)");
+        e->add_option("--exec", ea.exec, "actions executed from each chunk before replanning")->capture_default_str();
+        e->add_option("--jobs", ea.jobs, "simulated robots in parallel")->capture_default_str();
+        e->add_option("--size", ea.size, "image side in pixels; 0: no cameras (--expert only)")
+            ->capture_default_str()
+            ->check(CLI::Range(0, 1024));
+        e->add_option("--seed", ea.seed)->capture_default_str();
+        e->add_option("--out", ea.out, "report prefix: writes PREFIX.md and PREFIX.json")->capture_default_str();
+    };
     auto* e = app.add_subcommand("eval-local", "evaluate a checkpoint in-process (lit::Policy, no DDS)");
     e->add_option("--checkpoint", ea.checkpoint, "LIT checkpoint (.safetensors)");
     e->add_flag("--expert", ea.expert, "evaluate the scripted expert instead (a reference for the episode loop)");
-    e->add_option("--manifest", ea.manifest, "perturbation manifest (lit-sim manifest)");
-    e->add_option("--suite", ea.suite)->capture_default_str();
-    e->add_option("--dimension", ea.dimension, "only this perturbation dimension");
-    e->add_option("--max-instances", ea.max_instances, "at most this many manifest instances (0: all)");
-    e->add_option("--episodes", ea.episodes, "unperturbed episodes per task (default 10, 0 with --manifest)");
-    e->add_option("--exec", ea.exec, "actions executed from each chunk before replanning")->capture_default_str();
-    e->add_option("--jobs", ea.jobs, "simulated robots in parallel")->capture_default_str();
-    e->add_option("--size", ea.size, "image side in pixels")->capture_default_str();
-    e->add_option("--seed", ea.seed)->capture_default_str();
-    e->add_option("--out", ea.out, "report prefix: writes PREFIX.md and PREFIX.json")->capture_default_str();
+    eval_options(e);
+#ifdef LIT_SIM_REMOTE
+    RemoteArgs ra;
+    auto* ev = app.add_subcommand("eval", "evaluate the policy a lit-server serves, one DDS client per simulated robot");
+    eval_options(ev);
+    ev->add_option("--vendor", ra.vendor, "fastdds or cyclone")->capture_default_str();
+    ev->add_option("--domain", ra.domain, "DDS domain id")->capture_default_str();
+    ev->add_option("--fastdds-profiles", ra.fastdds_profiles)->capture_default_str();
+    ev->add_option("--cyclone-config", ra.cyclone_config)->capture_default_str();
+    ev->add_option("--model", ra.model, "model name; empty: the server's default");
+    ev->add_option("--timeout-ms", ra.timeout_ms, "per request attempt")->capture_default_str();
+    ev->add_option("--wait-ms", ra.wait_ms, "how long to wait for a server")->capture_default_str();
+#endif
 
     std::string r_task = "goal_red_cube_plate", r_manifest, r_instance, r_out = "sim_frames";
     uint64_t r_seed = 0;
-    int r_size = 256;
+    int r_size = 256, r_repeat = 0;
     auto* r = app.add_subcommand("render", "write an episode's first agentview and wrist frames as PNG");
     r->add_option("--task", r_task)->capture_default_str();
     r->add_option("--seed", r_seed)->capture_default_str();
     r->add_option("--manifest", r_manifest);
     r->add_option("--instance", r_instance, "instance id in the manifest");
     r->add_option("--size", r_size)->capture_default_str();
+    r->add_option("--repeat", r_repeat, "render this many more observations and print the time per observation");
     r->add_option("--out", r_out)->capture_default_str();
 
     CLI11_PARSE(app, argc, argv);
@@ -194,7 +258,10 @@ int main(int argc, char** argv) {
             std::printf("%zu instances written to %s\n", inst.size(), m_out.c_str());
         }
         if (e->parsed()) eval_local(ea);
-        if (r->parsed()) render(r_task, r_seed, r_manifest, r_instance, r_size, r_out);
+#ifdef LIT_SIM_REMOTE
+        if (ev->parsed()) eval_remote(ea, ra);
+#endif
+        if (r->parsed()) render(r_task, r_seed, r_manifest, r_instance, r_size, r_repeat, r_out);
     } catch (const std::exception& ex) {
         std::fprintf(stderr, "lit-sim: %s\n", ex.what());
         return 1;

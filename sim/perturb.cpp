@@ -314,7 +314,8 @@ void corrupt(const SensorNoise& noise, std::vector<uint8_t>& rgb, int size) {
             for (int x = 0; x < 3 * size; ++x) row[x] = uint8_t(row[x] * (1 - alpha) + 215 * alpha);
         }
     } else if (noise.kind == "glass") {
-        out = img.clone();
+        // blur, shuffle pixels locally, blur again (as ImageNet-C's glass blur)
+        cv::GaussianBlur(img, out, cv::Size(0, 0), (0.4 + 0.15 * l) * scale);
         int r = std::max(1, int(std::round(l * scale)));
         for (int it = 0; it < 1 + noise.level / 2; ++it)  // more passes at higher levels, also for tiny images
             for (int y = r; y < size - r; ++y)
