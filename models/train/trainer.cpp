@@ -9,6 +9,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 #include <random>
 #include <thread>
 
@@ -178,7 +179,8 @@ TrainResult run_training(const TrainConfig& cfg, const TrainOptions& opt) {
         spdlog::info("stage {} '{}': conditioning {}, pose decoder {}, backbone {}, {} steps, batch {} x {} flow samples",
                      k + 1, spec.name, to_string(model->c.conditioning), to_string(model->c.pose_decoder),
                      spec.freeze_backbone ? "frozen" : "trained", n, cfg.batch_size, cfg.flow_samples_per_obs);
-        Progress progress(spec.name, n, resumed ? rs.stage_step : 0);
+        Progress progress(spec.name + " (" + std::to_string(k + 1) + "/" + std::to_string(cfg.stages.size()) + ")", n,
+                          resumed ? rs.stage_step : 0);
         double sum_loss = 0, sum_act = 0, sum_pose = 0;
         int window = 0;
         double timed_seconds = 0;
@@ -223,8 +225,9 @@ TrainResult run_training(const TrainConfig& cfg, const TrainOptions& opt) {
                 window_start = std::chrono::steady_clock::now();
             }
             if (opt.progress) {
-                char m[160];
-                std::snprintf(m, sizeof m, "loss %.4f%s lr %.2e", act, pose >= 0 ? (" pose " + std::to_string(pose).substr(0, 6)).c_str() : "", lr);
+                char m[96];
+                if (pose >= 0) std::snprintf(m, sizeof m, "action %.4f pose %.4f lr %.2e", act, pose, lr);
+                else std::snprintf(m, sizeof m, "action %.4f lr %.2e", act, lr);
                 progress.update(done, m);
             }
             if (done % cfg.checkpoint_every == 0 && done < n) {
