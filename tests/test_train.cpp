@@ -14,6 +14,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <numeric>
 #include <set>
 
 namespace fs = std::filesystem;
@@ -203,7 +204,9 @@ TEST(TrainConfigs, EveryVariantBuildsTheArchitectureItsNameSays) {
         ASSERT_EQ(cfg.stages.size(), want.size());
         const auto steps = cfg.stage_steps();
         EXPECT_EQ(std::accumulate(steps.begin(), steps.end(), int64_t(0)), cfg.steps);
-        if (want.size() == 2) EXPECT_NEAR(double(steps[0]) / double(cfg.steps), 1.0 / 3.0, 1e-3);
+        if (want.size() == 2) {
+            EXPECT_NEAR(double(steps[0]) / double(cfg.steps), 1.0 / 3.0, 1e-3);
+        }
         for (size_t k = 0; k < want.size(); ++k) {
             EXPECT_EQ(cfg.stages[k].conditioning, want[k].cond);
             EXPECT_EQ(cfg.stages[k].pose_decoder, want[k].pose);
@@ -219,6 +222,16 @@ TEST(TrainConfigs, EveryVariantBuildsTheArchitectureItsNameSays) {
         }
     }
     EXPECT_EQ(seen.size(), expected.size());
+}
+
+TEST(TrainConfigs, WarmupThenCosineSchedule) {
+    TrainConfig cfg = tiny_variant("baseline");
+    cfg.lr = 1e-3, cfg.warmup_steps = 10, cfg.min_lr_ratio = 0.1;
+    EXPECT_NEAR(learning_rate(cfg, 0, 1000), 1e-4, 1e-12);     // linear warm-up from lr / warmup
+    EXPECT_NEAR(learning_rate(cfg, 9, 1000), 1e-3, 1e-12);     // peak at the end of the warm-up
+    EXPECT_NEAR(learning_rate(cfg, 505, 1000), 5.5e-4, 1e-5);  // cosine midpoint between lr and the floor
+    EXPECT_NEAR(learning_rate(cfg, 1000, 1000), 1e-4, 1e-12);  // floor min_lr_ratio * lr
+    for (int64_t s = 11; s < 1000; ++s) EXPECT_LE(learning_rate(cfg, s, 1000), learning_rate(cfg, s - 1, 1000));
 }
 
 TEST(TrainModel, VariantsStartFromTheSameBackbone) {
@@ -259,8 +272,11 @@ TEST(TrainModel, LitHasNoDirectVisualPath) {
                 if (name.find(".ca_vis.out.") != std::string::npos || name.find(".ca_sem.out.") != std::string::npos)
                     t.zero_();
         }
-        if (cond == Conditioning::lit) EXPECT_EQ(image_effect(), 0.0f);
-        else EXPECT_GT(image_effect(), 1e-4);
+        if (cond == Conditioning::lit) {
+            EXPECT_EQ(image_effect(), 0.0f);
+        } else {
+            EXPECT_GT(image_effect(), 1e-4);
+        }
         EXPECT_EQ(p->encode(b, true).cond.kv[0].size(1), c.n_latents + (cond == Conditioning::lit ? 0 : c.visual_tokens()));
     }
 }
