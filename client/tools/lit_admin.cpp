@@ -24,7 +24,9 @@ int main(int argc, char** argv) {
     CLI11_PARSE(app, argc, argv);
 
     try {
-        lit::Client client({.dds = dds.get()});
+        lit::ClientOptions options;
+        options.dds = dds.get();
+        lit::Client client(options);
         if (!client.wait_for_server(std::chrono::milliseconds(wait_ms))) {
             std::fprintf(stderr, "lit-admin: no server on %s domain %d\n", dds.vendor.c_str(), dds.options.domain);
             return 3;

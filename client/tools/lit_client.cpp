@@ -23,7 +23,11 @@ int main(int argc, char** argv) {
     try {
         std::vector<std::vector<uint8_t>> buffers;
         const lit::Observation obs = lit::tools::observation_from_files(images, instruction, state, seed, buffers);
-        lit::Client client({.dds = dds.get(), .model = model, .timeout = std::chrono::milliseconds(timeout_ms)});
+        lit::ClientOptions options;
+        options.dds = dds.get();
+        options.model = model;
+        options.timeout = std::chrono::milliseconds(timeout_ms);
+        lit::Client client(options);
         if (!client.wait_for_server(std::chrono::milliseconds(wait_ms))) {
             std::fprintf(stderr, "lit-client: no server on %s domain %d within %d ms\n", dds.vendor.c_str(),
                          dds.options.domain, wait_ms);

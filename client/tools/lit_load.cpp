@@ -79,7 +79,7 @@ Sample sample_of(const InferResult& r) {
 
 // closed loop: `concurrency` threads, each sending its next request when the last one is answered.
 Step closed_loop(lit::Client& client, const lit::Observation& obs, int concurrency, double seconds, size_t max_requests) {
-    Step step{"closed", double(concurrency)};
+    Step step{"closed", double(concurrency), 0, {}};
     std::mutex mutex;
     std::atomic<size_t> sent{0};
     std::atomic<uint64_t> seed{obs.seed};
@@ -103,7 +103,7 @@ Step closed_loop(lit::Client& client, const lit::Observation& obs, int concurren
 
 // open loop: Poisson arrivals at `rate` per second, whatever the replies do (at most 1024 in flight).
 Step open_loop(lit::Client& client, const lit::Observation& obs, double rate, double seconds, size_t max_requests) {
-    Step step{"open", rate};
+    Step step{"open", rate, 0, {}};
     std::mt19937_64 rng(obs.seed);
     std::exponential_distribution<double> gap(rate);
     std::deque<std::future<InferResult>> in_flight;
@@ -134,7 +134,7 @@ Step open_loop(lit::Client& client, const lit::Observation& obs, double rate, do
 
 // the engine alone: batches of `batch` observations back to back, each request counted once.
 Step engine_loop(const lit::Policy& policy, const lit::Observation& obs, int batch, double seconds, size_t max_requests) {
-    Step step{"engine", double(batch)};
+    Step step{"engine", double(batch), 0, {}};
     std::vector<lit::Observation> b(size_t(batch), obs);
     const auto start = Clock::now();
     const auto end = start + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(seconds));
@@ -193,8 +193,12 @@ int main(int argc, char** argv) {
                 steps.push_back(engine_loop(*policy, obs, b, duration, max_requests));
             }
         } else {
-            lit::Client client({.dds = dds.get(), .model = model, .timeout = std::chrono::milliseconds(timeout_ms),
-                                .max_attempts = 1});
+            lit::ClientOptions options;
+            options.dds = dds.get();
+            options.model = model;
+            options.timeout = std::chrono::milliseconds(timeout_ms);
+            options.max_attempts = 1;  // no retries: count what the server answers
+            lit::Client client(options);
             if (!client.wait_for_server(std::chrono::milliseconds(wait_ms))) {
                 std::fprintf(stderr, "lit-load: no server on %s domain %d\n", dds.vendor.c_str(), dds.options.domain);
                 return 3;

@@ -40,7 +40,11 @@ std::vector<std::string> server_args(Vendor v, int domain, const Repo& repo, std
 }
 
 lit::ClientOptions client_options(Vendor v, int domain, std::chrono::milliseconds timeout = 5000ms) {
-    return {.dds = loopback(v, domain), .timeout = timeout, .max_attempts = 1};
+    lit::ClientOptions o;
+    o.dds = loopback(v, domain);
+    o.timeout = timeout;
+    o.max_attempts = 1;
+    return o;
 }
 
 // ---- request/reply on each vendor pairing ----

@@ -1,6 +1,8 @@
 // lit/client.h - talk to lit-server replicas over DDS (either vendor).
 //
-//   lit::Client client({.dds = {.vendor = lit::wire::Vendor::cyclone}});
+//   lit::ClientOptions options;
+//   options.dds.vendor = lit::wire::Vendor::cyclone;
+//   lit::Client client(options);
 //   if (!client.wait_for_server(std::chrono::seconds(5))) ...;
 //   if (auto problem = client.check(obs); !problem.empty()) ...;      // against the server's metadata
 //   lit::InferResult r = client.infer(obs);                              // blocking, retries on timeout/BUSY
