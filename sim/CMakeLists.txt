@@ -18,7 +18,8 @@ target_link_libraries(lit-sim PRIVATE lit_sim CLI11::CLI11 opencv_core opencv_im
 
 # lit-sim eval: the robots as clients of lit-server, when the DDS client library is built
 if(LIT_WITH_DDS)
-  target_sources(lit-sim PRIVATE remote.cpp)
-  target_link_libraries(lit-sim PRIVATE lit_client)
+  add_library(lit_sim_remote remote.cpp)
+  target_link_libraries(lit_sim_remote PUBLIC lit_sim lit_client)
+  target_link_libraries(lit-sim PRIVATE lit_sim_remote)
   target_compile_definitions(lit-sim PRIVATE LIT_SIM_REMOTE)
 endif()

@@ -1,0 +1,54 @@
+// test_sim_remote: simulated robots as clients of a real lit-server (loopback) run the same episode loop as
+// the in-process planner; the same observations and seeds give the same chunks, so the same actions.
+#include "eval.h"
+#include "integration/loopback.h"
+#include "remote.h"
+#include "tasks.h"
+
+#include <gtest/gtest.h>
+
+namespace {
+
+using namespace lit::sim;
+using namespace std::chrono_literals;
+
+TEST(SimRemote, ServedPolicyDrivesTheSameEpisodesAsInProcess) {
+    lit::test::TempDir dir;
+    const std::string ckpt = dir.file("tiny.safetensors");
+    lit::write_random_checkpoint(ckpt, lit::test::tiny_config(), lit::test::vocab, 3);
+    const int domain = 190;
+    lit::test::ServerProcess server({"--config", "configs/server.yaml", "--vendor", "cyclone", "--domain",
+                                     std::to_string(domain), "--model", "tiny=" + ckpt, "--log-level", "warn"});
+    const lit::wire::Options dds = lit::test::loopback(lit::wire::Vendor::cyclone, domain);
+    auto participant = lit::wire::Participant::create(dds);
+    auto client = [&] {
+        lit::ClientOptions o;
+        o.dds = dds, o.participant = participant, o.model = "tiny", o.timeout = 5000ms;
+        auto c = std::make_unique<lit::Client>(o);
+        EXPECT_TRUE(c->wait_for_server(20s));
+        return c;
+    };
+
+    Task t = find_task("goal_red_cube_plate");
+    t.max_steps = 8;
+    Episode ep = make_episode(t, 3);
+    ep.task = &t;
+    Env env(16);
+    ClientPlanner remote(client());
+    PolicyPlanner local(lit::Policy::load(ckpt));
+    std::vector<Action> served, in_process;
+    run_episode(env, ep, remote, 2, [&](const Obs&, const Action& a) { served.push_back(a); });
+    run_episode(env, ep, local, 2, [&](const Obs&, const Action& a) { in_process.push_back(a); });
+    ASSERT_EQ(served.size(), 8u);
+    ASSERT_EQ(in_process.size(), 8u);
+    for (size_t i = 0; i < served.size(); ++i)
+        for (int k = 0; k < 7; ++k) EXPECT_NEAR(served[i][k], in_process[i][k], 1e-4f) << "step " << i << " dim " << k;
+
+    // two robots in parallel, each its own client
+    std::vector<Outcome> out = evaluate({{ep}, {ep}}, [&](const Env&) { return std::make_unique<ClientPlanner>(client()); },
+                                        4, 2, 16, false);
+    ASSERT_EQ(out.size(), 2u);
+    for (const auto& o : out) EXPECT_EQ(o.steps, 8);
+}
+
+}  // namespace
