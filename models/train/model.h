@@ -126,7 +126,7 @@ TORCH_MODULE(ExpertLayer);
 // the condition of every expert layer, computed once per observation: keys/values of LN_cond(C_l).
 struct Condition {
     std::vector<torch::Tensor> kv;  // (B, C, 2d) per layer
-    torch::Tensor bias;             // (B, 1, 1, C)
+    torch::Tensor bias;             // (B, 1, 1, C), -inf at padded rows; undefined when no row can be padded
 };
 
 struct ExpertImpl : torch::nn::Module {
