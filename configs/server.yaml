@@ -14,7 +14,7 @@ models:
   checkpoints: {}             # more models outside the repository, name: path
 batching:                     # Triton's dynamic batcher semantics
   max_batch_size: 16
-  max_queue_delay_us: 300     # a lone request waits this long for company
+  max_queue_delay_us: 100     # a lone request waits this long for company; under load batches form anyway
   max_queue_size: 256         # BUSY beyond this
   instances: 1                # batch worker threads; the engine already uses every core in one batch
 status_period_ms: 1000

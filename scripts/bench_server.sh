@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Server benchmark of docs/performance.md ("Server"), measured side by side in one run on loopback:
-#   batching      lit-server with dynamic batching (max_batch_size 32, max_queue_delay 300 us)
+#   batching      lit-server with dynamic batching (max_batch_size 32, max_queue_delay 100 us)
 #   one_at_a_time lit-server with max_batch_size 1 (openpi's design)
 #   engine        the engine alone in-process, batch size = concurrency
 #   raw_dds       the DDS round trip of the same payload (lit-echo answers without computing)
@@ -27,7 +27,7 @@ serve() {  # serve <domain> <extra lit-server flags...>
   "$build/server/lit-server" --config configs/server.yaml --vendor "$vendor" --domain "$domain" --repository "$out/repo" \
     --log-level warn "$@" & pids+=($!)
 }
-serve "$base" --max-batch-size 32 --max-queue-delay-us 300
+serve "$base" --max-batch-size 32 --max-queue-delay-us 100
 serve $((base + 1)) --max-batch-size 1 --max-queue-delay-us 0
 "$build/client/lit-echo" --vendor "$vendor" --domain $((base + 2)) > /dev/null & pids+=($!)
 
