@@ -1,5 +1,6 @@
 // test_server_loopback: lit-server processes and clients on loopback, one DDS domain per test.
 // Every reply is compared with the engine run directly on the same observation and seed.
+#include "lit/broker.h"
 #include "loopback.h"
 #include "registry.h"
 
@@ -452,6 +453,36 @@ TEST(Server, ReplicasShareTheLoad) {
     for (int i = 0; i < 500 && ok_count("replica-a") + ok_count("replica-b") < 8; ++i) std::this_thread::sleep_for(10ms);
     EXPECT_EQ(ok_count("replica-a"), uint64_t(answered["replica-a"]));
     EXPECT_EQ(ok_count("replica-b"), uint64_t(answered["replica-b"]));
+}
+
+TEST(Server, BrokerHandsOutTheServersChunkOneTickAtATime) {
+    constexpr int domain = 132;
+    Repo repo;
+    ServerProcess server(server_args(Vendor::fastdds, domain, repo));
+    lit::Client client(client_options(Vendor::fastdds, domain));
+    ASSERT_TRUE(client.wait_for_server(20s));
+    // no blending here: merged chunks then hold rows of the same chunk whenever they arrive (blending is in test_broker)
+    lit::ActionBroker broker(client, {.replan_threshold = 0.5, .blend = false, .new_weight = 0.7f});
+    const Obs o = make_obs(3);  // the same observation and seed every tick: every chunk is this one
+    const lit::ActionChunk want = repo.policy->infer(o.obs);
+    auto row = [&](int h) { return std::vector<float>(want.actions.begin() + h * 7, want.actions.begin() + (h + 1) * 7); };
+    for (int tick = 0; tick < 12; ++tick) {
+        const auto a = broker.next(o.obs, 20s);
+        ASSERT_TRUE(a) << broker.last_error();
+        ASSERT_EQ(a->size(), 7u);
+        if (tick < 3) {  // the first chunk's own actions, before any newer chunk can be merged
+            for (size_t j = 0; j < 7; ++j) EXPECT_NEAR((*a)[j], row(tick)[j], 1e-4f) << "tick " << tick;
+        } else {  // later ticks: some row of the chunk, depending on when the next one arrived
+            bool found = false;
+            for (int h = 0; h < 4 && !found; ++h) {
+                bool same = true;
+                for (size_t j = 0; j < 7; ++j) same &= std::abs((*a)[j] - row(h)[j]) < 1e-4f;
+                found = same;
+            }
+            EXPECT_TRUE(found) << "tick " << tick;
+        }
+    }
+    EXPECT_EQ(broker.tick(), 12u);
 }
 
 // ---- failure and recovery ----
