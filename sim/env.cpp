@@ -107,9 +107,9 @@ Env::~Env() {
 }
 
 void Env::load(const Scene& scene) {
-    scene_ = scene;
-    scene_.image_size = std::max(image_size_, 1);
-    std::string xml = to_mjcf(scene_);
+    Scene s = scene;
+    s.image_size = std::max(image_size_, 1);
+    std::string xml = to_mjcf(s);
     auto vfs = std::make_unique<mjVFS>();
     mj_defaultVFS(vfs.get());
     mj_makeEmptyFileVFS(vfs.get(), "scene.xml", int(xml.size()));
@@ -127,7 +127,6 @@ void Env::load(const Scene& scene) {
     grip_site_ = mj_name2id(m_, mjOBJ_SITE, "grip");
     mj_forward(m_, d_);
     for (int i = 0; i < settle_steps; ++i) mj_step(m_, d_);
-    steps_ = 0;
     if (r_) r_->load(m_);
 }
 
@@ -153,7 +152,6 @@ void Env::step(const Action& a) {
     double g = (clip(a[6]) + 1) / 2 * 0.04;
     d_->ctrl[0] = d_->ctrl[1] = g;
     for (int i = 0; i < substeps; ++i) mj_step(m_, d_);
-    ++steps_;
 }
 
 Obs Env::observe_state() const {

@@ -57,18 +57,14 @@ public:
     Pose object_pose(const std::string& name) const;
     double object_speed(const std::string& name) const;  // linear speed, m/s
     bool touches_gripper(const std::string& name) const;  // any contact with the fingers or the palm
-    const Scene& scene() const { return scene_; }
     const mjModel_* model() const { return m_; }
-    int steps() const { return steps_; }
 
 private:
     struct Renderer;
-    Scene scene_;
     mjModel_* m_ = nullptr;
     mjData_* d_ = nullptr;
     std::unique_ptr<Renderer> r_;
     int image_size_;
-    int steps_ = 0;
     int palm_ = -1, mocap_ = -1, grip_site_ = -1;
     void render(int camera, std::vector<uint8_t>& out);
 };
