@@ -104,10 +104,29 @@ bool Client::wait_for_server(std::chrono::milliseconds timeout, size_t n_servers
         std::this_thread::sleep_for(std::chrono::milliseconds(5));
     }
     // matched here does not yet mean matched at the server (a Cyclone client and a Fast DDS server can
-    // take ~1 s): ping until every server answers, so the first request is not lost
-    while (Clock::now() < until)
-        if (control(msg::LIST, "", "", std::min(std::chrono::milliseconds(100), timeout)).size() >= n_servers)
-            return true;
+    // take ~1 s): ping every server on the policy topics until it answers, so the first request is not lost
+    for (const auto& id : servers()) {
+        bool answered = false;
+        while (!answered && Clock::now() < until) answered = ping(id, std::min(Clock::now() + std::chrono::milliseconds(100), until));
+        if (!answered) return false;
+    }
+    return true;
+}
+
+bool Client::ping(const std::string& server_id, Clock::time_point until) {
+    msg::Request r;
+    r.client_id(o_.client_id);
+    r.server_id(server_id);
+    std::future<msg::Reply> reply;
+    {
+        std::lock_guard lock(mutex_);
+        r.request_id(next_id_++);
+        reply = pending_[r.request_id()].get_future();
+    }
+    requests_->write(r);
+    if (reply.wait_until(until) == std::future_status::ready) return true;
+    std::lock_guard lock(mutex_);
+    pending_.erase(r.request_id());
     return false;
 }
 
@@ -250,22 +269,30 @@ std::vector<msg::ControlReply> Client::control(msg::ControlOp op, const std::str
     c.op(op);
     c.model(model);
     c.path(path);
-    size_t expected;
+    size_t expected = 0;
     {
         std::lock_guard lock(mutex_);
         c.request_id(next_id_++);
         control_pending_[c.request_id()];
-        expected = 0;
         for (const auto& [_, s] : servers_) expected += alive(s);
     }
-    control_requests_->write(c);
+    // sent again every 500 ms until every live server answered: the first copy can be lost while a
+    // server's endpoints are still matching (a repeated load of the same file is harmless)
+    auto next_send = Clock::now();
     for (;;) {
+        if (Clock::now() >= next_send) {
+            control_requests_->write(c);
+            next_send = Clock::now() + std::chrono::milliseconds(500);
+        }
         {
             std::lock_guard lock(mutex_);
             auto& got = control_pending_[c.request_id()];
-            if ((expected > 0 && got.size() >= expected) || Clock::now() >= until) {
-                auto out = std::move(got);
+            std::map<std::string, msg::ControlReply> by_server;
+            for (const auto& r : got) by_server.emplace(r.server_id(), r);  // the first reply of each server
+            if ((expected > 0 && by_server.size() >= expected) || Clock::now() >= until) {
                 control_pending_.erase(c.request_id());
+                std::vector<msg::ControlReply> out;
+                for (auto& [_, r] : by_server) out.push_back(std::move(r));
                 return out;
             }
         }

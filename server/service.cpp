@@ -116,6 +116,15 @@ void Server::shutdown() {
 void Server::on_request(const msg::Request& r) {
     const auto arrival = Clock::now();
     if (!r.server_id().empty() && r.server_id() != o_.server_id) return;  // addressed to another replica
+    if (r.images().empty() && r.state().empty() && r.instruction().empty()) {  // handshake ping (lit.idl)
+        msg::Reply ping;
+        ping.client_id(r.client_id());
+        ping.request_id(r.request_id());
+        ping.server_id(o_.server_id);
+        ping.status(msg::OK);
+        replies_->write(ping);
+        return;
+    }
     if (closed_) return reply_error(r, msg::BUSY, "server is shutting down", arrival);
     const auto model = registry_.get(r.model());
     if (!model)
@@ -221,7 +230,9 @@ void Server::control_loop() {
             bool changed = false;
             msg::ControlReply r = handle_control(registry_, o_.repository, c, changed);
             r.server_id(o_.server_id);
-            spdlog::info("control from {}: {}", c.client_id(), r.message().empty() ? "list" : r.message());
+            // clients ping with LIST while they connect: only changes are worth an info line
+            if (c.op() == msg::LIST) spdlog::debug("control from {}: list", c.client_id());
+            else spdlog::info("control from {}: {}", c.client_id(), r.message());
             control_replies_->write(r);
             changed_any |= changed;
         }

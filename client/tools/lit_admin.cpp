@@ -10,7 +10,7 @@ int main(int argc, char** argv) {
     CLI::App app{"lit-admin: model control of lit-server replicas"};
     lit::tools::DdsFlags dds;
     dds.add(app);
-    int timeout_ms = 10000, wait_ms = 10000;
+    int timeout_ms = 10000, wait_ms = 15000;
     app.add_option("--timeout-ms", timeout_ms, "how long to collect replies")->capture_default_str();
     app.add_option("--wait-ms", wait_ms, "how long to wait for servers")->capture_default_str();
     std::string model, path;

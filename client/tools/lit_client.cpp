@@ -10,7 +10,7 @@ int main(int argc, char** argv) {
     std::vector<std::string> images;
     std::string instruction, state, model;
     uint64_t seed = 0;
-    int timeout_ms = 2000, wait_ms = 5000;
+    int timeout_ms = 2000, wait_ms = 15000;
     app.add_option("--image", images, "camera=path.png|jpg, once per camera")->required();
     app.add_option("--instruction", instruction)->required();
     app.add_option("--state", state, "robot state, comma-separated")->required();

@@ -163,7 +163,7 @@ int main(int argc, char** argv) {
     std::vector<double> rates;
     double duration = 10, warmup = 1;
     size_t max_requests = 1000000;
-    int timeout_ms = 5000, wait_ms = 10000;
+    int timeout_ms = 5000, wait_ms = 15000;
     app.add_option("--image", images, "camera=path.png|jpg, once per camera")->capture_default_str();
     app.add_option("--instruction", instruction)->capture_default_str();
     app.add_option("--state", state)->capture_default_str();

@@ -82,6 +82,7 @@ private:
     InferResult send(msg::Request request);
     std::string pick_server(const std::string& avoid);
     bool wait_matched(std::chrono::steady_clock::time_point until) const;
+    bool ping(const std::string& server_id, std::chrono::steady_clock::time_point until);
     void on_reply(const msg::Reply& r);
     void on_metadata(const msg::Metadata& m);
     void on_status(const msg::ServerStatus& s);
