@@ -14,7 +14,7 @@ export OMP_NUM_THREADS=${OMP_NUM_THREADS:-1}
 build=${1:-build-dds}
 vendor=${2:-fastdds}
 secs=${3:-5}
-base=$((150 + RANDOM % 40))
+base=$((200 + RANDOM % 20))  # away from the tests' domains (120-132, 190)
 out=$(mktemp -d /tmp/lit_bench.XXXX)
 mkdir -p "$out/repo"
 "$build/models/lit-ckpt" init --config configs/models/small.yaml --out "$out/repo/small.safetensors" --seed 1 > /dev/null
