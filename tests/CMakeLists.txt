@@ -24,8 +24,9 @@ if(LIT_WITH_DDS)
   lit_add_test(test_broker SOURCES test_broker.cpp LIBS lit_client)
   # real lit-server processes on loopback; each test on its own domain so ctest -j works
   lit_add_test(test_server_loopback SOURCES integration/test_server_loopback.cpp LIBS lit_server lit_client)
-  target_compile_definitions(test_server_loopback PRIVATE LIT_SERVER_BIN="$<TARGET_FILE:lit-server>")
-  add_dependencies(test_server_loopback lit-server)
+  target_compile_definitions(test_server_loopback PRIVATE LIT_SERVER_BIN="$<TARGET_FILE:lit-server>"
+    LIT_LOAD_BIN="$<TARGET_FILE:lit-load>" LIT_CLIENT_BIN="$<TARGET_FILE:lit-client>" LIT_ADMIN_BIN="$<TARGET_FILE:lit-admin>")
+  add_dependencies(test_server_loopback lit-server lit-load lit-client lit-admin)
 endif()
 if(LIT_WITH_MUJOCO)
   # the MuJoCo benchmark: tiny images and state-only rollouts keep these fast

@@ -4,6 +4,8 @@
 #include "loopback.h"
 #include "registry.h"
 
+#include <nlohmann/json.hpp>
+
 #include <atomic>
 #include <fstream>
 #include <map>
@@ -483,6 +485,48 @@ TEST(Server, BrokerHandsOutTheServersChunkOneTickAtATime) {
         }
     }
     EXPECT_EQ(broker.tick(), 12u);
+}
+
+// ---- tools ----
+
+TEST(Tools, LitLoadLitClientAndLitAdminAgainstAServer) {
+    constexpr int domain = 133;
+    Repo repo;
+    ServerProcess server(server_args(Vendor::fastdds, domain, repo));
+    const std::string dds = " --vendor cyclone --domain " + std::to_string(domain);
+    const std::string json = repo.dir.file("load.json"), csv = repo.dir.file("load.csv");
+    // bounded by count: 20 requests per step, whatever the time
+    const std::string load = std::string(LIT_LOAD_BIN) + dds + " --concurrency 1,4 --duration-s 60 --warmup-s 0" +
+                             " --max-requests 20 --json " + json + " --csv " + csv + " > /dev/null";
+    ASSERT_EQ(std::system(load.c_str()), 0);
+    const auto steps = nlohmann::json::parse(std::ifstream(json));
+    ASSERT_EQ(steps.size(), 2u);
+    for (const auto& s : steps) {
+        EXPECT_EQ(s["requests"], 20);
+        EXPECT_EQ(s["status"]["OK"], 20);
+        EXPECT_GT(s["p99_ms"].get<double>(), 0.0);
+        EXPECT_GE(s["p99_ms"].get<double>(), s["p50_ms"].get<double>());
+    }
+    std::ifstream in(csv);
+    std::string header, line;
+    std::getline(in, header);
+    EXPECT_EQ(header.rfind("label,mode,load,requests,throughput_rps,p50_ms", 0), 0u);
+    int rows = 0;
+    while (std::getline(in, line)) ++rows;
+    EXPECT_EQ(rows, 2);
+
+    const std::string client = std::string(LIT_CLIENT_BIN) + dds +
+                               " --image agentview=examples/obs/agentview.png --image wrist=examples/obs/wrist.png" +
+                               " --instruction 'pick up the red cube' --state 0,0,0,0,0,0,0,0 > /dev/null";
+    EXPECT_EQ(std::system(client.c_str()), 0);
+    const std::string bad_client = std::string(LIT_CLIENT_BIN) + dds + " --image agentview=examples/obs/agentview.png" +
+                                   " --instruction 'pick up' --state 0,0 > /dev/null 2>&1";
+    EXPECT_EQ(WEXITSTATUS(std::system(bad_client.c_str())), 2);  // refused before sending
+
+    const std::string admin = std::string(LIT_ADMIN_BIN) + dds;
+    EXPECT_EQ(std::system((admin + " list > /dev/null").c_str()), 0);
+    EXPECT_EQ(WEXITSTATUS(std::system((admin + " load tiny --path /nonexistent > /dev/null").c_str())), 2);
+    EXPECT_EQ(std::system((admin + " unload tiny > /dev/null").c_str()), 0);
 }
 
 // ---- failure and recovery ----
