@@ -408,7 +408,7 @@ TEST(Server, BusyDeadlineExceededAndGracefulDrain) {
     const Obs a = make_obs(1), b = make_obs(2), c = make_obs(3);
     peer.send(1, a, 0);
     peer.send(2, b, 0);
-    peer.send(3, c, lit::wire::now_ns() + 300'000'000);  // expires in the queue after 300 ms
+    peer.send(3, c, lit::wire::now_ns() + 2'000'000'000);  // expires in the queue after 2 s
     peer.send(4, c, 0);                                   // the queue holds 3: BUSY
     peer.send(5, c, lit::wire::now_ns() - 1'000'000);     // already past at arrival
     const auto busy = peer.wait(4), late = peer.wait(5), expired = peer.wait(3);
