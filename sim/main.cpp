@@ -98,7 +98,9 @@ std::vector<Job> make_jobs(const EvalArgs& a) {
 }
 
 // the episodes of eval-local and eval: the same jobs, the same loop, only the planner differs.
-void run_and_report(const EvalArgs& a, const PlannerFactory& make, const std::string& planner, int n_exec) {
+// extra: more to report after the episodes ran (the served policy's latency), as json, or null.
+void run_and_report(const EvalArgs& a, const PlannerFactory& make, const std::string& planner, int n_exec,
+                    const std::function<json()>& extra = {}) {
     std::vector<Job> jobs = make_jobs(a);
     auto t0 = std::chrono::steady_clock::now();
     std::vector<Outcome> outcomes = evaluate(jobs, make, n_exec, a.jobs, a.size, true);
@@ -106,8 +108,20 @@ void run_and_report(const EvalArgs& a, const PlannerFactory& make, const std::st
     summary["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     summary["planner"] = planner;
     summary["n_exec"] = n_exec;
-    std::ofstream(a.out + ".json") << summary.dump(2) << "\n";
     std::string md = to_markdown(summary);
+    if (extra) {
+        const json e = extra();
+        summary["latency"] = e;
+        char line[256];
+        std::snprintf(line, sizeof line,
+                      "\nlatency over %zu requests: round trip p50 %.1f ms, p99 %.1f ms; server (queue + preprocess + "
+                      "inference) p50 %.1f ms; mean batch size %.2f\n",
+                      e["requests"].get<size_t>(), e["round_trip"]["p50_ms"].get<double>(),
+                      e["round_trip"]["p99_ms"].get<double>(), e["server"]["p50_ms"].get<double>(),
+                      e["mean_batch_size"].get<double>());
+        md += line;
+    }
+    std::ofstream(a.out + ".json") << summary.dump(2) << "\n";
     std::ofstream(a.out + ".md") << md;
     std::printf("%s\nwrote %s.md and %s.json\n", md.c_str(), a.out.c_str(), a.out.c_str());
 }
@@ -142,11 +156,16 @@ void eval_remote(const EvalArgs& a, const RemoteArgs& r) {
     };
     if (!client()->wait_for_server(std::chrono::milliseconds(r.wait_ms)))
         throw std::runtime_error("no lit-server on " + r.vendor + " domain " + std::to_string(r.domain));
-    run_and_report(a, [&](const Env&) {
-        auto c = client();
-        c->wait_for_server(std::chrono::milliseconds(r.wait_ms));
-        return std::make_unique<ClientPlanner>(std::move(c));
-    }, "lit-server " + (r.model.empty() ? std::string("default model") : r.model), a.exec);
+    LatencyLog latency;
+    run_and_report(
+        a,
+        [&](const Env&) {
+            auto c = client();
+            c->wait_for_server(std::chrono::milliseconds(r.wait_ms));
+            return std::make_unique<ClientPlanner>(std::move(c), &latency);
+        },
+        "lit-server " + (r.model.empty() ? std::string("default model") : r.model), a.exec,
+        [&] { return latency.summary(); });
 }
 #endif
 

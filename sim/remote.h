@@ -7,18 +7,34 @@
 #include "eval.h"
 #include "lit/client.h"
 
+#include <nlohmann/json.hpp>
+
 #include <memory>
+#include <mutex>
 
 namespace lit::sim {
 
+// what the robots saw of the server: round trips, the server's own time, batch sizes; shared by all robots.
+class LatencyLog {
+public:
+    void add(const lit::InferResult& r);
+    // p50/p90/p99 of round trip and server time (queue + preprocess + inference), mean batch size
+    nlohmann::json summary() const;
+
+private:
+    mutable std::mutex mutex_;
+    std::vector<double> round_trip_ms_, server_ms_, batch_size_;
+};
+
 class ClientPlanner : public Planner {
 public:
-    explicit ClientPlanner(std::unique_ptr<lit::Client> client) : client_(std::move(client)) {}
+    ClientPlanner(std::unique_ptr<lit::Client> client, LatencyLog* log) : client_(std::move(client)), log_(log) {}
     void reset(const Episode& ep) override { seed_ = ep.seed, calls_ = 0; }
     std::vector<Action> plan(const Obs& obs, const std::string& instruction) override;
 
 private:
     std::unique_ptr<lit::Client> client_;
+    LatencyLog* log_;
     uint64_t seed_ = 0, calls_ = 0;
 };
 
