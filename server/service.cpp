@@ -227,9 +227,22 @@ void Server::control_loop() {
         lock.unlock();
         bool changed_any = false;
         for (const auto& c : todo) {
+            // clients resend a command until it is answered: a copy already run gets the same reply again,
+            // so a resent unload or swap is not run twice (a second unload would answer UNKNOWN_MODEL)
+            const auto key = std::make_pair(c.client_id(), c.request_id());
+            if (auto done = answered_controls_.find(key); done != answered_controls_.end()) {
+                control_replies_->write(done->second);
+                continue;
+            }
             bool changed = false;
             msg::ControlReply r = handle_control(registry_, o_.repository, c, changed);
             r.server_id(o_.server_id);
+            answered_controls_.emplace(key, r);
+            answered_order_.push_back(key);
+            if (answered_order_.size() > max_answered_controls) {
+                answered_controls_.erase(answered_order_.front());
+                answered_order_.pop_front();
+            }
             // clients ping with LIST while they connect: only changes are worth an info line
             if (c.op() == msg::LIST) spdlog::debug("control from {}: list", c.client_id());
             else spdlog::info("control from {}: {}", c.client_id(), r.message());

@@ -12,6 +12,7 @@
 #include <atomic>
 #include <condition_variable>
 #include <deque>
+#include <map>
 #include <memory>
 #include <string>
 #include <thread>
@@ -78,6 +79,10 @@ private:
     std::deque<msg::ControlRequest> commands_;
     bool stopping_ = false;
     std::thread control_thread_, status_thread_;
+    // replies of recent control commands by (client id, request id), for resent copies; control thread only
+    static constexpr size_t max_answered_controls = 256;
+    std::map<std::pair<std::string, uint64_t>, msg::ControlReply> answered_controls_;
+    std::deque<std::pair<std::string, uint64_t>> answered_order_;
     std::once_flag shutdown_once_;
 };
 
