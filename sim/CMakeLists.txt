@@ -11,7 +11,7 @@ add_library(lit_sim
 target_include_directories(lit_sim PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${HDF5_INCLUDE_DIRS})
 target_link_libraries(lit_sim
   PUBLIC lit_engine mujoco::mujoco nlohmann_json::nlohmann_json
-  PRIVATE OpenGL::EGL opencv_core opencv_imgproc ${HDF5_CXX_LIBRARIES} ${HDF5_LIBRARIES})
+  PRIVATE OpenGL::EGL opencv_core opencv_imgproc opencv_imgcodecs opencv_videoio ${HDF5_CXX_LIBRARIES} ${HDF5_LIBRARIES})
 
 add_executable(lit-sim main.cpp)
 target_link_libraries(lit-sim PRIVATE lit_sim CLI11::CLI11 opencv_core opencv_imgproc opencv_imgcodecs)

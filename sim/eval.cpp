@@ -2,6 +2,10 @@
 
 #include "perturb.h"
 
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/videoio.hpp>
+
 #include <atomic>
 #include <cstdio>
 #include <map>
@@ -121,8 +125,40 @@ std::vector<Action> PolicyPlanner::plan(const Obs& obs, const std::string& instr
     return to_actions(c.actions.data(), c.horizon, c.action_dim);
 }
 
+void write_success_chart(const json& summary, const std::string& path) {
+    std::vector<std::pair<std::string, double>> bars;
+    for (const char* group : {"suites", "dimensions"})
+        if (summary.contains(group))
+            for (const auto& [name, t] : summary[group].items()) bars.emplace_back(name, t["success_rate"].get<double>());
+    const int bar_w = 70, gap = 20, h = 360, top = 40, bottom = 110, w = std::max(400, int(bars.size()) * (bar_w + gap) + gap);
+    cv::Mat img(h, w, CV_8UC3, cv::Scalar(255, 255, 255));
+    const int base = h - bottom, span = base - top;
+    cv::putText(img, "success rate", {gap, 25}, cv::FONT_HERSHEY_SIMPLEX, 0.6, {0, 0, 0}, 1, cv::LINE_AA);
+    for (int pct = 0; pct <= 100; pct += 25) {
+        const int y = base - span * pct / 100;
+        cv::line(img, {gap / 2, y}, {w - gap / 2, y}, {220, 220, 220}, 1);
+        cv::putText(img, std::to_string(pct) + "%", {w - 45, y - 3}, cv::FONT_HERSHEY_SIMPLEX, 0.4, {120, 120, 120}, 1,
+                    cv::LINE_AA);
+    }
+    for (size_t i = 0; i < bars.size(); ++i) {
+        const int x = gap + int(i) * (bar_w + gap), y = base - int(span * bars[i].second);
+        cv::rectangle(img, {x, y}, {x + bar_w, base}, {180, 120, 40}, cv::FILLED);
+        char label[32];
+        std::snprintf(label, sizeof label, "%.0f%%", 100 * bars[i].second);
+        cv::putText(img, label, {x + 12, y - 6}, cv::FONT_HERSHEY_SIMPLEX, 0.5, {0, 0, 0}, 1, cv::LINE_AA);
+        // names under the bars, turned 90 degrees so long dimension names fit
+        cv::Mat text(bar_w, bottom - 10, CV_8UC3, cv::Scalar(255, 255, 255));
+        cv::putText(text, bars[i].first.substr(0, 14), {4, bar_w / 2 + 5}, cv::FONT_HERSHEY_SIMPLEX, 0.45, {0, 0, 0}, 1,
+                    cv::LINE_AA);
+        cv::Mat turned;
+        cv::rotate(text, turned, cv::ROTATE_90_CLOCKWISE);
+        turned.copyTo(img(cv::Rect(x, base + 5, turned.cols, turned.rows)));
+    }
+    cv::imwrite(path, img);
+}
+
 std::vector<Outcome> evaluate(const std::vector<Job>& jobs, const PlannerFactory& make, int n_exec, int threads,
-                              int image_size, bool progress) {
+                              int image_size, bool progress, int videos, const std::string& video_prefix) {
     std::vector<Outcome> out(jobs.size());
     std::atomic<size_t> next{0}, done{0}, ok{0};
     std::mutex print;
@@ -133,7 +169,23 @@ std::vector<Outcome> evaluate(const std::vector<Job>& jobs, const PlannerFactory
             std::unique_ptr<Planner> planner = make(env);
             for (size_t i; (i = next++) < jobs.size();) {
                 const Job& j = jobs[i];
-                EpisodeResult r = run_episode(env, j.ep, *planner, n_exec);
+                cv::VideoWriter video;
+                StepHook record;
+                if (int(i) < videos && image_size > 0) {
+                    const std::string file = video_prefix + "_" + std::to_string(i) + "_" + j.ep.task->name + ".avi";
+                    video.open(file, cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), 20.0,
+                               cv::Size(2 * image_size, image_size));
+                    if (!video.isOpened()) throw std::runtime_error("cannot write " + file);
+                    record = [&video](const Obs& o, const Action&) {
+                        cv::Mat agent(o.size, o.size, CV_8UC3, const_cast<uint8_t*>(o.agentview.data()));
+                        cv::Mat wrist(o.size, o.size, CV_8UC3, const_cast<uint8_t*>(o.wrist.data()));
+                        cv::Mat both, bgr;
+                        cv::hconcat(agent, wrist, both);
+                        cv::cvtColor(both, bgr, cv::COLOR_RGB2BGR);
+                        video.write(bgr);
+                    };
+                }
+                EpisodeResult r = run_episode(env, j.ep, *planner, n_exec, record);
                 out[i] = {j.ep.task->suite, j.ep.task->name, j.dimension, j.level, r.success, r.steps};
                 ok += r.success;
                 size_t n = ++done;

@@ -54,8 +54,9 @@ struct Job {
 using PlannerFactory = std::function<std::unique_ptr<Planner>(const Env& env)>;
 
 // runs the jobs on `threads` workers, each with its own Env (EGL context); a progress bar on stderr.
+// The first `videos` jobs are recorded (agentview | wrist, 20 fps MJPG) to <video_prefix>_<job>_<task>.avi.
 std::vector<Outcome> evaluate(const std::vector<Job>& jobs, const PlannerFactory& make, int n_exec, int threads,
-                              int image_size, bool progress);
+                              int image_size, bool progress, int videos = 0, const std::string& video_prefix = "");
 
 // the engine's observation of one step: both cameras as raw RGB (borrowing obs's bytes), the 8-D state.
 lit::Observation to_observation(const Obs& obs, const std::string& instruction, uint64_t seed);
@@ -77,5 +78,7 @@ private:
 // success per task, per suite and per perturbation dimension; Overall = unweighted mean of the dimensions.
 nlohmann::json summarize(const std::vector<Outcome>& outcomes);
 std::string to_markdown(const nlohmann::json& summary);
+// a bar chart of success per suite and per dimension (PNG).
+void write_success_chart(const nlohmann::json& summary, const std::string& path);
 
 }  // namespace lit::sim

@@ -74,7 +74,7 @@ void collect(const CollectArgs& a) {
 struct EvalArgs {
     std::string checkpoint, manifest, suite = "all", dimension, out = "sim_eval";
     bool expert = false;
-    int episodes = -1, exec = 4, jobs = 2, size = 128, max_instances = 0;
+    int episodes = -1, exec = 4, jobs = 2, size = 128, max_instances = 0, videos = 0;
     uint64_t seed = 0;
 };
 
@@ -103,7 +103,7 @@ void run_and_report(const EvalArgs& a, const PlannerFactory& make, const std::st
                     const std::function<json()>& extra = {}) {
     std::vector<Job> jobs = make_jobs(a);
     auto t0 = std::chrono::steady_clock::now();
-    std::vector<Outcome> outcomes = evaluate(jobs, make, n_exec, a.jobs, a.size, true);
+    std::vector<Outcome> outcomes = evaluate(jobs, make, n_exec, a.jobs, a.size, true, a.videos, a.out);
     json summary = summarize(outcomes);
     summary["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     summary["planner"] = planner;
@@ -122,8 +122,10 @@ void run_and_report(const EvalArgs& a, const PlannerFactory& make, const std::st
         md += line;
     }
     std::ofstream(a.out + ".json") << summary.dump(2) << "\n";
+    write_success_chart(summary, a.out + ".png");
     std::ofstream(a.out + ".md") << md;
-    std::printf("%s\nwrote %s.md and %s.json\n", md.c_str(), a.out.c_str(), a.out.c_str());
+    std::printf("%s\nwrote %s.md, %s.json and %s.png (success chart)%s\n", md.c_str(), a.out.c_str(), a.out.c_str(),
+                a.out.c_str(), a.videos > 0 ? ", and rollout videos" : "");
 }
 
 void eval_local(const EvalArgs& a) {
@@ -231,6 +233,7 @@ int main(int argc, char** argv) {
         e->add_option("--max-instances", ea.max_instances, "at most this many manifest instances (0: all)");
         e->add_option("--episodes", ea.episodes, "unperturbed episodes per task (default 10, 0 with --manifest)");
         e->add_option("--exec", ea.exec, "actions executed from each chunk before replanning")->capture_default_str();
+        e->add_option("--videos", ea.videos, "record the first N episodes as PREFIX_<i>_<task>.avi");
         e->add_option("--jobs", ea.jobs, "simulated robots in parallel")->capture_default_str();
         e->add_option("--size", ea.size, "image side in pixels; 0: no cameras (--expert only)")
             ->capture_default_str()

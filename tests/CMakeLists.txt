@@ -34,6 +34,7 @@ if(LIT_WITH_MUJOCO)
     lit_add_test(${t} SOURCES ${t}.cpp LIBS lit_sim)
   endforeach()
   target_link_libraries(test_sim_dataset PRIVATE ${HDF5_CXX_LIBRARIES} ${HDF5_LIBRARIES})
+  target_link_libraries(test_sim_eval PRIVATE opencv_core opencv_imgcodecs opencv_videoio)
   if(LIT_WITH_DDS)
     # the same episodes through a real lit-server on loopback
     lit_add_test(test_sim_remote SOURCES test_sim_remote.cpp LIBS lit_sim_remote)

@@ -4,6 +4,8 @@
 #include "tasks.h"
 
 #include <gtest/gtest.h>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/videoio.hpp>
 
 #include <filesystem>
 
@@ -61,6 +63,37 @@ TEST(SimEval, CheckpointPlansInProcess) {
         EXPECT_EQ(o.steps, 6);
         EXPECT_FALSE(o.success);
     }
+}
+
+// the first `videos` episodes are recorded, one frame per step, agentview beside wrist; the others are not.
+TEST(SimEval, RecordsRolloutVideosOfTheFirstEpisodes) {
+    Task t = find_task("goal_red_cube_plate");
+    t.max_steps = 7;
+    Episode ep = make_episode(t, 0);
+    ep.task = &t;
+    const auto prefix = (std::filesystem::temp_directory_path() / ("lit_sim_video_" + std::to_string(::getpid()))).string();
+    evaluate({{ep}, {ep}}, [](const Env&) { return std::make_unique<CountingPlanner>(); }, 4, 1, 16, false, 1, prefix);
+    const std::string first = prefix + "_0_goal_red_cube_plate.avi", second = prefix + "_1_goal_red_cube_plate.avi";
+    EXPECT_FALSE(std::filesystem::exists(second));
+    cv::VideoCapture video(first);
+    ASSERT_TRUE(video.isOpened());
+    int frames = 0;
+    for (cv::Mat frame; video.read(frame); ++frames) EXPECT_EQ(frame.size(), cv::Size(32, 16));
+    EXPECT_EQ(frames, 7);
+    std::filesystem::remove(first);
+}
+
+TEST(SimEval, SuccessChartDrawsOneBarPerSuiteAndDimension) {
+    Outcome a{"goal", "goal_red_cube_plate", "nominal", 0, true, 5}, b{"goal", "goal_red_cube_plate", "nominal", 0, false, 9};
+    const auto path = (std::filesystem::temp_directory_path() / ("lit_sim_chart_" + std::to_string(::getpid()) + ".png")).string();
+    write_success_chart(summarize({a, b}), path);
+    const cv::Mat img = cv::imread(path);
+    std::filesystem::remove(path);
+    ASSERT_FALSE(img.empty());
+    // bar colour (BGR 180, 120, 40) fills half the plot height for 50%: count its rows in the first bar's column
+    int rows = 0;
+    for (int y = 0; y < img.rows; ++y) rows += img.at<cv::Vec3b>(y, 50) == cv::Vec3b(180, 120, 40);
+    EXPECT_NEAR(rows, (360 - 110 - 40) / 2, 2);
 }
 
 TEST(SimEval, OverallIsTheUnweightedMeanOfDimensions) {
