@@ -28,7 +28,8 @@ private:
 
 class ClientPlanner : public Planner {
 public:
-    ClientPlanner(std::unique_ptr<lit::Client> client, LatencyLog* log) : client_(std::move(client)), log_(log) {}
+    explicit ClientPlanner(std::unique_ptr<lit::Client> client, LatencyLog* log = nullptr)
+        : client_(std::move(client)), log_(log) {}
     void reset(const Episode& ep) override { seed_ = ep.seed, calls_ = 0; }
     std::vector<Action> plan(const Obs& obs, const std::string& instruction) override;
 
