@@ -6,7 +6,7 @@ stages:
   - {name: stage1, conditioning: stage1, pose_decoder: none, freeze_backbone: true}
   - {name: stage2, conditioning: lit, pose_decoder: latent}
 model_config: configs/models/bench.yaml
-steps: 6000             # 2000 stage 1 + 4000 stage 2
+steps: 9000             # 3000 stage 1 + 6000 stage 2
 batch_size: 32
 flow_samples_per_obs: 4 # (tau, eps) draws per observation, one encoding
 lr: 3.0e-4
