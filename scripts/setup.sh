@@ -10,8 +10,8 @@ packages=(
   libtorch-dev libhdf5-dev
   # DDS, both vendors
   libfastrtps-dev libfastcdr-dev fastddsgen fastdds-tools cyclonedds-dev cyclonedds-tools
-  # simulation (libqhull-dev: mujoco's CMake target names its include dir)
-  libmujoco-dev libqhull-dev libegl-dev libegl-mesa0 libgl-dev
+  # simulation (libqhull-dev: mujoco's CMake target names its include dir; libgl1-mesa-dri: llvmpipe for EGL)
+  libmujoco-dev libqhull-dev libegl-dev libegl-mesa0 libgl-dev libgl1-mesa-dri
   # tests and benchmarks
   libgtest-dev libgmock-dev libbenchmark-dev
   # fuzzing and sanitizers
