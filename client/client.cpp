@@ -32,15 +32,9 @@ Client::Client(ClientOptions options) : o_(std::move(options)) {
     if (o_.client_id.empty()) o_.client_id = default_client_id();
     dds_ = o_.participant ? o_.participant : wire::Participant::create(o_.dds);
     requests_ = dds_->writer<msg::Request>();
-    control_requests_ = dds_->writer<msg::ControlRequest>();
     replies_ = dds_->reader<msg::Reply>([this](const msg::Reply& r) { on_reply(r); });
     metadata_ = dds_->reader<msg::Metadata>([this](const msg::Metadata& m) { on_metadata(m); });
     status_ = dds_->reader<msg::ServerStatus>([this](const msg::ServerStatus& s) { on_status(s); });
-    control_replies_ = dds_->reader<msg::ControlReply>([this](const msg::ControlReply& r) {
-        if (r.client_id() != o_.client_id) return;
-        std::lock_guard lock(mutex_);
-        if (auto it = control_pending_.find(r.request_id()); it != control_pending_.end()) it->second.push_back(r);
-    });
 }
 
 Client::~Client() {
@@ -260,6 +254,18 @@ InferResult Client::send(msg::Request request) {
 
 std::vector<msg::ControlReply> Client::control(msg::ControlOp op, const std::string& model, const std::string& path,
                                                std::chrono::milliseconds timeout) {
+    {
+        // made on first use: in secure mode a client identity may not publish control commands at all
+        std::lock_guard lock(control_mutex_);
+        if (!control_requests_) {
+            control_requests_ = dds_->writer<msg::ControlRequest>();
+            control_replies_ = dds_->reader<msg::ControlReply>([this](const msg::ControlReply& r) {
+                if (r.client_id() != o_.client_id) return;
+                std::lock_guard lock(mutex_);
+                if (auto it = control_pending_.find(r.request_id()); it != control_pending_.end()) it->second.push_back(r);
+            });
+        }
+    }
     const auto until = Clock::now() + timeout;
     wait_matched(until);
     while ((control_requests_->matched() < 1 || control_replies_->matched() < 1) && Clock::now() < until)

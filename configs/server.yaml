@@ -6,6 +6,7 @@ dds:
   # loopback-only profiles for one host; configs/qos/fastdds.xml and cyclone.xml for a real network
   fastdds_profiles: configs/qos/fastdds_loopback.xml
   cyclone_config: configs/qos/cyclone_loopback.xml
+  security_enclave: ""        # empty: no DDS Security; e.g. keystore/enclaves/lit-server (configs/server_secure.yaml)
 models:
   repository: models/repo     # serves every <name>.safetensors in it
   default: ""                 # empty: the first model by name

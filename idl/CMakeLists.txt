@@ -32,3 +32,13 @@ target_include_directories(lit_wire PUBLIC include ${GEN})
 target_link_libraries(lit_wire
   PUBLIC fastcdr
   PRIVATE fastrtps CycloneDDS::ddsc spdlog::spdlog)
+# Cyclone loads its DDS Security plugins by path at run time; Debian puts them in a private folder.
+find_library(LIT_CYCLONE_SECURITY_AUTH dds_security_auth PATH_SUFFIXES libddsc0debian)
+if(LIT_CYCLONE_SECURITY_AUTH)
+  get_filename_component(LIT_CYCLONE_SECURITY_DIR ${LIT_CYCLONE_SECURITY_AUTH} DIRECTORY)
+  set(LIT_CYCLONE_SECURITY_DIR ${LIT_CYCLONE_SECURITY_DIR}/)
+else()
+  message(STATUS "Cyclone DDS Security plugins not found: secure mode relies on the dynamic linker's path")
+endif()
+set_source_files_properties(src/cyclone_transport.cpp PROPERTIES
+  COMPILE_DEFINITIONS "LIT_CYCLONE_SECURITY_DIR=\"${LIT_CYCLONE_SECURITY_DIR}\"")

@@ -25,11 +25,12 @@ ServerOptions load_server_options(const std::string& path) {
         refuse_unknown(y, path, {"server_id", "dds", "models", "batching", "status_period_ms"});
         o.server_id = y["server_id"].as<std::string>("");
         if (const auto d = y["dds"]) {
-            refuse_unknown(d, path + ": dds", {"vendor", "domain", "fastdds_profiles", "cyclone_config"});
+            refuse_unknown(d, path + ": dds", {"vendor", "domain", "fastdds_profiles", "cyclone_config", "security_enclave"});
             o.dds.vendor = wire::parse_vendor(d["vendor"].as<std::string>("fastdds"));
             o.dds.domain = d["domain"].as<int>(0);
             o.dds.fastdds_profiles = d["fastdds_profiles"].as<std::string>("");
             o.dds.cyclone_config = d["cyclone_config"].as<std::string>("");
+            o.dds.security_enclave = d["security_enclave"].as<std::string>("");
         }
         if (const auto m = y["models"]) {
             refuse_unknown(m, path + ": models", {"repository", "default", "watch", "watch_interval_ms", "checkpoints"});

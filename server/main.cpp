@@ -10,7 +10,7 @@
 
 int main(int argc, char** argv) {
     CLI::App app{"lit-server: serve LIT policies over DDS"};
-    std::string config, vendor, fastdds_profiles, cyclone_config, repository, server_id, log_level = "info";
+    std::string config, vendor, fastdds_profiles, cyclone_config, security_enclave, repository, server_id, log_level = "info";
     std::vector<std::string> models;
     int domain = -1, max_batch = 0, max_queue = 0, instances = 0;
     int64_t max_delay_us = -1;
@@ -20,6 +20,7 @@ int main(int argc, char** argv) {
     app.add_option("--domain", domain, "DDS domain id");
     app.add_option("--fastdds-profiles", fastdds_profiles, "Fast DDS XML profiles");
     app.add_option("--cyclone-config", cyclone_config, "Cyclone DDS config file");
+    app.add_option("--security-enclave", security_enclave, "DDS Security: keystore/enclaves/<identity> (secure mode)");
     app.add_option("--repository", repository, "folder of <name>.safetensors");
     app.add_option("--model", models, "name=checkpoint.safetensors, repeatable");
     app.add_option("--server-id", server_id, "replica name");
@@ -45,6 +46,7 @@ int main(int argc, char** argv) {
         if (domain >= 0) o.dds.domain = domain;
         if (!fastdds_profiles.empty()) o.dds.fastdds_profiles = fastdds_profiles;
         if (!cyclone_config.empty()) o.dds.cyclone_config = cyclone_config;
+        if (!security_enclave.empty()) o.dds.security_enclave = security_enclave;
         if (!repository.empty()) o.repository = repository;
         if (!server_id.empty()) o.server_id = server_id;
         for (const auto& m : models) {

@@ -8,7 +8,7 @@
 
 namespace lit::tools {
 
-// --vendor, --domain and each vendor's config file; defaults stay on loopback (one host).
+// --vendor, --domain, each vendor's config file and the security enclave; defaults stay on loopback (one host).
 struct DdsFlags {
     std::string vendor = "fastdds";
     wire::Options options{.fastdds_profiles = "configs/qos/fastdds_loopback.xml",
@@ -18,6 +18,8 @@ struct DdsFlags {
         app.add_option("--domain", options.domain, "DDS domain id")->capture_default_str();
         app.add_option("--fastdds-profiles", options.fastdds_profiles)->capture_default_str();
         app.add_option("--cyclone-config", options.cyclone_config)->capture_default_str();
+        app.add_option("--security-enclave", options.security_enclave,
+                       "DDS Security: keystore/enclaves/<identity> of scripts/make_keystore.sh (empty: off)");
     }
     wire::Options get() const {
         wire::Options o = options;

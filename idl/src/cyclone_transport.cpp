@@ -6,7 +6,9 @@
 #include "lit/wire.h"
 
 #include <dds/dds.h>
+#include <dds/security/dds_security_api_defs.h>
 
+#include <cstdlib>
 #include <filesystem>
 #include <map>
 #include <memory>
@@ -239,6 +241,36 @@ dds_qos_t* make_qos(Topic t) {
     return q;
 }
 
+// the standard DDS Security plugins, loaded by Cyclone from shared libraries named in participant properties.
+// Debian keeps them outside the linker path; CMake finds the folder (LIT_CYCLONE_SECURITY_DIR).
+void add_security(dds_qos_t* q, const EnclaveFiles& f) {
+    const auto set = [q](const char* name, const std::string& value) { dds_qset_prop(q, name, value.c_str()); };
+    const std::string dir = LIT_CYCLONE_SECURITY_DIR;
+    set(DDS_SEC_PROP_AUTH_LIBRARY_PATH, dir + "libdds_security_auth.so");
+    set(DDS_SEC_PROP_AUTH_LIBRARY_INIT, "init_authentication");
+    set(DDS_SEC_PROP_AUTH_LIBRARY_FINALIZE, "finalize_authentication");
+    set(DDS_SEC_PROP_ACCESS_LIBRARY_PATH, dir + "libdds_security_ac.so");
+    set(DDS_SEC_PROP_ACCESS_LIBRARY_INIT, "init_access_control");
+    set(DDS_SEC_PROP_ACCESS_LIBRARY_FINALIZE, "finalize_access_control");
+    set(DDS_SEC_PROP_CRYPTO_LIBRARY_PATH, dir + "libdds_security_crypto.so");
+    set(DDS_SEC_PROP_CRYPTO_LIBRARY_INIT, "init_crypto");
+    set(DDS_SEC_PROP_CRYPTO_LIBRARY_FINALIZE, "finalize_crypto");
+    set(DDS_SEC_PROP_AUTH_IDENTITY_CA, f.identity_ca);
+    set(DDS_SEC_PROP_AUTH_IDENTITY_CERT, f.certificate);
+    set(DDS_SEC_PROP_AUTH_PRIV_KEY, f.private_key);
+    set(DDS_SEC_PROP_ACCESS_PERMISSIONS_CA, f.permissions_ca);
+    set(DDS_SEC_PROP_ACCESS_GOVERNANCE, f.governance);
+    set(DDS_SEC_PROP_ACCESS_PERMISSIONS, f.permissions);
+}
+
+// OpenSSL frees its state in an atexit handler, registered when the security plugins first use it, while
+// Cyclone's threads may still encrypt (deleted writers linger for acks): a crash at exit. A handler registered
+// after OpenSSL's runs before it and stops Cyclone first.
+void stop_cyclone_before_openssl() {
+    static std::once_flag once;
+    std::call_once(once, [] { std::atexit([] { dds_delete(DDS_CYCLONEDDS_HANDLE); }); });
+}
+
 class CycloneWriter final : public RawWriter {
 public:
     CycloneWriter(dds_entity_t w, Binding b) : w_(w), b_(b) {}
@@ -308,8 +340,12 @@ public:
                 throw std::runtime_error("cyclone: cannot create domain " + std::to_string(o.domain) + " with " +
                                          o.cyclone_config + ": " + dds_strretcode(d));
         }
-        p_ = dds_create_participant(dds_domainid_t(o.domain), nullptr, nullptr);
+        dds_qos_t* q = dds_create_qos();
+        if (!o.security_enclave.empty()) add_security(q, enclave_files(o.security_enclave));
+        p_ = dds_create_participant(dds_domainid_t(o.domain), q, nullptr);
+        dds_delete_qos(q);
         if (p_ < 0) throw std::runtime_error(std::string("cyclone: cannot create a participant: ") + dds_strretcode(p_));
+        if (!o.security_enclave.empty()) stop_cyclone_before_openssl();
     }
     ~CycloneParticipant() override { dds_delete(p_); }
     Vendor vendor() const override { return Vendor::cyclone; }

@@ -60,6 +60,21 @@ void load_profiles(const std::string& path) {
     loaded.insert(path);
 }
 
+// the builtin DDS Security plugins (compiled into Debian's libfastrtps), configured by properties.
+void add_security(dds::DomainParticipantQos& qos, const EnclaveFiles& f) {
+    auto& props = qos.properties().properties();
+    const auto set = [&](const std::string& name, const std::string& value) { props.emplace_back(name, value); };
+    set("dds.sec.auth.plugin", "builtin.PKI-DH");
+    set("dds.sec.auth.builtin.PKI-DH.identity_ca", f.identity_ca);
+    set("dds.sec.auth.builtin.PKI-DH.identity_certificate", f.certificate);
+    set("dds.sec.auth.builtin.PKI-DH.private_key", f.private_key);
+    set("dds.sec.access.plugin", "builtin.Access-Permissions");
+    set("dds.sec.access.builtin.Access-Permissions.permissions_ca", f.permissions_ca);
+    set("dds.sec.access.builtin.Access-Permissions.governance", f.governance);
+    set("dds.sec.access.builtin.Access-Permissions.permissions", f.permissions);
+    set("dds.sec.crypto.plugin", "builtin.AES-GCM-GMAC");
+}
+
 class FastParticipant;
 
 class FastWriter final : public RawWriter {
@@ -111,12 +126,14 @@ class FastParticipant final : public Participant, public std::enable_shared_from
 public:
     explicit FastParticipant(const Options& o) {
         auto* factory = dds::DomainParticipantFactory::get_instance();
+        dds::DomainParticipantQos qos = dds::PARTICIPANT_QOS_DEFAULT;
         if (!o.fastdds_profiles.empty()) {
             load_profiles(o.fastdds_profiles);
-            p_ = factory->create_participant_with_profile(o.domain, "lit_participant");
-        } else {
-            p_ = factory->create_participant(o.domain, dds::PARTICIPANT_QOS_DEFAULT);
+            if (factory->get_participant_qos_from_profile("lit_participant", qos) != ReturnCode_t::RETCODE_OK)
+                throw std::runtime_error("fastdds: no participant profile lit_participant in " + o.fastdds_profiles);
         }
+        if (!o.security_enclave.empty()) add_security(qos, enclave_files(o.security_enclave));
+        p_ = factory->create_participant(o.domain, qos);
         if (!p_) throw std::runtime_error("fastdds: cannot create a participant on domain " + std::to_string(o.domain));
         pub_ = p_->create_publisher(dds::PUBLISHER_QOS_DEFAULT);
         sub_ = p_->create_subscriber(dds::SUBSCRIBER_QOS_DEFAULT);
@@ -199,7 +216,7 @@ private:
 
 FastWriter::~FastWriter() { owner_->remove(w_); }
 FastReader::~FastReader() {
-    owner_->remove(r_);
+    if (r_) owner_->remove(r_);  // null: its creation was refused
     type_->deleteData(sample_);
 }
 

@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <filesystem>
 #include <stdexcept>
 
 namespace lit::wire {
@@ -33,6 +34,18 @@ TopicQos topic_qos(Topic t) {
         case Topic::status: return {false, false, 8};  // published every second; a lost one is replaced soon
         default: return {true, false, 256};            // requests and replies: never lost, many in flight
     }
+}
+
+EnclaveFiles enclave_files(const std::string& enclave) {
+    // the sros2 file names, so a ROS 2 keystore enclave works too
+    const auto uri = [&](const char* name) {
+        const auto path = std::filesystem::absolute(std::filesystem::path(enclave) / name);
+        if (!std::filesystem::is_regular_file(path))
+            throw std::runtime_error("security enclave " + enclave + ": missing " + path.string());
+        return "file://" + path.string();  // file:///abs/path: Fast DDS needs the two slashes
+    };
+    return {uri("identity_ca.cert.pem"),    uri("cert.pem"),       uri("key.pem"),
+            uri("permissions_ca.cert.pem"), uri("governance.p7s"), uri("permissions.p7s")};
 }
 
 std::shared_ptr<Participant> Participant::create(const Options& options) {

@@ -64,7 +64,8 @@ public:
     // encodes obs at once (its image bytes may go away after the call), then sends in the background.
     std::future<InferResult> infer_async(const Observation& obs);
 
-    // sends a control command and collects the replies of every live server until timeout.
+    // sends a control command and collects the replies of every live server until timeout. The control
+    // endpoints are made on the first call; throws std::runtime_error where the DDS permissions refuse them.
     std::vector<msg::ControlReply> control(msg::ControlOp op, const std::string& model, const std::string& path,
                                            std::chrono::milliseconds timeout);
 
@@ -91,6 +92,7 @@ private:
     ClientOptions o_;
     std::shared_ptr<wire::Participant> dds_;
     std::unique_ptr<wire::Writer<msg::Request>> requests_;
+    std::mutex control_mutex_;  // guards making the control endpoints
     std::unique_ptr<wire::Writer<msg::ControlRequest>> control_requests_;
 
     mutable std::mutex mutex_;

@@ -27,7 +27,16 @@ struct Options {
     // each vendor reads its own; empty: that vendor's defaults (Cyclone then honours CYCLONEDDS_URI).
     std::string fastdds_profiles;  // XML profiles: participant "lit_participant", "<topic>_writer"/"_reader"
     std::string cyclone_config;    // a Cyclone config file or inline XML
+    // DDS Security: a keystore enclave of scripts/make_keystore.sh (docs/serving.md); empty: security off.
+    std::string security_enclave;
 };
+
+// the files of an enclave as the file: URIs both vendors' builtin plugins take.
+struct EnclaveFiles {
+    std::string identity_ca, certificate, private_key, permissions_ca, governance, permissions;
+};
+// throws std::runtime_error naming the first missing file.
+EnclaveFiles enclave_files(const std::string& enclave);
 
 // the topics, in the ROS 2 service naming convention.
 enum class Topic { policy_request, policy_reply, control_request, control_reply, metadata, status };
