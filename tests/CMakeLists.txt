@@ -27,6 +27,14 @@ if(LIT_WITH_DDS)
   target_compile_definitions(test_server_loopback PRIVATE LIT_SERVER_BIN="$<TARGET_FILE:lit-server>"
     LIT_LOAD_BIN="$<TARGET_FILE:lit-load>" LIT_CLIENT_BIN="$<TARGET_FILE:lit-client>" LIT_ADMIN_BIN="$<TARGET_FILE:lit-admin>")
   add_dependencies(test_server_loopback lit-server lit-load lit-client lit-admin)
+  # secure mode: a keystore from scripts/make_keystore.sh, lit-server with DDS Security
+  add_executable(stranger integration/stranger.cpp)
+  target_link_libraries(stranger PRIVATE lit_wire)
+  lit_add_test(test_security SOURCES integration/test_security.cpp LIBS lit_server lit_client)
+  target_compile_definitions(test_security PRIVATE LIT_SERVER_BIN="$<TARGET_FILE:lit-server>"
+    LIT_STRANGER_BIN="$<TARGET_FILE:stranger>" LIT_ADMIN_BIN="$<TARGET_FILE:lit-admin>"
+    LIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  add_dependencies(test_security lit-server stranger lit-admin)
 endif()
 if(LIT_WITH_MUJOCO)
   # the MuJoCo benchmark: tiny images and state-only rollouts keep these fast

@@ -29,12 +29,13 @@ inline ModelConfig tiny_config() {
     return c;
 }
 
-// the loopback configs of configs/qos (tests run in the source tree).
+// the loopback configs of configs/qos (tests run in the source tree), no DDS Security.
 inline wire::Options loopback(wire::Vendor vendor, int domain) {
     return {.vendor = vendor,
             .domain = domain,
             .fastdds_profiles = "configs/qos/fastdds_loopback.xml",
-            .cyclone_config = "configs/qos/cyclone_loopback.xml"};
+            .cyclone_config = "configs/qos/cyclone_loopback.xml",
+            .security_enclave = ""};
 }
 
 // an observation owning its image bytes (not copyable: the spans point into bytes).
