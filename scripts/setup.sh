@@ -8,13 +8,13 @@ packages=(
   libeigen3-dev libopencv-dev libopenblas-dev nlohmann-json3-dev libyaml-cpp-dev libspdlog-dev libcli11-dev
   # training
   libtorch-dev libhdf5-dev
-  # DDS, both vendors
+  # DDS, both vendors (with their DDS Security plugins: built into libfastrtps, libddsc0debian for Cyclone)
   libfastrtps-dev libfastcdr-dev fastddsgen fastdds-tools cyclonedds-dev cyclonedds-tools
   # simulation (libqhull-dev: mujoco's CMake target names its include dir; libgl1-mesa-dri: llvmpipe for EGL)
   libmujoco-dev libqhull-dev libegl-dev libegl-mesa0 libgl-dev libgl1-mesa-dri
   # tests and benchmarks
   libgtest-dev libgmock-dev libbenchmark-dev
-  # fuzzing and sanitizers
+  # fuzzing and sanitizers; openssl also makes the secure mode's keystore (scripts/make_keystore.sh)
   clang libclang-rt-dev openssl
 )
 

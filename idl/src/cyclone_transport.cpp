@@ -355,7 +355,9 @@ public:
         dds_qos_t* q = make_qos(t);
         const dds_entity_t w = dds_create_writer(p_, topic_for(t, b), q, nullptr);
         dds_delete_qos(q);
-        if (w < 0) throw std::runtime_error(std::string("cyclone: cannot create the writer of ") + topic_name(t));
+        if (w < 0)
+            throw std::runtime_error(std::string("cyclone: cannot create the writer of ") + topic_name(t) + ": " +
+                                     dds_strretcode(w));
         return std::make_unique<CycloneWriter>(w, b);
     }
 
@@ -368,7 +370,9 @@ public:
         const dds_entity_t r = dds_create_reader(p_, topic_for(t, b), q, l);
         dds_delete_qos(q);
         dds_delete_listener(l);
-        if (r < 0) throw std::runtime_error(std::string("cyclone: cannot create the reader of ") + topic_name(t));
+        if (r < 0)
+            throw std::runtime_error(std::string("cyclone: cannot create the reader of ") + topic_name(t) + ": " +
+                                     dds_strretcode(r));
         reader->attach(r);
         return reader;
     }
@@ -378,7 +382,9 @@ private:
         std::lock_guard lock(mutex_);
         if (auto it = topics_.find(t); it != topics_.end()) return it->second;
         const dds_entity_t topic = dds_create_topic(p_, b.desc, topic_name(t), nullptr, nullptr);
-        if (topic < 0) throw std::runtime_error(std::string("cyclone: cannot create topic ") + topic_name(t));
+        if (topic < 0)
+            throw std::runtime_error(std::string("cyclone: cannot create topic ") + topic_name(t) + ": " +
+                                     dds_strretcode(topic));
         return topics_[t] = topic;
     }
 
