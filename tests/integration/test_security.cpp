@@ -1,11 +1,19 @@
 // test_security: lit-server in secure mode (DDS Security) with a keystore made by scripts/make_keystore.sh.
 // Authenticated clients get the engine's replies; participants without security, and identities of another
-// CA, see and change nothing; a lit-client identity cannot control models, lit-admin can.
+// CA, see and change nothing; a lit-client identity cannot control models, lit-admin can; instructions do not
+// cross loopback in clear.
 #include "loopback.h"
 #include "registry.h"
 
+#include <arpa/inet.h>
+#include <linux/if_packet.h>
+#include <net/ethernet.h>
+#include <net/if.h>
+#include <sys/socket.h>
+
 #include <cstdio>
 #include <cstring>
+#include <string_view>
 #include <thread>
 
 namespace {
@@ -198,18 +206,18 @@ INSTANTIATE_TEST_SUITE_P(Vendors, Secure,
 // eclipse-cyclonedds/cyclonedds#1547), and those two never meet.
 
 // a secure server and one client of the given identity in this process.
-struct CrossVendor {
+struct SecurePair {
     Keystores keys;
     Repo repo{keys.dir, 1};
     ServerProcess server;
     lit::Client client;
-    CrossVendor(Vendor server_vendor, const std::string& identity, int domain)
+    SecurePair(Vendor server_vendor, Vendor client_vendor, const std::string& identity, int domain)
         : server({"--config", "configs/server.yaml", "--vendor", vendor_name(server_vendor), "--domain",
                   std::to_string(domain), "--repository", keys.dir.str(), "--security-enclave",
                   keys.enclave("lit-server"), "--log-level", "warn"}),
           client([&] {
               lit::ClientOptions o;
-              o.dds = loopback(server_vendor == Vendor::fastdds ? Vendor::cyclone : Vendor::fastdds, domain);
+              o.dds = loopback(client_vendor, domain);
               o.dds.security_enclave = keys.enclave(identity);
               o.max_attempts = 1;
               return o;
@@ -218,12 +226,12 @@ struct CrossVendor {
 
 TEST(SecureCrossVendor, WorksWhereCycloneStartsTheHandshake) {
     {
-        CrossVendor x(Vendor::cyclone, "lit-client", 146);  // cyclone server < fastdds client
+        SecurePair x(Vendor::cyclone, Vendor::fastdds, "lit-client", 146);  // cyclone server < fastdds client
         ASSERT_TRUE(x.client.wait_for_server(20s));
         const Obs o = make_obs(5);
         expect_same_chunk(x.client.infer(o.obs).reply, x.repo.policy->infer(o.obs));
     }
-    CrossVendor x(Vendor::fastdds, "lit-admin", 147);  // cyclone admin < fastdds server
+    SecurePair x(Vendor::fastdds, Vendor::cyclone, "lit-admin", 147);  // cyclone admin < fastdds server
     ASSERT_TRUE(x.client.wait_for_server(20s));
     const auto replies = x.client.control(msg::LIST, "", "", 5000ms);
     ASSERT_EQ(replies.size(), 1u);
@@ -233,8 +241,74 @@ TEST(SecureCrossVendor, WorksWhereCycloneStartsTheHandshake) {
 // a known bug of the libraries, asserted so that an upgrade that fixes it shows up here (then move the
 // cross-vendor pairings into Vendors/Secure and update docs/serving.md).
 TEST(SecureCrossVendor, FailsWhereFastDdsStartsTheHandshake) {
-    CrossVendor x(Vendor::fastdds, "lit-client", 148);  // fastdds server < cyclone client
+    SecurePair x(Vendor::fastdds, Vendor::cyclone, "lit-client", 148);  // fastdds server < cyclone client
     EXPECT_FALSE(x.client.wait_for_server(5s));
+}
+
+// ---- on the wire ----
+
+// counts the loopback packets holding a marker while it lives (a raw socket: root or CAP_NET_RAW).
+class Sniffer {
+public:
+    explicit Sniffer(std::string marker) : marker_(std::move(marker)), fd_(socket(AF_PACKET, SOCK_RAW, htons(ETH_P_ALL))) {
+        if (fd_ < 0) return;
+        sockaddr_ll lo{};
+        lo.sll_family = AF_PACKET;
+        lo.sll_protocol = htons(ETH_P_ALL);
+        lo.sll_ifindex = int(if_nametoindex("lo"));
+        const timeval poll{0, 100000};
+        setsockopt(fd_, SOL_SOCKET, SO_RCVTIMEO, &poll, sizeof poll);
+        if (bind(fd_, reinterpret_cast<const sockaddr*>(&lo), sizeof lo) != 0) return;
+        thread_ = std::thread([this] {
+            std::vector<char> buf(1 << 16);
+            while (!stop_) {
+                const ssize_t n = recv(fd_, buf.data(), buf.size(), 0);
+                if (n <= 0) continue;
+                ++packets;
+                if (std::string_view(buf.data(), size_t(n)).find(marker_) != std::string_view::npos) ++hits;
+            }
+        });
+    }
+    ~Sniffer() {
+        stop_ = true;
+        if (thread_.joinable()) thread_.join();
+        if (fd_ >= 0) close(fd_);
+    }
+    bool ok() const { return thread_.joinable(); }
+    std::atomic<int> packets{0}, hits{0};
+
+private:
+    std::string marker_;
+    int fd_;
+    std::atomic<bool> stop_{false};
+    std::thread thread_;
+};
+
+// Cyclone, as a server or a client, goes over UDP on loopback (Fast DDS to Fast DDS would use shared memory).
+TEST(SecureWire, NoInstructionInClearOnLoopback) {
+    const std::string marker = "zebra-crossing-marker";
+    Sniffer sniff(marker);
+    if (!sniff.ok()) GTEST_SKIP() << "no raw socket on lo (needs root or CAP_NET_RAW)";
+    {  // the sniffer sees the marker sent in clear
+        const int fd = socket(AF_INET, SOCK_DGRAM, 0);
+        sockaddr_in to{};
+        to.sin_family = AF_INET;
+        to.sin_port = htons(9);
+        to.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+        sendto(fd, marker.data(), marker.size(), 0, reinterpret_cast<const sockaddr*>(&to), sizeof to);
+        close(fd);
+        for (int i = 0; i < 50 && sniff.hits == 0; ++i) std::this_thread::sleep_for(10ms);
+        ASSERT_GT(sniff.hits, 0);
+        sniff.hits = 0;
+    }
+    SecurePair x(Vendor::cyclone, Vendor::cyclone, "lit-client", 149);
+    ASSERT_TRUE(x.client.wait_for_server(20s));
+    const int before = sniff.packets;
+    Obs o = make_obs(2);
+    o.obs.instruction = "pick up the " + marker;
+    for (int i = 0; i < 20; ++i) expect_same_chunk(x.client.infer(o.obs).reply, x.repo.policy->infer(o.obs));
+    EXPECT_GE(sniff.packets - before, 40);  // 20 requests and 20 replies went by
+    EXPECT_EQ(sniff.hits, 0) << "the instruction crossed loopback in clear";
 }
 
 // ---- the enclave itself ----
