@@ -247,10 +247,12 @@ TEST(SecureCrossVendor, FailsWhereFastDdsStartsTheHandshake) {
 
 // ---- on the wire ----
 
-// counts the loopback packets holding a marker while it lives (a raw socket: root or CAP_NET_RAW).
+// counts the loopback packets holding a marker, and those holding a probe, while it lives (a raw socket: root
+// or CAP_NET_RAW).
 class Sniffer {
 public:
-    explicit Sniffer(std::string marker) : marker_(std::move(marker)), fd_(socket(AF_PACKET, SOCK_RAW, htons(ETH_P_ALL))) {
+    Sniffer(std::string probe, std::string marker)
+        : probe_(std::move(probe)), marker_(std::move(marker)), fd_(socket(AF_PACKET, SOCK_RAW, htons(ETH_P_ALL))) {
         if (fd_ < 0) return;
         sockaddr_ll lo{};
         lo.sll_family = AF_PACKET;
@@ -258,6 +260,8 @@ public:
         lo.sll_ifindex = int(if_nametoindex("lo"));
         const timeval poll{0, 100000};
         setsockopt(fd_, SOL_SOCKET, SO_RCVTIMEO, &poll, sizeof poll);
+        const int buffer = 64 << 20;  // other tests' large samples on lo would overflow the default and drop packets
+        setsockopt(fd_, SOL_SOCKET, SO_RCVBUFFORCE, &buffer, sizeof buffer);
         if (bind(fd_, reinterpret_cast<const sockaddr*>(&lo), sizeof lo) != 0) return;
         thread_ = std::thread([this] {
             std::vector<char> buf(1 << 16);
@@ -265,7 +269,9 @@ public:
                 const ssize_t n = recv(fd_, buf.data(), buf.size(), 0);
                 if (n <= 0) continue;
                 ++packets;
-                if (std::string_view(buf.data(), size_t(n)).find(marker_) != std::string_view::npos) ++hits;
+                const std::string_view p(buf.data(), size_t(n));
+                probes += p.find(probe_) != std::string_view::npos;
+                hits += p.find(marker_) != std::string_view::npos;
             }
         });
     }
@@ -275,10 +281,10 @@ public:
         if (fd_ >= 0) close(fd_);
     }
     bool ok() const { return thread_.joinable(); }
-    std::atomic<int> packets{0}, hits{0};
+    std::atomic<int> packets{0}, probes{0}, hits{0};
 
 private:
-    std::string marker_;
+    std::string probe_, marker_;
     int fd_;
     std::atomic<bool> stop_{false};
     std::thread thread_;
@@ -286,20 +292,21 @@ private:
 
 // Cyclone, as a server or a client, goes over UDP on loopback (Fast DDS to Fast DDS would use shared memory).
 TEST(SecureWire, NoInstructionInClearOnLoopback) {
-    const std::string marker = "zebra-crossing-marker";
-    Sniffer sniff(marker);
+    const std::string probe = "lit-clear-probe", marker = "zebra-crossing-marker";
+    Sniffer sniff(probe, marker);
     if (!sniff.ok()) GTEST_SKIP() << "no raw socket on lo (needs root or CAP_NET_RAW)";
-    {  // the sniffer sees the marker sent in clear
+    {  // the sniffer sees a probe sent in clear
         const int fd = socket(AF_INET, SOCK_DGRAM, 0);
         sockaddr_in to{};
         to.sin_family = AF_INET;
         to.sin_port = htons(9);
         to.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-        sendto(fd, marker.data(), marker.size(), 0, reinterpret_cast<const sockaddr*>(&to), sizeof to);
+        for (int i = 0; i < 200 && sniff.probes == 0; ++i) {
+            sendto(fd, probe.data(), probe.size(), 0, reinterpret_cast<const sockaddr*>(&to), sizeof to);
+            std::this_thread::sleep_for(10ms);
+        }
         close(fd);
-        for (int i = 0; i < 50 && sniff.hits == 0; ++i) std::this_thread::sleep_for(10ms);
-        ASSERT_GT(sniff.hits, 0);
-        sniff.hits = 0;
+        ASSERT_GT(sniff.probes, 0);
     }
     SecurePair x(Vendor::cyclone, Vendor::cyclone, "lit-client", 149);
     ASSERT_TRUE(x.client.wait_for_server(20s));
