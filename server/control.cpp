@@ -5,6 +5,26 @@
 
 namespace lit::server {
 
+namespace fs = std::filesystem;
+
+namespace {
+
+// what a LOAD opens: the model's own file again (no path, or that same file), which may be an operator-configured
+// checkpoint outside the repository; anything else only from inside the repository (docs/serving.md).
+std::string checkpoint_to_load(const std::string& repository, const std::string& name, const Model* old,
+                               const std::string& path) {
+    std::error_code ec;
+    if (old && (path.empty() || fs::equivalent(path, old->path, ec))) {
+        // a repository file is checked again: it may have been replaced by a symlink pointing out
+        const fs::path root = repository.empty() ? fs::path() : fs::canonical(repository, ec);
+        return !repository.empty() && !ec && path_inside(root, old->path) ? path_in_repository(repository, old->path)
+                                                                          : old->path;
+    }
+    return path_in_repository(repository, path.empty() ? name + ".safetensors" : path);
+}
+
+}  // namespace
+
 msg::ControlReply handle_control(Registry& registry, const std::string& repository, const msg::ControlRequest& rq,
                                  bool& changed) {
     msg::ControlReply r;
@@ -15,21 +35,10 @@ msg::ControlReply handle_control(Registry& registry, const std::string& reposito
     switch (rq.op()) {
         case msg::LIST: break;
         case msg::LOAD: {
-            // no path: reload the model's current file, else <repository>/<name>.safetensors
-            std::string path = rq.path();
-            if (path.empty()) {
-                if (auto m = registry.get(rq.model())) path = m->path;
-                else if (!repository.empty())
-                    path = (std::filesystem::path(repository) / (rq.model() + ".safetensors")).string();
-            }
-            if (rq.model().empty() || path.empty()) {
-                r.status(msg::INVALID_ARGUMENT);
-                r.message("load needs a model name, and a path unless the model is known");
-                break;
-            }
             try {
+                if (auto problem = model_name_problem(rq.model()); !problem.empty()) throw Error(problem);
                 const auto old = registry.get(rq.model());
-                const auto m = registry.load(rq.model(), path);
+                const auto m = registry.load(rq.model(), checkpoint_to_load(repository, rq.model(), old.get(), rq.path()));
                 changed = true;
                 r.message(old ? "swapped " + m->name + " " + old->version + " -> " + m->version
                               : "loaded " + m->name + " " + m->version);

@@ -1,6 +1,8 @@
 // registry.cpp - model loading, versioning by content hash, atomic swap, repository scan.
 #include "registry.h"
 
+#include <algorithm>
+#include <cctype>
 #include <cstdio>
 #include <fstream>
 
@@ -25,6 +27,36 @@ msg::ModelInfo info_of(const Model& model) {
 
 }  // namespace
 
+bool path_inside(const fs::path& root, const fs::path& p) {
+    // component-wise, so /repo-old is not inside /repo
+    const auto [r, q] = std::mismatch(root.begin(), root.end(), p.begin(), p.end());
+    return r == root.end() && q != p.end();
+}
+
+std::string model_name_problem(const std::string& name) {
+    if (name.empty()) return "a model needs a name";
+    if (name.size() > 64) return "model name is longer than 64 characters";
+    // the name is not echoed: it may hold anything
+    for (char c : name)
+        if (!std::isalnum(static_cast<unsigned char>(c)) && c != '_' && c != '-' && c != '.')
+            return "model name has a character outside [A-Za-z0-9_.-]";
+    if (name[0] == '.' || name.find("..") != std::string::npos) return "model name '" + name + "' starts with '.' or holds '..'";
+    return "";
+}
+
+std::string path_in_repository(const std::string& repository, const std::string& path) {
+    if (repository.empty()) throw Error("no model repository is configured: only the configured checkpoints can be reloaded");
+    std::error_code ec;
+    const fs::path root = fs::canonical(repository, ec);
+    if (ec) throw Error("cannot resolve the repository " + repository + ": " + ec.message());
+    const fs::path real = fs::canonical(fs::path(path).is_absolute() ? fs::path(path) : root / path, ec);
+    if (ec) throw Error("cannot resolve " + path + ": " + ec.message());
+    if (!path_inside(root, real))
+        throw Error(path + " resolves to " + real.string() + ", outside the repository " + root.string());
+    if (!fs::is_regular_file(real, ec)) throw Error(path + " is not a regular file");
+    return real.string();
+}
+
 std::string content_hash(const std::string& path) {
     std::ifstream in(path, std::ios::binary);
     if (!in) throw Error("cannot read " + path);
@@ -48,12 +80,14 @@ std::shared_ptr<const Model> Registry::get(const std::string& name) const {
 }
 
 std::shared_ptr<const Model> Registry::load(const std::string& name, const std::string& path) {
-    if (name.empty()) throw Error("a model needs a name");
+    if (auto problem = model_name_problem(name); !problem.empty()) throw Error(problem);
     auto m = std::make_shared<Model>();
     m->name = name;
     m->path = path;
+    // the engine checks the size and tensor-count limits before mapping; hashing only after, so an oversized
+    // file is not read through. Throws Error naming the problem; the old version stays.
+    m->policy = Policy::load(path, limits_);
     m->version = content_hash(path);
-    m->policy = Policy::load(path);  // throws Error naming the problem; the old version stays
     m->info = info_of(*m);
     std::lock_guard lock(mutex_);
     models_[name] = m;
@@ -105,9 +139,10 @@ Registry::ScanResult Registry::scan(const std::string& dir) {
         if (ec || seen_[path] == stamp) continue;
         seen_[path] = stamp;
         try {
+            const std::string real = path_in_repository(dir, path);  // a symlink out of the repository is not served
             const auto old = get(name);
-            if (old && old->path == path && old->version == content_hash(path)) continue;
-            load(name, path);
+            if (old && old->path == real && old->version == content_hash(real)) continue;
+            load(name, real);
             r.loaded.push_back(name);
         } catch (const std::exception& e) {
             r.errors.push_back(e.what());

@@ -26,8 +26,20 @@ struct Model {
 // 64-bit FNV-1a of the file's bytes as 16 hex digits. Throws lit::Error when unreadable.
 std::string content_hash(const std::string& path);
 
+// model names are used in file names and logs: 1-64 of [A-Za-z0-9_.-], not starting with '.'. Empty when fine.
+std::string model_name_problem(const std::string& name);
+
+// p lies strictly below root, compared component by component (pass canonical paths).
+bool path_inside(const std::filesystem::path& root, const std::filesystem::path& p);
+
+// the canonical path of path (a relative one is taken from the repository) when it resolves, every symlink
+// followed, to a file inside the repository; throws lit::Error saying why not. Open the path it returns.
+std::string path_in_repository(const std::string& repository, const std::string& path);
+
 class Registry {
 public:
+    // bounds on a checkpoint, checked before it is mapped or hashed
+    explicit Registry(CheckpointLimits limits = {}) : limits_(limits) {}
     // "" names the default model. Null when unknown.
     std::shared_ptr<const Model> get(const std::string& name) const;
     // loads and validates path, then replaces the model atomically. Throws lit::Error and keeps the old one.
@@ -40,6 +52,7 @@ public:
     std::string default_name() const;  // the configured default, else the first model by name
 
     // loads every <name>.safetensors in dir that is new or whose file changed (size or mtime, then content).
+    // a symlink is followed only when its target is inside dir (path_in_repository); others are refused.
     struct ScanResult {
         std::vector<std::string> loaded;
         std::vector<std::string> errors;
@@ -47,6 +60,7 @@ public:
     ScanResult scan(const std::string& dir);
 
 private:
+    const CheckpointLimits limits_;
     mutable std::mutex mutex_;
     std::map<std::string, std::shared_ptr<const Model>> models_;
     std::string default_;

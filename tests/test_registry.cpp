@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include <fstream>
+#include <set>
 
 namespace {
 
@@ -107,6 +108,106 @@ TEST_F(RegistryTest, ScanLoadsNewAndChangedFilesAndReportsBrokenOnesOnce) {
     ASSERT_EQ(s.errors.size(), 1u);
     EXPECT_EQ(r.get("a")->version, a3);  // the old version keeps serving
     EXPECT_TRUE(r.scan(dir_.string()).errors.empty());  // reported once
+}
+
+TEST_F(RegistryTest, ModelNamesAreASafeCharset) {
+    using lit::server::model_name_problem;
+    for (const std::string& ok : std::vector<std::string>{"tiny", "policy-v2.1_b", "A9", std::string(64, 'm')})
+        EXPECT_EQ(model_name_problem(ok), "") << ok;
+    for (const std::string& bad :
+         std::vector<std::string>{"", "a/b", "..", ".hidden", "a..b", "a b", "x\n", "../etc", std::string(65, 'm')})
+        EXPECT_NE(model_name_problem(bad), "") << bad;
+    Registry r;
+    EXPECT_THROW(r.load("../m", ckpt("m", 1)), lit::Error);  // the registry refuses them too (scan, --model)
+}
+
+TEST_F(RegistryTest, PathInRepositoryRefusesEverythingThatResolvesOutside) {
+    using lit::server::path_in_repository;
+    const fs::path repo = dir_ / "repo";
+    fs::create_directories(repo / "sub");
+    fs::create_directories(dir_ / "repo-old");
+    lit::write_random_checkpoint((repo / "a.safetensors").string(), tiny(), vocab, 1);
+    const auto outside = ckpt("out", 2), sibling = (dir_ / "repo-old" / "x.safetensors").string();
+    fs::copy_file(outside, sibling);
+    fs::create_symlink("../out.safetensors", repo / "escape.safetensors");
+    fs::create_symlink("a.safetensors", repo / "alias.safetensors");
+    fs::create_symlink(dir_, repo / "sub" / "up");  // a directory link out
+    const std::string a = fs::canonical(repo / "a.safetensors").string();
+
+    EXPECT_EQ(path_in_repository(repo.string(), "a.safetensors"), a);  // relative: from the repository
+    EXPECT_EQ(path_in_repository(repo.string(), (repo / "a.safetensors").string()), a);
+    EXPECT_EQ(path_in_repository(repo.string(), "sub/../a.safetensors"), a);
+    EXPECT_EQ(path_in_repository(repo.string(), "alias.safetensors"), a);  // a link inside: its target is opened
+    auto refused = [&](const std::string& repository, const std::string& path, const std::string& words) {
+        try {
+            path_in_repository(repository, path);
+            ADD_FAILURE() << path << " was accepted";
+        } catch (const lit::Error& e) {
+            EXPECT_NE(std::string(e.what()).find(words), std::string::npos) << e.what();
+        }
+    };
+    refused(repo.string(), "../out.safetensors", "outside the repository");
+    refused(repo.string(), outside, "outside the repository");
+    refused(repo.string(), sibling, "outside the repository");  // a shared name prefix is not containment
+    refused(repo.string(), "escape.safetensors", "outside the repository");
+    refused(repo.string(), "sub/up/out.safetensors", "outside the repository");
+    refused(repo.string(), "/etc/passwd", "outside the repository");
+    refused(repo.string(), "missing.safetensors", "cannot resolve");
+    refused(repo.string(), "sub", "not a regular file");
+    refused(repo.string(), ".", "outside the repository");  // the repository itself is no file in it
+    refused("", a, "no model repository");
+}
+
+TEST_F(RegistryTest, ControlLoadsOnlyFromTheRepository) {
+    const fs::path repo = dir_ / "repo";
+    fs::create_directories(repo);
+    const auto configured = ckpt("configured", 1), outside = ckpt("outside", 2);
+    lit::write_random_checkpoint((repo / "m.safetensors").string(), tiny(), vocab, 3);
+    fs::create_symlink(outside, repo / "link.safetensors");
+    auto load = [](Registry& r, const std::string& repository, const std::string& model, const std::string& path) {
+        lit::msg::ControlRequest c;
+        c.client_id("admin"), c.op(lit::msg::LOAD), c.model(model), c.path(path);
+        bool changed = false;
+        const auto reply = lit::server::handle_control(r, repository, c, changed);
+        EXPECT_EQ(changed, reply.status() == lit::msg::OK);
+        return reply;
+    };
+    for (const std::string& repository : std::vector<std::string>{repo.string(), ""}) {
+        SCOPED_TRACE("repository '" + repository + "'");
+        Registry r;
+        const auto v1 = r.load("configured", configured)->version;  // an operator's --model, outside the repository
+        for (const auto& [model, path] : std::vector<std::pair<std::string, std::string>>{
+                 {"configured", outside}, {"configured", "../outside.safetensors"}, {"configured", "link.safetensors"},
+                 {"configured", "/etc/passwd"}, {"../configured", ""}, {"", "m.safetensors"}, {"a/b", "m.safetensors"}}) {
+            const auto reply = load(r, repository, model, path);
+            EXPECT_EQ(reply.status(), lit::msg::INVALID_ARGUMENT) << model << " " << path;
+            EXPECT_NE(reply.message().find("old version keeps serving"), std::string::npos) << reply.message();
+            EXPECT_EQ(r.get("configured")->version, v1);
+        }
+        // its own file stays reloadable, by no path or by that path
+        EXPECT_EQ(load(r, repository, "configured", "").status(), lit::msg::OK);
+        EXPECT_EQ(load(r, repository, "configured", configured).status(), lit::msg::OK);
+        // a new model: only from inside the repository
+        EXPECT_EQ(load(r, repository, "m", "").status(), repository.empty() ? lit::msg::INVALID_ARGUMENT : lit::msg::OK);
+        EXPECT_EQ(load(r, repository, "n", "m.safetensors").status(),
+                  repository.empty() ? lit::msg::INVALID_ARGUMENT : lit::msg::OK);
+    }
+}
+
+TEST_F(RegistryTest, ScanServesNoSymlinkOutOfTheRepository) {
+    const fs::path repo = dir_ / "repo";
+    fs::create_directories(repo);
+    const auto outside = ckpt("outside", 1);
+    lit::write_random_checkpoint((repo / "a.safetensors").string(), tiny(), vocab, 2);
+    fs::create_symlink(outside, repo / "escape.safetensors");
+    fs::create_symlink("a.safetensors", repo / "alias.safetensors");
+    Registry r;
+    const auto s = r.scan(repo.string());
+    EXPECT_EQ(std::set<std::string>(s.loaded.begin(), s.loaded.end()), (std::set<std::string>{"a", "alias"}));
+    ASSERT_EQ(s.errors.size(), 1u);
+    EXPECT_NE(s.errors[0].find("outside the repository"), std::string::npos) << s.errors[0];
+    EXPECT_EQ(r.get("escape"), nullptr);
+    EXPECT_EQ(r.get("alias")->path, fs::canonical(repo / "a.safetensors").string());
 }
 
 TEST_F(RegistryTest, ControlCommands) {
