@@ -4,20 +4,32 @@
 
 #include "lit/client.h"
 #include "lit/policy.h"
+#include "registry.h"
 
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <atomic>
+#include <condition_variable>
+#include <cstdio>
 #include <filesystem>
+#include <fstream>
+#include <functional>
+#include <map>
+#include <mutex>
+#include <optional>
 #include <random>
 #include <string>
+#include <thread>
 #include <vector>
 
 namespace lit::test {
 
 namespace fs = std::filesystem;
+using namespace std::chrono_literals;
+using wire::Vendor;
 
 inline const std::vector<std::string> vocab = {"<unk>", "pick", "up", "the", "red", "cube", "place", "plate"};
 
@@ -73,16 +85,16 @@ inline void expect_same_chunk(const msg::Reply& r, const ActionChunk& want) {
     for (size_t i = 0; i < want.goal_pose.size(); ++i) ASSERT_NEAR(r.goal_pose()[i], want.goal_pose[i], 1e-4f);
 }
 
-// lit-server as a child process; killed (SIGKILL) if still running at the end.
+// lit-server (or another tool) as a child process; killed (SIGKILL) if still running at the end.
 class ServerProcess {
 public:
-    explicit ServerProcess(std::vector<std::string> args) {
-        args.insert(args.begin(), LIT_SERVER_BIN);
+    explicit ServerProcess(std::vector<std::string> args, const std::string& binary = LIT_SERVER_BIN) {
+        args.insert(args.begin(), binary);
+        std::vector<char*> argv;  // built before fork: the child only execs
+        for (auto& a : args) argv.push_back(a.data());
+        argv.push_back(nullptr);
         pid_ = fork();
         if (pid_ == 0) {
-            std::vector<char*> argv;
-            for (auto& a : args) argv.push_back(a.data());
-            argv.push_back(nullptr);
             execv(argv[0], argv.data());
             _exit(127);
         }
@@ -90,19 +102,35 @@ public:
     ~ServerProcess() {
         if (pid_ > 0) stop(SIGKILL);
     }
-    // sends sig and returns the exit status (-1 for a signal death).
+    ServerProcess(const ServerProcess&) = delete;
+    ServerProcess& operator=(const ServerProcess&) = delete;
+    // sends sig (0: none, just wait for the exit) and returns the exit status (-1 for a signal death).
     int stop(int sig) {
-        kill(pid_, sig);
+        if (sig) kill(pid_, sig);
         int status = 0;
         waitpid(pid_, &status, 0);
         pid_ = -1;
         if (sig == SIGKILL) std::system("fastdds shm clean > /dev/null 2>&1");  // segments of the dead process
         return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
     }
+    bool running() const { return pid_ > 0 && waitpid(pid_, nullptr, WNOHANG) == 0; }
     pid_t pid() const { return pid_; }
 
 private:
     pid_t pid_ = -1;
+};
+
+// threads of a test, stopped and joined whenever the test leaves (an assertion included).
+struct ThreadGroup {
+    std::atomic<bool> stop{false};
+    std::vector<std::thread> threads;
+    template <class F> void add(F&& f) { threads.emplace_back(std::forward<F>(f)); }
+    void join() {
+        stop = true;
+        for (auto& t : threads)
+            if (t.joinable()) t.join();
+    }
+    ~ThreadGroup() { join(); }
 };
 
 // a fresh folder per test, removed at the end.
@@ -120,6 +148,123 @@ public:
 
 private:
     fs::path path_;
+};
+
+inline std::string vendor_name(Vendor v) { return wire::to_string(v); }
+
+// a repository with tiny.safetensors and the engine for it.
+struct Repo {
+    TempDir dir;
+    std::string path = dir.file("tiny.safetensors");
+    std::shared_ptr<const Policy> policy;
+    std::string version;
+    explicit Repo(uint64_t seed = 1) {
+        write_random_checkpoint(path, tiny_config(), vocab, seed);
+        policy = Policy::load(path);
+        version = server::content_hash(path);
+    }
+};
+
+inline std::vector<std::string> server_args(Vendor v, int domain, const Repo& repo, std::vector<std::string> extra = {}) {
+    std::vector<std::string> a = {"--config",     "configs/server.yaml", "--vendor",  vendor_name(v),
+                                  "--domain",     std::to_string(domain), "--repository", repo.dir.str(),
+                                  "--log-level", "warn"};
+    a.insert(a.end(), extra.begin(), extra.end());
+    return a;
+}
+
+inline ClientOptions client_options(Vendor v, int domain, std::chrono::milliseconds timeout = 5000ms) {
+    ClientOptions o;
+    o.dds = loopback(v, domain);
+    o.timeout = timeout;
+    o.max_attempts = 1;
+    return o;
+}
+
+// polls pred every 10 ms until it holds or timeout passes; says whether it held.
+inline bool eventually(const std::function<bool()>& pred, std::chrono::milliseconds timeout = 30000ms) {
+    const auto until = std::chrono::steady_clock::now() + timeout;
+    while (!pred()) {
+        if (std::chrono::steady_clock::now() >= until) return false;
+        std::this_thread::sleep_for(10ms);
+    }
+    return true;
+}
+
+// resident memory of a process in KiB (VmRSS in /proc/<pid>/status); 0 when unreadable.
+inline long rss_kib(pid_t pid) {
+    std::ifstream in("/proc/" + std::to_string(pid) + "/status");
+    std::string key;
+    long kib = 0;
+    while (in >> key)
+        if (key == "VmRSS:" && in >> kib) return kib;
+    return 0;
+}
+
+// runs a shell command; its exit status and what it wrote to stdout and stderr.
+inline std::pair<int, std::string> run_command(const std::string& command) {
+    std::string out;
+    FILE* p = popen((command + " 2>&1").c_str(), "r");
+    if (!p) return {-1, out};
+    char buf[4096];
+    for (size_t n; (n = fread(buf, 1, sizeof buf, p)) > 0;) out.append(buf, n);
+    const int status = pclose(p);
+    return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
+}
+
+// raw requests on the request topic, with hand-made ids and deadlines, and the replies addressed to id.
+// An empty id makes an observer: it keeps every reply on the topic, whoever it is for.
+struct RawPeer {
+    std::string id;
+    std::shared_ptr<wire::Participant> dds;
+    std::unique_ptr<wire::Writer<msg::Request>> writer;
+    std::mutex mutex;
+    std::condition_variable cv;
+    std::map<uint64_t, msg::Reply> replies;  // ours, by request id
+    std::vector<msg::Reply> all;             // observer only: every reply, in arrival order
+    std::unique_ptr<wire::RawReader> reader;
+    explicit RawPeer(std::shared_ptr<wire::Participant> p, std::string client_id = "raw")
+        : id(std::move(client_id)), dds(std::move(p)) {
+        writer = dds->writer<msg::Request>();
+        reader = dds->reader<msg::Reply>([this](const msg::Reply& r) {
+            std::lock_guard lock(mutex);
+            if (id.empty()) all.push_back(r);
+            else if (r.client_id() == id) replies[r.request_id()] = r;
+            cv.notify_all();
+        });
+    }
+    // the server's request reader and reply writer are matched
+    bool matched(std::chrono::milliseconds timeout = 10000ms) {
+        return eventually([&] { return writer->matched() >= 1 && reader->matched() >= 1; }, timeout);
+    }
+    void send(uint64_t request_id, const Obs& o, int64_t deadline_ns = 0) {
+        msg::Request r;
+        r.client_id(id);
+        r.request_id(request_id);
+        for (const auto& img : o.obs.images) {
+            msg::Image m;
+            m.camera(img.camera);
+            m.encoding(msg::RAW_RGB8);
+            m.width(uint32_t(img.width)), m.height(uint32_t(img.height));
+            m.data(std::vector<uint8_t>(img.bytes.begin(), img.bytes.end()));
+            r.images().push_back(m);
+        }
+        r.state(o.obs.state);
+        r.instruction(o.obs.instruction);
+        r.seed(o.obs.seed);
+        r.deadline_ns(deadline_ns);
+        writer->write(r);
+    }
+    std::optional<msg::Reply> wait(uint64_t request_id, std::chrono::seconds timeout = 30s) {
+        std::unique_lock lock(mutex);
+        if (!cv.wait_for(lock, timeout, [&] { return replies.count(request_id) > 0; })) return std::nullopt;
+        return replies[request_id];
+    }
+    // waits until n replies (observer: on the whole topic) have come
+    bool wait_count(size_t n, std::chrono::seconds timeout = 30s) {
+        std::unique_lock lock(mutex);
+        return cv.wait_for(lock, timeout, [&] { return (id.empty() ? all.size() : replies.size()) >= n; });
+    }
 };
 
 }  // namespace lit::test

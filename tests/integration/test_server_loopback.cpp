@@ -14,41 +14,8 @@
 
 namespace {
 
-using namespace std::chrono_literals;
 using namespace lit::test;
-using lit::wire::Vendor;
 namespace msg = lit::msg;
-
-std::string vendor_name(Vendor v) { return lit::wire::to_string(v); }
-
-// a repository with tiny.safetensors and the engine for it.
-struct Repo {
-    TempDir dir;
-    std::string path = dir.file("tiny.safetensors");
-    std::shared_ptr<const lit::Policy> policy;
-    std::string version;
-    explicit Repo(uint64_t seed = 1) {
-        lit::write_random_checkpoint(path, tiny_config(), vocab, seed);
-        policy = lit::Policy::load(path);
-        version = lit::server::content_hash(path);
-    }
-};
-
-std::vector<std::string> server_args(Vendor v, int domain, const Repo& repo, std::vector<std::string> extra = {}) {
-    std::vector<std::string> a = {"--config",     "configs/server.yaml", "--vendor",  vendor_name(v),
-                                  "--domain",     std::to_string(domain), "--repository", repo.dir.str(),
-                                  "--log-level", "warn"};
-    a.insert(a.end(), extra.begin(), extra.end());
-    return a;
-}
-
-lit::ClientOptions client_options(Vendor v, int domain, std::chrono::milliseconds timeout = 5000ms) {
-    lit::ClientOptions o;
-    o.dds = loopback(v, domain);
-    o.timeout = timeout;
-    o.max_attempts = 1;
-    return o;
-}
 
 // ---- request/reply on each vendor pairing ----
 
@@ -186,18 +153,17 @@ TEST(Server, HotSwapUnderLoadDropsNothing) {
         int attempts;
     };
     std::vector<std::vector<Seen>> seen(n_threads);
-    std::atomic<bool> stop{false};
     std::atomic<int> total{0}, started{0}, lost{0};
-    std::vector<std::thread> threads;
+    ThreadGroup group;  // an assertion below must not leave the threads running on this frame
     for (int t = 0; t < n_threads; ++t)
-        threads.emplace_back([&, t] {
+        group.add([&, t] {
             lit::Client c(client_options(t % 2 ? Vendor::cyclone : Vendor::fastdds, domain));
             if (!c.wait_for_server(20s)) {
                 ++lost;
                 return;
             }
             ++started;
-            for (int i = 0; i < max_requests && !stop; ++i) {
+            for (int i = 0; i < max_requests && !group.stop; ++i) {
                 const unsigned seed = unsigned(t * 1000 + i);
                 const Obs o = make_obs(seed);
                 auto r = c.infer(o.obs);
@@ -208,16 +174,6 @@ TEST(Server, HotSwapUnderLoadDropsNothing) {
     auto wait_total = [&](int n) {
         for (int i = 0; i < 2000 && total < n; ++i) std::this_thread::sleep_for(10ms);
     };
-    // an assertion below must not leave the threads running on this frame
-    struct Joiner {
-        std::atomic<bool>& stop;
-        std::vector<std::thread>& threads;
-        ~Joiner() {
-            stop = true;
-            for (auto& t : threads)
-                if (t.joinable()) t.join();
-        }
-    } joiner{stop, threads};
     // every client is sending before the first swap
     for (int i = 0; i < 3000 && started + lost < n_threads; ++i) std::this_thread::sleep_for(10ms);
     ASSERT_EQ(lost, 0);
@@ -241,8 +197,7 @@ TEST(Server, HotSwapUnderLoadDropsNothing) {
     ASSERT_EQ(replies.size(), 1u);
     EXPECT_EQ(replies[0].status(), msg::OK) << replies[0].message();
     wait_total(total + 30);
-    stop = true;
-    for (auto& t : threads) t.join();
+    group.join();
 
     std::set<std::string> versions;
     for (const auto& per_thread : seen) {
@@ -264,7 +219,7 @@ TEST(Server, HotSwapUnderLoadDropsNothing) {
 TEST(Server, BadCheckpointIsRefusedWhileServing) {
     constexpr int domain = 127;
     Repo repo;
-    ServerProcess server(server_args(Vendor::cyclone, domain, repo, {"--watch"}));
+    ServerProcess server(server_args(Vendor::cyclone, domain, repo));
     lit::Client client(client_options(Vendor::cyclone, domain));
     ASSERT_TRUE(client.wait_for_server(20s));
     const std::string bad = repo.dir.file("bad.bin");
@@ -275,16 +230,57 @@ TEST(Server, BadCheckpointIsRefusedWhileServing) {
     EXPECT_NE(replies[0].message().find("old version keeps serving"), std::string::npos) << replies[0].message();
     ASSERT_EQ(replies[0].models().size(), 1u);
     EXPECT_EQ(replies[0].models()[0].version(), repo.version);
-    // a broken file in the watched repository is refused too
-    { std::ofstream(repo.dir.file("tmp")) << "garbage"; }
-    fs::rename(repo.dir.file("tmp"), repo.path);
-    for (int i = 0; i < 3; ++i) {
-        const Obs o = make_obs(unsigned(i));
-        const auto r = client.infer(o.obs);
-        expect_same_chunk(r.reply, repo.policy->infer(o.obs));
-        EXPECT_EQ(r.reply.version(), repo.version);
-        std::this_thread::sleep_for(300ms);  // let the watcher see the file (not asserted on time)
+    const Obs o = make_obs(1);
+    const auto r = client.infer(o.obs);
+    expect_same_chunk(r.reply, repo.policy->infer(o.obs));
+    EXPECT_EQ(r.reply.version(), repo.version);
+    // broken files in the watched repository: test_faults.cpp, CorruptCheckpointInTheWatchedRepository
+}
+
+// lit-admin (and any control client) loads only from inside the repository; the watch serves no link out of it
+TEST(Server, ControlLoadsOnlyFromInsideTheRepository) {
+    constexpr int domain = 160;
+    Repo repo;
+    // next to the repository, sharing its name as a prefix
+    const std::string outside = repo.dir.str() + "-outside.safetensors";
+    lit::write_random_checkpoint(outside, tiny_config(), vocab, 2);
+    struct Remove {
+        std::string path;
+        ~Remove() { fs::remove(path); }
+    } remove_outside{outside};
+    fs::create_symlink(outside, repo.dir.file("escape.safetensors"));
+    ServerProcess server(server_args(Vendor::fastdds, domain, repo));
+    lit::Client client(client_options(Vendor::cyclone, domain));
+    ASSERT_TRUE(client.wait_for_server(20s));
+
+    const std::string admin = std::string(LIT_ADMIN_BIN) + " --vendor cyclone --domain " + std::to_string(domain);
+    for (const std::string& args : {"load tiny --path ../" + fs::path(outside).filename().string(), "load tiny --path " + outside,
+                                    std::string("load tiny --path escape.safetensors")}) {
+        const auto [rc, out] = run_command(admin + " " + args);
+        EXPECT_EQ(rc, 2) << args << ": " << out;
+        EXPECT_NE(out.find("INVALID_ARGUMENT - refused, the old version keeps serving"), std::string::npos) << out;
+        EXPECT_NE(out.find("outside the repository"), std::string::npos) << out;
     }
+    const auto [rc, out] = run_command(admin + " load ../tiny --path tiny.safetensors");
+    EXPECT_EQ(rc, 2) << out;
+    EXPECT_NE(out.find("model name"), std::string::npos) << out;
+
+    // the startup scan refused the link too; the old version serves throughout
+    const auto models = client.control(msg::LIST, "", "", 10000ms);
+    ASSERT_EQ(models.size(), 1u);
+    ASSERT_EQ(models[0].models().size(), 1u);
+    EXPECT_EQ(models[0].models()[0].name(), "tiny");
+    const Obs o = make_obs(1);
+    const auto r = client.infer(o.obs);
+    expect_same_chunk(r.reply, repo.policy->infer(o.obs));
+    EXPECT_EQ(r.reply.version(), repo.version);
+
+    // a file inside, named relative to the repository, is loaded
+    lit::write_random_checkpoint(repo.dir.file("v2.bin"), tiny_config(), vocab, 3);
+    const auto swapped = client.control(msg::LOAD, "tiny", "v2.bin", 10000ms);
+    ASSERT_EQ(swapped.size(), 1u);
+    EXPECT_EQ(swapped[0].status(), msg::OK) << swapped[0].message();
+    EXPECT_EQ(swapped[0].models()[0].version(), lit::server::content_hash(repo.dir.file("v2.bin")));
 }
 
 // ---- error statuses ----
@@ -349,48 +345,6 @@ TEST(Server, EveryBadRequestGetsItsOwnError) {
     EXPECT_EQ(rg.reply.timings().batch_size(), 2u);
 }
 
-// raw requests with hand-made deadlines, answered on the reply topic.
-struct RawPeer {
-    std::shared_ptr<lit::wire::Participant> dds;
-    std::unique_ptr<lit::wire::Writer<msg::Request>> writer;
-    std::mutex mutex;
-    std::condition_variable cv;
-    std::map<uint64_t, msg::Reply> replies;
-    std::unique_ptr<lit::wire::RawReader> reader;
-    explicit RawPeer(std::shared_ptr<lit::wire::Participant> p) : dds(std::move(p)) {
-        writer = dds->writer<msg::Request>();
-        reader = dds->reader<msg::Reply>([this](const msg::Reply& r) {
-            if (r.client_id() != "raw") return;
-            std::lock_guard lock(mutex);
-            replies[r.request_id()] = r;
-            cv.notify_all();
-        });
-    }
-    void send(uint64_t id, const Obs& o, int64_t deadline_ns) {
-        msg::Request r;
-        r.client_id("raw");
-        r.request_id(id);
-        for (const auto& img : o.obs.images) {
-            msg::Image m;
-            m.camera(img.camera);
-            m.encoding(msg::RAW_RGB8);
-            m.width(uint32_t(img.width)), m.height(uint32_t(img.height));
-            m.data(std::vector<uint8_t>(img.bytes.begin(), img.bytes.end()));
-            r.images().push_back(m);
-        }
-        r.state(o.obs.state);
-        r.instruction(o.obs.instruction);
-        r.seed(o.obs.seed);
-        r.deadline_ns(deadline_ns);
-        writer->write(r);
-    }
-    std::optional<msg::Reply> wait(uint64_t id, std::chrono::seconds timeout = 30s) {
-        std::unique_lock lock(mutex);
-        if (!cv.wait_for(lock, timeout, [&] { return replies.count(id) > 0; })) return std::nullopt;
-        return replies[id];
-    }
-};
-
 TEST(Server, BusyDeadlineExceededAndGracefulDrain) {
     constexpr int domain = 129;
     Repo repo;
@@ -403,13 +357,13 @@ TEST(Server, BusyDeadlineExceededAndGracefulDrain) {
     lit::Client handshake(co);
     ASSERT_TRUE(handshake.wait_for_server(20s));
     RawPeer peer(dds);
-    for (int i = 0; i < 2000 && (peer.writer->matched() < 1 || peer.reader->matched() < 1); ++i) std::this_thread::sleep_for(5ms);
+    ASSERT_TRUE(peer.matched());
 
     const Obs a = make_obs(1), b = make_obs(2), c = make_obs(3);
-    peer.send(1, a, 0);
-    peer.send(2, b, 0);
+    peer.send(1, a);
+    peer.send(2, b);
     peer.send(3, c, lit::wire::now_ns() + 2'000'000'000);  // expires in the queue after 2 s
-    peer.send(4, c, 0);                                   // the queue holds 3: BUSY
+    peer.send(4, c);                                      // the queue holds 3: BUSY
     peer.send(5, c, lit::wire::now_ns() - 1'000'000);     // already past at arrival
     const auto busy = peer.wait(4), late = peer.wait(5), expired = peer.wait(3);
     ASSERT_TRUE(busy && late && expired);
