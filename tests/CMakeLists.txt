@@ -23,10 +23,13 @@ if(LIT_WITH_DDS)
   lit_add_test(test_registry SOURCES test_registry.cpp LIBS lit_server)
   lit_add_test(test_broker SOURCES test_broker.cpp LIBS lit_client)
   # real lit-server processes on loopback; each test on its own domain so ctest -j works
-  lit_add_test(test_server_loopback SOURCES integration/test_server_loopback.cpp LIBS lit_server lit_client)
-  target_compile_definitions(test_server_loopback PRIVATE LIT_SERVER_BIN="$<TARGET_FILE:lit-server>"
-    LIT_LOAD_BIN="$<TARGET_FILE:lit-load>" LIT_CLIENT_BIN="$<TARGET_FILE:lit-client>" LIT_ADMIN_BIN="$<TARGET_FILE:lit-admin>")
-  add_dependencies(test_server_loopback lit-server lit-load lit-client lit-admin)
+  # test_faults: kills, dead clients, overload, broken checkpoints (tests/integration/test_faults.cpp)
+  foreach(t test_server_loopback test_faults)
+    lit_add_test(${t} SOURCES integration/${t}.cpp LIBS lit_server lit_client)
+    target_compile_definitions(${t} PRIVATE LIT_SERVER_BIN="$<TARGET_FILE:lit-server>"
+      LIT_LOAD_BIN="$<TARGET_FILE:lit-load>" LIT_CLIENT_BIN="$<TARGET_FILE:lit-client>" LIT_ADMIN_BIN="$<TARGET_FILE:lit-admin>")
+    add_dependencies(${t} lit-server lit-load lit-client lit-admin)
+  endforeach()
 endif()
 if(LIT_WITH_MUJOCO)
   # the MuJoCo benchmark: tiny images and state-only rollouts keep these fast
