@@ -4,7 +4,9 @@
 //   lit-load --engine ckpt.safetensors --concurrency 1,4,16   the engine alone, batch = concurrency
 // Real payloads (image files, instruction, state); each request its own noise seed. Reports p50/p90/p95/p99,
 // throughput and counts by status per step, as a table and optionally JSON and CSV. No retries: what the
-// server answers is what is counted. Every loop is bounded by --duration-s and --max-requests.
+// server answers is what is counted; no_reply counts requests no reply came for at all (client timeouts).
+// Every loop is bounded by --duration-s and --max-requests; each step records its start (unix seconds), so
+// repeated steps (--rate 30,30,30) are fixed windows that other samples (memory) can be lined up with.
 #include "common.h"
 
 #include <nlohmann/json.hpp>
@@ -26,6 +28,7 @@ struct Sample {
     lit::msg::StatusCode status;
     double latency_ms, queue_ms, engine_ms;  // engine_ms: this request's preprocessing + its batch's forward pass
     uint32_t batch_size;
+    bool answered;  // false: the client gave up with no reply from any server
 };
 
 struct Step {
@@ -33,7 +36,10 @@ struct Step {
     double load;       // concurrency or rate
     double seconds = 0;
     std::vector<Sample> samples;
+    double start_unix_s = 0;
 };
+
+double unix_now() { return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count(); }
 
 double pct(std::vector<double> v, double q) {
     if (v.empty()) return 0;
@@ -45,8 +51,10 @@ nlohmann::json summarize(const Step& s) {
     std::vector<double> lat, outside;  // outside: latency not spent in the engine (transport, queue, server)
     double queue = 0, engine = 0, batch = 0;
     std::array<uint64_t, lit::wire::n_status_codes> counts{};
+    uint64_t no_reply = 0;
     for (const auto& x : s.samples) {
         ++counts[size_t(x.status)];
+        no_reply += !x.answered;
         if (x.status != lit::msg::OK) continue;
         lat.push_back(x.latency_ms);
         outside.push_back(x.latency_ms - x.engine_ms);
@@ -56,6 +64,7 @@ nlohmann::json summarize(const Step& s) {
     nlohmann::json j = {{"mode", s.mode},
                         {"load", s.load},
                         {"seconds", s.seconds},
+                        {"start_unix_s", s.start_unix_s},
                         {"requests", s.samples.size()},
                         {"throughput_rps", s.seconds > 0 ? n / s.seconds : 0.0},
                         {"p50_ms", pct(lat, 0.50)},
@@ -66,7 +75,8 @@ nlohmann::json summarize(const Step& s) {
                         {"server_queue_ms", n ? queue / n : 0.0},
                         {"engine_ms", n ? engine / n : 0.0},
                         {"outside_engine_p50_ms", pct(outside, 0.50)},
-                        {"mean_batch_size", n ? batch / n : 0.0}};
+                        {"mean_batch_size", n ? batch / n : 0.0},
+                        {"no_reply", no_reply}};
     for (int c = 0; c < lit::wire::n_status_codes; ++c)
         j["status"][lit::wire::to_string(lit::msg::StatusCode(c))] = counts[size_t(c)];
     return j;
@@ -74,12 +84,13 @@ nlohmann::json summarize(const Step& s) {
 
 Sample sample_of(const InferResult& r) {
     const auto& t = r.reply.timings();
-    return {r.reply.status(), r.latency_ms, t.queue_ms(), t.preprocess_ms() + t.inference_ms(), t.batch_size()};
+    return {r.reply.status(), r.latency_ms, t.queue_ms(), t.preprocess_ms() + t.inference_ms(), t.batch_size(),
+            !r.reply.server_id().empty()};
 }
 
 // closed loop: `concurrency` threads, each sending its next request when the last one is answered.
 Step closed_loop(lit::Client& client, const lit::Observation& obs, int concurrency, double seconds, size_t max_requests) {
-    Step step{"closed", double(concurrency), 0, {}};
+    Step step{"closed", double(concurrency), 0, {}, unix_now()};
     std::mutex mutex;
     std::atomic<size_t> sent{0};
     std::atomic<uint64_t> seed{obs.seed};
@@ -103,7 +114,7 @@ Step closed_loop(lit::Client& client, const lit::Observation& obs, int concurren
 
 // open loop: Poisson arrivals at `rate` per second, whatever the replies do (at most 1024 in flight).
 Step open_loop(lit::Client& client, const lit::Observation& obs, double rate, double seconds, size_t max_requests) {
-    Step step{"open", rate, 0, {}};
+    Step step{"open", rate, 0, {}, unix_now()};
     std::mt19937_64 rng(obs.seed);
     std::exponential_distribution<double> gap(rate);
     std::deque<std::future<InferResult>> in_flight;
@@ -134,7 +145,7 @@ Step open_loop(lit::Client& client, const lit::Observation& obs, double rate, do
 
 // the engine alone: batches of `batch` observations back to back, each request counted once.
 Step engine_loop(const lit::Policy& policy, const lit::Observation& obs, int batch, double seconds, size_t max_requests) {
-    Step step{"engine", double(batch), 0, {}};
+    Step step{"engine", double(batch), 0, {}, unix_now()};
     std::vector<lit::Observation> b(size_t(batch), obs);
     const auto start = Clock::now();
     const auto end = start + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(seconds));
@@ -144,7 +155,7 @@ Step engine_loop(const lit::Policy& policy, const lit::Observation& obs, int bat
         const auto results = policy.infer(b);
         const double ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
         for (const auto& r : results)
-            step.samples.push_back({r.ok() ? lit::msg::OK : lit::msg::INTERNAL, ms, 0, ms, uint32_t(batch)});
+            step.samples.push_back({r.ok() ? lit::msg::OK : lit::msg::INTERNAL, ms, 0, ms, uint32_t(batch), true});
     }
     step.seconds = std::chrono::duration<double>(Clock::now() - start).count();
     return step;
@@ -236,14 +247,14 @@ int main(int argc, char** argv) {
             std::ofstream csv(csv_out);
             csv << "label,mode,load,requests,throughput_rps,p50_ms,p90_ms,p95_ms,p99_ms,mean_batch_size";
             for (int c = 0; c < lit::wire::n_status_codes; ++c) csv << "," << lit::wire::to_string(lit::msg::StatusCode(c));
-            csv << "\n";
+            csv << ",no_reply\n";
             for (const auto& j : all) {
                 csv << label << "," << j["mode"].get<std::string>() << "," << j["load"] << "," << j["requests"] << ","
                     << j["throughput_rps"] << "," << j["p50_ms"] << "," << j["p90_ms"] << "," << j["p95_ms"] << ","
                     << j["p99_ms"] << "," << j["mean_batch_size"];
                 for (int c = 0; c < lit::wire::n_status_codes; ++c)
                     csv << "," << j["status"][lit::wire::to_string(lit::msg::StatusCode(c))];
-                csv << "\n";
+                csv << "," << j["no_reply"] << "\n";
             }
         }
     } catch (const std::exception& e) {

@@ -458,6 +458,8 @@ TEST(Tools, LitLoadLitClientAndLitAdminAgainstAServer) {
     for (const auto& s : steps) {
         EXPECT_EQ(s["requests"], 20);
         EXPECT_EQ(s["status"]["OK"], 20);
+        EXPECT_EQ(s["no_reply"], 0);
+        EXPECT_GT(s["start_unix_s"].get<double>(), 1.6e9);
         EXPECT_GT(s["p99_ms"].get<double>(), 0.0);
         EXPECT_GE(s["p99_ms"].get<double>(), s["p50_ms"].get<double>());
     }

@@ -1,0 +1,109 @@
+#!/usr/bin/env bash
+# Soak test (docs/reliability.md): lit-server on loopback under a steady open-loop load for a long time, in
+# fixed windows. Per window: the server's peak resident memory (VmRSS), p50/p99, throughput, counts by status
+# and requests no reply came for. Pass when, after the warm-up windows,
+#   - RSS grows by at most MAX_RSS_GROWTH_MIB (peak of the later windows - the first window's),
+#   - p99 of the last 2 windows <= MAX_P99_FACTOR x p99 of the first 2 (+ P99_SLACK_MS for sub-ms noise),
+#   - every request is answered, and answered OK (the rate is below capacity: BUSY or timeouts are failures).
+#   SOAK_SECONDS=600 RATE=30 bash scripts/soak.sh build          # 20 windows of 30 s
+#   SOAK_SECONDS=60 WINDOW_S=10 bash scripts/soak.sh build       # CI-sized
+# Writes $OUT/soak.csv, $OUT/soak.json (windows and verdict), lit-load's table and lit-server's log; exits 1 on fail.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+build=${1:-build}
+SOAK_SECONDS=${SOAK_SECONDS:-600}
+WINDOW_S=${WINDOW_S:-30}
+WARMUP_WINDOWS=${WARMUP_WINDOWS:-1}
+RATE=${RATE:-30}  # requests/s; the small model does 80-120 req/s on one core (docs/performance.md)
+CHECKPOINT=${CHECKPOINT:-models/default.safetensors}
+VENDOR=${VENDOR:-fastdds}
+CLIENT_VENDOR=${CLIENT_VENDOR:-cyclone}
+DOMAIN=${DOMAIN:-170}  # away from the tests' domains
+MAX_RSS_GROWTH_MIB=${MAX_RSS_GROWTH_MIB:-16}
+MAX_P99_FACTOR=${MAX_P99_FACTOR:-2}
+P99_SLACK_MS=${P99_SLACK_MS:-5}
+OUT=${OUT:-$(mktemp -d /tmp/lit_soak.XXXX)}
+# one engine thread: OpenMP's spinning collapses the engine when the cores are shared
+export OMP_NUM_THREADS=${OMP_NUM_THREADS:-1}
+
+windows=$((SOAK_SECONDS / WINDOW_S))
+if ((windows < WARMUP_WINDOWS + 2)); then
+  echo "soak: need at least $((WARMUP_WINDOWS + 2)) windows of $WINDOW_S s" >&2
+  exit 2
+fi
+mkdir -p "$OUT"
+"$build/server/lit-server" --vendor "$VENDOR" --domain "$DOMAIN" --fastdds-profiles configs/qos/fastdds_loopback.xml \
+  --cyclone-config configs/qos/cyclone_loopback.xml --model "soak=$CHECKPOINT" > "$OUT/server.log" 2>&1 &
+server=$!
+sampler=""
+cleanup() {
+  [[ -n $sampler ]] && kill "$sampler" 2> /dev/null || true
+  kill -TERM "$server" 2> /dev/null || true
+  wait "$server" 2> /dev/null || true
+}
+trap cleanup EXIT
+
+# VmRSS once a second, stamped, for as long as the server lives
+(while [[ -r /proc/$server/status ]]; do
+  echo "$(date +%s.%N) $(awk '/^VmRSS:/ {print $2}' "/proc/$server/status")"
+  sleep 1
+done) > "$OUT/rss.txt" 2> /dev/null &
+sampler=$!
+
+echo "soak: $windows windows of $WINDOW_S s at $RATE req/s, $CHECKPOINT on $VENDOR (client $CLIENT_VENDOR), results in $OUT"
+rates=$(for _ in $(seq "$windows"); do printf '%s,' "$RATE"; done)
+rates=${rates%,}
+"$build/client/lit-load" --vendor "$CLIENT_VENDOR" --domain "$DOMAIN" --rate "$rates" --duration-s "$WINDOW_S" \
+  --warmup-s 0 --timeout-ms 5000 --wait-ms 30000 --label soak --json "$OUT/windows.json" > "$OUT/load.txt"
+
+python3 - "$OUT" "$WARMUP_WINDOWS" "$MAX_RSS_GROWTH_MIB" "$MAX_P99_FACTOR" "$P99_SLACK_MS" "$RATE" << 'PY'
+import json, sys
+out, warmup, max_growth, factor, slack, rate = sys.argv[1], int(sys.argv[2]), float(sys.argv[3]), float(sys.argv[4]), float(sys.argv[5]), float(sys.argv[6])
+steps = json.load(open(f"{out}/windows.json"))
+rss = [(float(t), int(k) / 1024) for t, k in (line.split() for line in open(f"{out}/rss.txt") if len(line.split()) == 2)]
+rows = []
+for i, s in enumerate(steps):
+    start, end = s["start_unix_s"], s["start_unix_s"] + s["seconds"]
+    inside = [m for t, m in rss if start <= t <= end]
+    rows.append({"window": i, "start_unix_s": round(start, 3), "rss_mib": round(max(inside), 1) if inside else None,
+                 "p50_ms": round(s["p50_ms"], 3), "p99_ms": round(s["p99_ms"], 3),
+                 "throughput_rps": round(s["throughput_rps"], 2), "requests": s["requests"],
+                 "no_reply": s["no_reply"], **{k: v for k, v in s["status"].items()}})
+codes = list(steps[0]["status"].keys())
+with open(f"{out}/soak.csv", "w") as f:
+    cols = ["window", "start_unix_s", "rss_mib", "p50_ms", "p99_ms", "throughput_rps", "requests", "no_reply"] + codes
+    f.write(",".join(cols) + "\n")
+    for r in rows:
+        f.write(",".join("" if r[c] is None else str(r[c]) for c in cols) + "\n")
+
+measured = rows[warmup:]
+rss_first = measured[0]["rss_mib"]
+rss_last = measured[-1]["rss_mib"]
+rss_peak = max(r["rss_mib"] for r in measured if r["rss_mib"] is not None)
+p99_first = sum(r["p99_ms"] for r in measured[:2]) / 2
+p99_last = sum(r["p99_ms"] for r in measured[-2:]) / 2
+requests = sum(r["requests"] for r in rows)
+lost = sum(r["no_reply"] for r in rows)
+not_ok = requests - sum(r["OK"] for r in rows)
+checks = {
+    "rss_growth": rss_peak - rss_first <= max_growth,
+    "p99_stable": p99_last <= factor * p99_first + slack,
+    "none_lost": lost == 0,
+    "all_ok": not_ok == 0,
+}
+verdict = {"pass": all(checks.values()), "checks": checks, "rate_rps": rate, "windows": len(rows),
+           "window_s": steps[0]["seconds"], "warmup_windows": warmup, "requests": requests, "no_reply": lost,
+           "not_ok": not_ok, "rss_mib_first": rss_first, "rss_mib_last": rss_last, "rss_mib_peak": rss_peak,
+           "rss_growth_limit_mib": max_growth, "p99_ms_first": round(p99_first, 3), "p99_ms_last": round(p99_last, 3),
+           "p99_limit_ms": round(factor * p99_first + slack, 3),
+           "throughput_rps_mean": round(sum(r["throughput_rps"] for r in measured) / len(measured), 2)}
+json.dump({"verdict": verdict, "windows": rows}, open(f"{out}/soak.json", "w"), indent=2)
+print(f"{'window':>6} {'rss MiB':>8} {'p50 ms':>8} {'p99 ms':>8} {'req/s':>8} {'requests':>8} {'no reply':>8} not OK")
+for r in rows:
+    print(f"{r['window']:>6} {r['rss_mib']!s:>8} {r['p50_ms']:>8.2f} {r['p99_ms']:>8.2f} {r['throughput_rps']:>8.1f} "
+          f"{r['requests']:>8} {r['no_reply']:>8} {r['requests'] - r['OK']}")
+print(f"RSS {rss_first} -> {rss_last} MiB (peak {rss_peak}, limit +{max_growth}); p99 {p99_first:.2f} -> {p99_last:.2f} ms "
+      f"(limit {factor * p99_first + slack:.2f}); {requests} requests, {lost} without reply, {not_ok} not OK")
+print("soak: PASS" if verdict["pass"] else f"soak: FAIL {[k for k, v in checks.items() if not v]}")
+sys.exit(0 if verdict["pass"] else 1)
+PY
