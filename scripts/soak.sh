@@ -3,10 +3,12 @@
 # fixed windows. Per window: the server's peak resident memory (VmRSS), p50/p99, throughput, counts by status
 # and requests no reply came for. Pass when, after the warm-up windows,
 #   - RSS grows by at most MAX_RSS_GROWTH_MIB (peak of the later windows - the first window's),
-#   - p99 of the last 2 windows <= MAX_P99_FACTOR x p99 of the first 2 (+ P99_SLACK_MS for sub-ms noise),
+#   - p99 of the last windows <= MAX_P99_FACTOR x p99 of the first ones (+ P99_SLACK_MS): the median of the
+#     per-window p99 over the first and the last third (at least 2 windows each), so one noisy window on a
+#     shared machine does not decide,
 #   - every request is answered, and answered OK (the rate is below capacity: BUSY or timeouts are failures).
-#   SOAK_SECONDS=600 RATE=30 bash scripts/soak.sh build          # 20 windows of 30 s
-#   SOAK_SECONDS=60 WINDOW_S=10 bash scripts/soak.sh build       # CI-sized
+#   SOAK_SECONDS=600 bash scripts/soak.sh build              # 20 windows of 30 s at 100 req/s
+#   SOAK_SECONDS=60 WINDOW_S=6 bash scripts/soak.sh build    # CI-sized: 10 windows, about 65 s
 # Writes $OUT/soak.csv, $OUT/soak.json (windows and verdict), lit-load's table and lit-server's log; exits 1 on fail.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -14,7 +16,7 @@ build=${1:-build}
 SOAK_SECONDS=${SOAK_SECONDS:-600}
 WINDOW_S=${WINDOW_S:-30}
 WARMUP_WINDOWS=${WARMUP_WINDOWS:-1}
-RATE=${RATE:-30}  # requests/s; the small model does 80-120 req/s on one core (docs/performance.md)
+RATE=${RATE:-100}  # requests/s; well below what models/default.safetensors does on one core (~3.5 ms a request)
 CHECKPOINT=${CHECKPOINT:-models/default.safetensors}
 VENDOR=${VENDOR:-fastdds}
 CLIENT_VENDOR=${CLIENT_VENDOR:-cyclone}
@@ -80,8 +82,10 @@ measured = rows[warmup:]
 rss_first = measured[0]["rss_mib"]
 rss_last = measured[-1]["rss_mib"]
 rss_peak = max(r["rss_mib"] for r in measured if r["rss_mib"] is not None)
-p99_first = sum(r["p99_ms"] for r in measured[:2]) / 2
-p99_last = sum(r["p99_ms"] for r in measured[-2:]) / 2
+third = max(2, len(measured) // 3)
+median = lambda v: sorted(v)[len(v) // 2] if len(v) % 2 else sum(sorted(v)[len(v) // 2 - 1:len(v) // 2 + 1]) / 2
+p99_first = median([r["p99_ms"] for r in measured[:third]])
+p99_last = median([r["p99_ms"] for r in measured[-third:]])
 requests = sum(r["requests"] for r in rows)
 lost = sum(r["no_reply"] for r in rows)
 not_ok = requests - sum(r["OK"] for r in rows)
@@ -95,7 +99,7 @@ verdict = {"pass": all(checks.values()), "checks": checks, "rate_rps": rate, "wi
            "window_s": steps[0]["seconds"], "warmup_windows": warmup, "requests": requests, "no_reply": lost,
            "not_ok": not_ok, "rss_mib_first": rss_first, "rss_mib_last": rss_last, "rss_mib_peak": rss_peak,
            "rss_growth_limit_mib": max_growth, "p99_ms_first": round(p99_first, 3), "p99_ms_last": round(p99_last, 3),
-           "p99_limit_ms": round(factor * p99_first + slack, 3),
+           "p99_limit_ms": round(factor * p99_first + slack, 3), "p99_windows_compared": third,
            "throughput_rps_mean": round(sum(r["throughput_rps"] for r in measured) / len(measured), 2)}
 json.dump({"verdict": verdict, "windows": rows}, open(f"{out}/soak.json", "w"), indent=2)
 print(f"{'window':>6} {'rss MiB':>8} {'p50 ms':>8} {'p99 ms':>8} {'req/s':>8} {'requests':>8} {'no reply':>8} not OK")
