@@ -205,7 +205,8 @@ TEST(Faults, CorruptCheckpointInTheWatchedRepositoryIsRefusedAndAValidOneIsPicke
         EXPECT_EQ(r.reply.version(), version);
     };
 
-    // truncated: the first half of a valid checkpoint, renamed over the served file; garbage under a new name
+    // truncated: the first half of a valid checkpoint, renamed over the served file; garbage under a new name;
+    // and the other model's file truncated in place, under the server's feet (it serves a private copy)
     const std::string whole = repo.dir.file("whole.tmp"), half = repo.dir.file("half.tmp"), junk = repo.dir.file("junk.tmp");
     lit::write_random_checkpoint(whole, tiny_config(), vocab, 7);
     {
@@ -216,6 +217,7 @@ TEST(Faults, CorruptCheckpointInTheWatchedRepositoryIsRefusedAndAValidOneIsPicke
     }
     fs::rename(half, repo.path);
     fs::rename(junk, repo.dir.file("junk.safetensors"));
+    fs::resize_file(other, 1000);
     ASSERT_TRUE(scanned("probe1"));
     ASSERT_TRUE(scanned("probe2"));  // a second full scan, in case the first began before the renames
     auto v = versions();
@@ -226,6 +228,7 @@ TEST(Faults, CorruptCheckpointInTheWatchedRepositoryIsRefusedAndAValidOneIsPicke
         serves(client, *repo.policy, repo.version, seed);
         serves(other_client, *other_engine, other_version, seed);
     }
+    EXPECT_TRUE(server.running());
 
     // a valid replacement, written atomically, is picked up; the other model is untouched
     lit::write_random_checkpoint(repo.path, tiny_config(), vocab, 9);

@@ -1,4 +1,4 @@
-// lit/checkpoint.h - safetensors files, memory-mapped for reading (docs/model.md, "Checkpoint format").
+// lit/checkpoint.h - safetensors files, read into a private copy (docs/model.md, "Checkpoint format").
 #pragma once
 
 #include "lit/config.h"
@@ -12,14 +12,14 @@
 
 namespace lit {
 
-// one F32 tensor inside a mapped file; data points into the mapping.
+// one F32 tensor of a checkpoint; data points into the checkpoint's copy of the file.
 struct TensorView {
     std::vector<int64_t> shape;
     const float* data = nullptr;
     size_t numel = 0;
 };
 
-// bounds checked before a file is mapped or its header parsed, so a hostile file cannot exhaust memory.
+// bounds checked before a file is read or its header parsed, so a hostile file cannot exhaust memory.
 struct CheckpointLimits {
     uint64_t max_file_bytes = uint64_t(4) << 30;
     size_t max_tensors = 10000;
@@ -27,7 +27,7 @@ struct CheckpointLimits {
 
 class Checkpoint {
 public:
-    // maps the file and checks its structure: header, offsets, dtypes, finiteness. Throws Error.
+    // reads the file and checks its structure: header, offsets, dtypes, finiteness. Throws Error.
     static Checkpoint open(const std::string& path, const CheckpointLimits& limits = {});
 
     const TensorView& tensor(const std::string& name) const;  // throws Error if missing
