@@ -9,6 +9,7 @@
 #   - every request is answered, and answered OK (the rate is below capacity: BUSY or timeouts are failures).
 #   SOAK_SECONDS=600 bash scripts/soak.sh build              # 20 windows of 30 s at 100 req/s
 #   SOAK_SECONDS=60 WINDOW_S=6 bash scripts/soak.sh build    # CI-sized: 10 windows, about 65 s
+# Per window also the machine's peak load average (load1_max), to tell p99 spikes caused by other work apart.
 # Writes $OUT/soak.csv, $OUT/soak.json (windows and verdict), lit-load's table and lit-server's log; exits 1 on fail.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -45,9 +46,9 @@ cleanup() {
 }
 trap cleanup EXIT
 
-# VmRSS once a second, stamped, for as long as the server lives
+# VmRSS and the machine's load average once a second, stamped, for as long as the server lives
 (while [[ -r /proc/$server/status ]]; do
-  echo "$(date +%s.%N) $(awk '/^VmRSS:/ {print $2}' "/proc/$server/status")"
+  echo "$(date +%s.%N) $(awk '/^VmRSS:/ {print $2}' "/proc/$server/status") $(cut -d' ' -f1 /proc/loadavg)"
   sleep 1
 done) > "$OUT/rss.txt" 2> /dev/null &
 sampler=$!
@@ -62,18 +63,20 @@ python3 - "$OUT" "$WARMUP_WINDOWS" "$MAX_RSS_GROWTH_MIB" "$MAX_P99_FACTOR" "$P99
 import json, sys
 out, warmup, max_growth, factor, slack, rate = sys.argv[1], int(sys.argv[2]), float(sys.argv[3]), float(sys.argv[4]), float(sys.argv[5]), float(sys.argv[6])
 steps = json.load(open(f"{out}/windows.json"))
-rss = [(float(t), int(k) / 1024) for t, k in (line.split() for line in open(f"{out}/rss.txt") if len(line.split()) == 2)]
+rss = [(float(t), int(k) / 1024, float(l)) for t, k, l in (line.split() for line in open(f"{out}/rss.txt") if len(line.split()) == 3)]
 rows = []
 for i, s in enumerate(steps):
     start, end = s["start_unix_s"], s["start_unix_s"] + s["seconds"]
-    inside = [m for t, m in rss if start <= t <= end]
-    rows.append({"window": i, "start_unix_s": round(start, 3), "rss_mib": round(max(inside), 1) if inside else None,
+    inside = [(m, l) for t, m, l in rss if start <= t <= end]
+    # load1: the machine's, so p99 spikes from other work on a shared machine can be told apart
+    rows.append({"window": i, "start_unix_s": round(start, 3), "rss_mib": round(max(m for m, _ in inside), 1) if inside else None,
+                 "load1_max": max(l for _, l in inside) if inside else None,
                  "p50_ms": round(s["p50_ms"], 3), "p99_ms": round(s["p99_ms"], 3),
                  "throughput_rps": round(s["throughput_rps"], 2), "requests": s["requests"],
                  "no_reply": s["no_reply"], **{k: v for k, v in s["status"].items()}})
 codes = list(steps[0]["status"].keys())
 with open(f"{out}/soak.csv", "w") as f:
-    cols = ["window", "start_unix_s", "rss_mib", "p50_ms", "p99_ms", "throughput_rps", "requests", "no_reply"] + codes
+    cols = ["window", "start_unix_s", "rss_mib", "load1_max", "p50_ms", "p99_ms", "throughput_rps", "requests", "no_reply"] + codes
     f.write(",".join(cols) + "\n")
     for r in rows:
         f.write(",".join("" if r[c] is None else str(r[c]) for c in cols) + "\n")
@@ -102,9 +105,9 @@ verdict = {"pass": all(checks.values()), "checks": checks, "rate_rps": rate, "wi
            "p99_limit_ms": round(factor * p99_first + slack, 3), "p99_windows_compared": third,
            "throughput_rps_mean": round(sum(r["throughput_rps"] for r in measured) / len(measured), 2)}
 json.dump({"verdict": verdict, "windows": rows}, open(f"{out}/soak.json", "w"), indent=2)
-print(f"{'window':>6} {'rss MiB':>8} {'p50 ms':>8} {'p99 ms':>8} {'req/s':>8} {'requests':>8} {'no reply':>8} not OK")
+print(f"{'window':>6} {'rss MiB':>8} {'load1':>6} {'p50 ms':>8} {'p99 ms':>8} {'req/s':>8} {'requests':>8} {'no reply':>8} not OK")
 for r in rows:
-    print(f"{r['window']:>6} {r['rss_mib']!s:>8} {r['p50_ms']:>8.2f} {r['p99_ms']:>8.2f} {r['throughput_rps']:>8.1f} "
+    print(f"{r['window']:>6} {r['rss_mib']!s:>8} {r['load1_max']!s:>6} {r['p50_ms']:>8.2f} {r['p99_ms']:>8.2f} {r['throughput_rps']:>8.1f} "
           f"{r['requests']:>8} {r['no_reply']:>8} {r['requests'] - r['OK']}")
 print(f"RSS {rss_first} -> {rss_last} MiB (peak {rss_peak}, limit +{max_growth}); p99 {p99_first:.2f} -> {p99_last:.2f} ms "
       f"(limit {factor * p99_first + slack:.2f}); {requests} requests, {lost} without reply, {not_ok} not OK")

@@ -84,7 +84,7 @@ std::shared_ptr<const Model> Registry::load(const std::string& name, const std::
     auto m = std::make_shared<Model>();
     m->name = name;
     m->path = path;
-    // the engine checks the size and tensor-count limits before mapping; hashing only after, so an oversized
+    // the engine checks the size and tensor-count limits before reading; hashing only after, so an oversized
     // file is not read through. Throws Error naming the problem; the old version stays.
     m->policy = Policy::load(path, limits_);
     m->version = content_hash(path);

@@ -26,7 +26,8 @@ struct Model {
 // 64-bit FNV-1a of the file's bytes as 16 hex digits. Throws lit::Error when unreadable.
 std::string content_hash(const std::string& path);
 
-// model names are used in file names and logs: 1-64 of [A-Za-z0-9_.-], not starting with '.'. Empty when fine.
+// model names are used in file names and logs: 1-64 of [A-Za-z0-9_.-], not starting with '.', no '..'.
+// Empty when fine, else the problem.
 std::string model_name_problem(const std::string& name);
 
 // p lies strictly below root, compared component by component (pass canonical paths).
