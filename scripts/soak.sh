@@ -60,7 +60,7 @@ rates=${rates%,}
   --warmup-s 0 --timeout-ms 5000 --wait-ms 30000 --label soak --json "$OUT/windows.json" > "$OUT/load.txt"
 
 python3 - "$OUT" "$WARMUP_WINDOWS" "$MAX_RSS_GROWTH_MIB" "$MAX_P99_FACTOR" "$P99_SLACK_MS" "$RATE" << 'PY'
-import json, sys
+import json, os, sys
 out, warmup, max_growth, factor, slack, rate = sys.argv[1], int(sys.argv[2]), float(sys.argv[3]), float(sys.argv[4]), float(sys.argv[5]), float(sys.argv[6])
 steps = json.load(open(f"{out}/windows.json"))
 rss = [(float(t), int(k) / 1024, float(l)) for t, k, l in (line.split() for line in open(f"{out}/rss.txt") if len(line.split()) == 3)]
@@ -98,7 +98,10 @@ checks = {
     "none_lost": lost == 0,
     "all_ok": not_ok == 0,
 }
-verdict = {"pass": all(checks.values()), "checks": checks, "rate_rps": rate, "windows": len(rows),
+# windows where the machine had more runnable work than cores: their tails measure the neighbours too
+cores = os.cpu_count()
+overloaded = [r["window"] for r in measured if r["load1_max"] is not None and r["load1_max"] > cores]
+verdict = {"pass": all(checks.values()), "checks": checks, "cores": cores, "overloaded_windows": overloaded, "rate_rps": rate, "windows": len(rows),
            "window_s": steps[0]["seconds"], "warmup_windows": warmup, "requests": requests, "no_reply": lost,
            "not_ok": not_ok, "rss_mib_first": rss_first, "rss_mib_last": rss_last, "rss_mib_peak": rss_peak,
            "rss_growth_limit_mib": max_growth, "p99_ms_first": round(p99_first, 3), "p99_ms_last": round(p99_last, 3),
@@ -111,6 +114,8 @@ for r in rows:
           f"{r['requests']:>8} {r['no_reply']:>8} {r['requests'] - r['OK']}")
 print(f"RSS {rss_first} -> {rss_last} MiB (peak {rss_peak}, limit +{max_growth}); p99 {p99_first:.2f} -> {p99_last:.2f} ms "
       f"(limit {factor * p99_first + slack:.2f}); {requests} requests, {lost} without reply, {not_ok} not OK")
+if overloaded:
+    print(f"note: load average above the {cores} cores in windows {overloaded}; a p99 failure there may be the neighbours")
 print("soak: PASS" if verdict["pass"] else f"soak: FAIL {[k for k, v in checks.items() if not v]}")
 sys.exit(0 if verdict["pass"] else 1)
 PY
