@@ -23,18 +23,17 @@ if(LIT_WITH_DDS)
   lit_add_test(test_registry SOURCES test_registry.cpp LIBS lit_server)
   lit_add_test(test_broker SOURCES test_broker.cpp LIBS lit_client)
   # real lit-server processes on loopback; each test on its own domain so ctest -j works
-  lit_add_test(test_server_loopback SOURCES integration/test_server_loopback.cpp LIBS lit_server lit_client)
-  target_compile_definitions(test_server_loopback PRIVATE LIT_SERVER_BIN="$<TARGET_FILE:lit-server>"
-    LIT_LOAD_BIN="$<TARGET_FILE:lit-load>" LIT_CLIENT_BIN="$<TARGET_FILE:lit-client>" LIT_ADMIN_BIN="$<TARGET_FILE:lit-admin>")
-  add_dependencies(test_server_loopback lit-server lit-load lit-client lit-admin)
-  # secure mode: a keystore from scripts/make_keystore.sh, lit-server with DDS Security
+  # test_faults: kills, dead clients, overload, broken checkpoints; test_security: DDS Security with a keystore
+  # from scripts/make_keystore.sh, and `stranger`, a participant outside it
   add_executable(stranger integration/stranger.cpp)
   target_link_libraries(stranger PRIVATE lit_wire)
-  lit_add_test(test_security SOURCES integration/test_security.cpp LIBS lit_server lit_client)
-  target_compile_definitions(test_security PRIVATE LIT_SERVER_BIN="$<TARGET_FILE:lit-server>"
-    LIT_STRANGER_BIN="$<TARGET_FILE:stranger>" LIT_ADMIN_BIN="$<TARGET_FILE:lit-admin>"
-    LIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-  add_dependencies(test_security lit-server stranger lit-admin)
+  foreach(t test_server_loopback test_faults test_security)
+    lit_add_test(${t} SOURCES integration/${t}.cpp LIBS lit_server lit_client)
+    target_compile_definitions(${t} PRIVATE LIT_SERVER_BIN="$<TARGET_FILE:lit-server>"
+      LIT_LOAD_BIN="$<TARGET_FILE:lit-load>" LIT_CLIENT_BIN="$<TARGET_FILE:lit-client>" LIT_ADMIN_BIN="$<TARGET_FILE:lit-admin>"
+      LIT_STRANGER_BIN="$<TARGET_FILE:stranger>" LIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+    add_dependencies(${t} lit-server lit-load lit-client lit-admin stranger)
+  endforeach()
 endif()
 if(LIT_WITH_MUJOCO)
   # the MuJoCo benchmark: tiny images and state-only rollouts keep these fast
@@ -45,7 +44,7 @@ if(LIT_WITH_MUJOCO)
   target_link_libraries(test_sim_eval PRIVATE opencv_core opencv_imgcodecs opencv_videoio)
   if(LIT_WITH_DDS)
     # the same episodes through a real lit-server on loopback
-    lit_add_test(test_sim_remote SOURCES test_sim_remote.cpp LIBS lit_sim_remote)
+    lit_add_test(test_sim_remote SOURCES test_sim_remote.cpp LIBS lit_sim_remote lit_server)
     target_compile_definitions(test_sim_remote PRIVATE LIT_SERVER_BIN="$<TARGET_FILE:lit-server>")
     add_dependencies(test_sim_remote lit-server)
   endif()
