@@ -12,6 +12,8 @@ models:
   default: ""                 # empty: the first model by name
   watch: true                 # reload a checkpoint whose file changes (replace files atomically: write, then mv)
   watch_interval_ms: 1000
+  storage: copy               # copy: read each checkpoint into private memory, safe against files overwritten in
+                              # place; map: memory-map (page cache shared by replicas; then only ever mv files in)
   checkpoints: {}             # more models outside the repository, name: path
 batching:                     # Triton's dynamic batcher semantics
   max_batch_size: 16

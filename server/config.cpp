@@ -33,11 +33,15 @@ ServerOptions load_server_options(const std::string& path) {
             o.dds.security_enclave = d["security_enclave"].as<std::string>("");
         }
         if (const auto m = y["models"]) {
-            refuse_unknown(m, path + ": models", {"repository", "default", "watch", "watch_interval_ms", "checkpoints"});
+            refuse_unknown(m, path + ": models",
+                           {"repository", "default", "watch", "watch_interval_ms", "storage", "checkpoints"});
             o.repository = m["repository"].as<std::string>("");
             o.default_model = m["default"].as<std::string>("");
             o.watch = m["watch"].as<bool>(false);
             o.watch_interval = std::chrono::milliseconds(m["watch_interval_ms"].as<int>(1000));
+            const auto storage = m["storage"].as<std::string>("copy");
+            if (storage != "copy" && storage != "map") throw Error(path + ": models.storage must be copy or map");
+            o.checkpoint_storage = storage == "map" ? CheckpointStorage::mapped : CheckpointStorage::copied;
             for (const auto& kv : m["checkpoints"]) o.models.emplace_back(kv.first.as<std::string>(), kv.second.as<std::string>());
         }
         if (const auto b = y["batching"]) {

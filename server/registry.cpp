@@ -86,7 +86,7 @@ std::shared_ptr<const Model> Registry::load(const std::string& name, const std::
     m->path = path;
     // the engine checks the size and tensor-count limits before reading; hashing only after, so an oversized
     // file is not read through. Throws Error naming the problem; the old version stays.
-    m->policy = Policy::load(path, limits_);
+    m->policy = Policy::load(path, limits_, storage_);
     m->version = content_hash(path);
     m->info = info_of(*m);
     std::lock_guard lock(mutex_);

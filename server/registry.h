@@ -39,8 +39,10 @@ std::string path_in_repository(const std::string& repository, const std::string&
 
 class Registry {
 public:
-    // bounds on a checkpoint, checked before it is mapped or hashed
-    explicit Registry(CheckpointLimits limits = {}) : limits_(limits) {}
+    // bounds on a checkpoint, checked before it is read or hashed; copied: files rewritten in place later cannot
+    // change or crash what is served (lit/checkpoint.h)
+    explicit Registry(CheckpointLimits limits = {}, CheckpointStorage storage = CheckpointStorage::copied)
+        : limits_(limits), storage_(storage) {}
     // "" names the default model. Null when unknown.
     std::shared_ptr<const Model> get(const std::string& name) const;
     // loads and validates path, then replaces the model atomically. Throws lit::Error and keeps the old one.
@@ -62,6 +64,7 @@ public:
 
 private:
     const CheckpointLimits limits_;
+    const CheckpointStorage storage_;
     mutable std::mutex mutex_;
     std::map<std::string, std::shared_ptr<const Model>> models_;
     std::string default_;

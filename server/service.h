@@ -28,6 +28,9 @@ struct ServerOptions {
     std::vector<std::pair<std::string, std::string>> models;  // extra name -> checkpoint path
     std::string default_model;  // empty: the first model by name
     bool watch = false;         // reload repository files that change
+    // copied (default): each checkpoint read into private memory; mapped: shared with the page cache, but a file
+    // overwritten in place (cp over it, truncate) changes or crashes the server. Replace files with mv then.
+    CheckpointStorage checkpoint_storage = CheckpointStorage::copied;
     std::chrono::milliseconds watch_interval{1000};
     BatcherOptions batching;
     std::chrono::milliseconds status_period{1000};
@@ -63,7 +66,7 @@ private:
     void publish_metadata();
 
     ServerOptions o_;
-    Registry registry_;
+    Registry registry_{CheckpointLimits{}, o_.checkpoint_storage};
     Stats stats_;
     std::shared_ptr<wire::Participant> dds_;
     std::unique_ptr<wire::Writer<msg::Reply>> replies_;

@@ -70,6 +70,26 @@ TEST_F(CheckpointTest, RoundTripKeepsValuesShapesAndMetadata) {
     EXPECT_FALSE(fs::exists(path("x.safetensors.tmp")));                   // written atomically
 }
 
+TEST_F(CheckpointTest, ACopiedCheckpointIsImmuneToItsFileBeingRewrittenInPlace) {
+    const std::vector<float> a = {1.0f, 2.0f, 3.0f, 4.0f};
+    lit::write_checkpoint(path("x.safetensors"), {{"a", {4}, a}}, {});
+    const auto mapped = lit::Checkpoint::open(path("x.safetensors"), {}, lit::CheckpointStorage::mapped);
+    const auto copied = lit::Checkpoint::open(path("x.safetensors"), {}, lit::CheckpointStorage::copied);
+    EXPECT_EQ(std::vector<float>(copied.tensor("a").data, copied.tensor("a").data + 4), a);
+    EXPECT_EQ(std::vector<float>(mapped.tensor("a").data, mapped.tensor("a").data + 4), a);
+    // overwrite the tensor's bytes in place (same inode, as `cp` over a file does, without the truncation that
+    // would fault the mapping with SIGBUS)
+    const auto offset = std::streamoff(fs::file_size(path("x.safetensors")) - 4 * sizeof(float));  // "a" ends the file
+    {
+        std::fstream f(path("x.safetensors"), std::ios::in | std::ios::out | std::ios::binary);
+        f.seekp(offset);
+        const std::string zeros = floats({0.0f, 0.0f, 0.0f, 0.0f});
+        f.write(zeros.data(), std::streamsize(zeros.size()));
+    }
+    EXPECT_EQ(std::vector<float>(copied.tensor("a").data, copied.tensor("a").data + 4), a);  // unchanged
+    EXPECT_EQ(mapped.tensor("a").data[0], 0.0f);  // Linux: a private mapping shows the file's new bytes
+}
+
 TEST_F(CheckpointTest, ReadsAHandWrittenFile) {
     const auto p = raw_file("h.safetensors",
                             R"({"w":{"dtype":"F32","shape":[2],"data_offsets":[0,8]},"__metadata__":{"m":"1"}})",

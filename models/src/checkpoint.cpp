@@ -1,4 +1,4 @@
-// checkpoint.cpp - safetensors reader (a private copy of the file) and writer.
+// checkpoint.cpp - safetensors reader (mmap, or a private copy of the file) and writer.
 #include "lit/checkpoint.h"
 
 #include <nlohmann/json.hpp>
@@ -39,7 +39,7 @@ const TensorView& Checkpoint::tensor(const std::string& name) const {
     return it->second;
 }
 
-Checkpoint Checkpoint::open(const std::string& path, const CheckpointLimits& limits) {
+Checkpoint Checkpoint::open(const std::string& path, const CheckpointLimits& limits, CheckpointStorage storage) {
     auto fail = [&](const std::string& what) { return Error(path + ": " + what); };
 
     int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
@@ -60,26 +60,31 @@ Checkpoint Checkpoint::open(const std::string& path, const CheckpointLimits& lim
         ::close(fd);
         throw fail("truncated: " + std::to_string(mapping->size) + " bytes, shorter than the 8-byte header length");
     }
-    // read into anonymous memory, not mapped from the file: a checkpoint truncated or rewritten in place under a
-    // running server would otherwise change the weights it computes with, or kill it with SIGBUS
-    void* p = mmap(nullptr, mapping->size, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
-    if (p == MAP_FAILED) {
+    if (storage == CheckpointStorage::mapped) {
+        void* p = mmap(nullptr, mapping->size, PROT_READ, MAP_PRIVATE, fd, 0);
         ::close(fd);
-        throw fail(std::string("cannot allocate ") + std::to_string(mapping->size) + " bytes: " + std::strerror(errno));
-    }
-    mapping->bytes = static_cast<const uint8_t*>(p);  // unmapped by ~Mapping from here on, also when this throws
-    for (size_t done = 0; done < mapping->size;) {
-        const ssize_t n = pread(fd, static_cast<uint8_t*>(p) + done, mapping->size - done, off_t(done));
-        if (n < 0 && errno == EINTR) continue;
-        if (n <= 0) {
-            const std::string why = n < 0 ? std::string("read failed: ") + std::strerror(errno) : "file shrank while being read";
+        if (p == MAP_FAILED) throw fail(std::string("mmap failed: ") + std::strerror(errno));
+        mapping->bytes = static_cast<const uint8_t*>(p);
+    } else {
+        void* p = mmap(nullptr, mapping->size, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+        if (p == MAP_FAILED) {
             ::close(fd);
-            throw fail(why);
+            throw fail(std::string("cannot allocate ") + std::to_string(mapping->size) + " bytes: " + std::strerror(errno));
         }
-        done += size_t(n);
+        mapping->bytes = static_cast<const uint8_t*>(p);  // unmapped by ~Mapping from here on, also when this throws
+        for (size_t done = 0; done < mapping->size;) {
+            const ssize_t n = pread(fd, static_cast<uint8_t*>(p) + done, mapping->size - done, off_t(done));
+            if (n < 0 && errno == EINTR) continue;
+            if (n <= 0) {
+                const std::string why = n < 0 ? std::string("read failed: ") + std::strerror(errno) : "file shrank while being read";
+                ::close(fd);
+                throw fail(why);
+            }
+            done += size_t(n);
+        }
+        ::close(fd);
+        mprotect(p, mapping->size, PROT_READ);
     }
-    ::close(fd);
-    mprotect(p, mapping->size, PROT_READ);
 
     uint64_t header_len = 0;
     for (int i = 7; i >= 0; --i) header_len = (header_len << 8) | mapping->bytes[i];  // little-endian

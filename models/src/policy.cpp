@@ -152,8 +152,9 @@ struct Policy::Impl {
 Policy::Policy(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 Policy::~Policy() = default;
 
-std::shared_ptr<const Policy> Policy::load(const std::string& path, const CheckpointLimits& limits) {
-    Checkpoint ck = Checkpoint::open(path, limits);
+std::shared_ptr<const Policy> Policy::load(const std::string& path, const CheckpointLimits& limits,
+                                           CheckpointStorage storage) {
+    Checkpoint ck = Checkpoint::open(path, limits, storage);
     auto it = ck.metadata().find("format");
     if (it == ck.metadata().end() || it->second != "lit-serve/1")
         throw Error(path + ": __metadata__ 'format' must be 'lit-serve/1'");

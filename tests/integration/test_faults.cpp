@@ -176,7 +176,7 @@ TEST(Faults, CorruptCheckpointInTheWatchedRepositoryIsRefusedAndAValidOneIsPicke
     Repo repo;
     const std::string other = repo.dir.file("other.safetensors");
     lit::write_random_checkpoint(other, tiny_config(), vocab, 5);
-    const auto other_engine = lit::Policy::load(other);
+    const auto other_engine = lit::Policy::load(other, {}, lit::CheckpointStorage::copied);  // its file is truncated below
     const std::string other_version = lit::server::content_hash(other);
     ServerProcess server(server_args(Vendor::cyclone, domain, repo, {"--watch"}));
     auto dds = lit::wire::Participant::create(loopback(Vendor::cyclone, domain));

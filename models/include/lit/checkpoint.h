@@ -1,4 +1,4 @@
-// lit/checkpoint.h - safetensors files, read into a private copy (docs/model.md, "Checkpoint format").
+// lit/checkpoint.h - safetensors files, memory-mapped or read into a private copy (docs/model.md, "Checkpoint format").
 #pragma once
 
 #include "lit/config.h"
@@ -12,7 +12,7 @@
 
 namespace lit {
 
-// one F32 tensor of a checkpoint; data points into the checkpoint's copy of the file.
+// one F32 tensor of a checkpoint; data points into the mapping or the private copy of the file.
 struct TensorView {
     std::vector<int64_t> shape;
     const float* data = nullptr;
@@ -25,10 +25,16 @@ struct CheckpointLimits {
     size_t max_tensors = 10000;
 };
 
+// how the bytes are held. mapped: pages shared with the page cache, nothing read up front; but a file rewritten or
+// truncated in place changes the weights under the reader or kills it with SIGBUS. copied: read once into
+// private memory, immune to what happens to the file afterwards (lit-server's default, docs/serving.md).
+enum class CheckpointStorage { mapped, copied };
+
 class Checkpoint {
 public:
-    // reads the file and checks its structure: header, offsets, dtypes, finiteness. Throws Error.
-    static Checkpoint open(const std::string& path, const CheckpointLimits& limits = {});
+    // maps or reads the file and checks its structure: header, offsets, dtypes, finiteness. Throws Error.
+    static Checkpoint open(const std::string& path, const CheckpointLimits& limits = {},
+                           CheckpointStorage storage = CheckpointStorage::mapped);
 
     const TensorView& tensor(const std::string& name) const;  // throws Error if missing
     const std::map<std::string, TensorView>& tensors() const { return tensors_; }

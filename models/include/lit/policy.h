@@ -50,7 +50,8 @@ struct ActionChunk {
 class Policy {
 public:
     // maps and validates the checkpoint; throws Error naming the problem.
-    static std::shared_ptr<const Policy> load(const std::string& path, const CheckpointLimits& limits = {});
+    static std::shared_ptr<const Policy> load(const std::string& path, const CheckpointLimits& limits = {},
+                                              CheckpointStorage storage = CheckpointStorage::mapped);
     ~Policy();
 
     // runs B observations in one batched pass. A bad observation gets its own error result and does not
