@@ -24,6 +24,7 @@ enable_language(C)
 add_library(lit_wire
   src/wire.cpp
   src/fastdds_transport.cpp
+  src/fastdds_types.cpp
   src/cyclone_transport.cpp
   ${GEN_FAST} ${GEN_CYC})
 # generated code is not ours to warn about

@@ -1,5 +1,5 @@
 # lit-server: registry, batcher, service, control; DDS only through lit_wire.
-add_library(lit_server registry.cpp stats.cpp control.cpp service.cpp config.cpp)
+add_library(lit_server request.cpp registry.cpp stats.cpp control.cpp service.cpp config.cpp)
 target_include_directories(lit_server PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(lit_server PUBLIC lit_engine lit_wire spdlog::spdlog PRIVATE yaml-cpp)
 

@@ -1,6 +1,8 @@
 // registry.cpp - model loading, versioning by content hash, atomic swap, repository scan.
 #include "registry.h"
 
+#include "request.h"
+
 #include <cstdio>
 #include <fstream>
 
@@ -10,18 +12,7 @@ namespace fs = std::filesystem;
 
 namespace {
 
-msg::ModelInfo info_of(const Model& model) {
-    const ModelConfig& c = model.policy->config();
-    msg::ModelInfo m;
-    m.name(model.name);
-    m.version(model.version);
-    m.cameras(c.cameras);
-    m.image_size(uint32_t(c.image_size));
-    m.state_dim(uint32_t(c.state_dim));
-    m.action_dim(uint32_t(c.action_dim));
-    m.horizon(uint32_t(c.horizon));
-    return m;
-}
+msg::ModelInfo info_of(const Model& model) { return model_info(model.name, model.version, model.policy->config()); }
 
 }  // namespace
 

@@ -2,6 +2,7 @@
 #include "service.h"
 
 #include "control.h"
+#include "request.h"
 
 #include <spdlog/spdlog.h>
 #include <unistd.h>
@@ -12,22 +13,6 @@ namespace {
 
 double ms_between(Clock::time_point a, Clock::time_point b) {
     return std::chrono::duration<double, std::milli>(b - a).count();
-}
-
-ImageEncoding encoding_of(msg::Encoding e) {
-    return e == msg::JPEG ? ImageEncoding::jpeg : e == msg::PNG ? ImageEncoding::png : ImageEncoding::raw_rgb8;
-}
-
-// the engine's view of a request; image bytes stay in the request.
-Observation observation_of(const msg::Request& r) {
-    Observation o;
-    for (const auto& img : r.images())
-        o.images.push_back({img.camera(), encoding_of(img.encoding()), int(img.width()), int(img.height()),
-                            std::span<const uint8_t>(img.data())});
-    o.instruction = r.instruction();
-    o.state = r.state();
-    o.seed = r.seed();
-    return o;
 }
 
 msg::StatusCode code_of(Status s) {

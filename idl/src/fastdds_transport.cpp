@@ -1,6 +1,7 @@
 // fastdds_transport.cpp - the Fast DDS adapter: QoS comes from the XML profiles (configs/qos/fastdds*.xml):
 // participant "lit_participant", data_writer "<topic>_writer", data_reader "<topic>_reader".
 #include "fastdds/litPubSubTypes.h"
+#include "fastdds_types.h"
 #include "lit/wire.h"
 
 #include <fastdds/dds/domain/DomainParticipant.hpp>
@@ -35,18 +36,6 @@ const char* profile_stem(Topic t) {
         case Topic::status: return "status";
     }
     return "";
-}
-
-dds::TopicDataType* make_type(Topic t) {
-    switch (t) {
-        case Topic::policy_request: return new msg::RequestPubSubType();
-        case Topic::policy_reply: return new msg::ReplyPubSubType();
-        case Topic::control_request: return new msg::ControlRequestPubSubType();
-        case Topic::control_reply: return new msg::ControlReplyPubSubType();
-        case Topic::metadata: return new msg::MetadataPubSubType();
-        case Topic::status: return new msg::ServerStatusPubSubType();
-    }
-    return nullptr;
 }
 
 // the factory parses a profiles file once per process; parsing it twice reports duplicate profiles.
@@ -165,7 +154,7 @@ public:
 private:
     dds::Topic* topic_for(Topic t) {
         if (auto it = topics_.find(t); it != topics_.end()) return it->second;
-        dds::TypeSupport type(make_type(t));
+        dds::TypeSupport type(make_fastdds_type(t));  // refuses malformed payloads
         // no TypeObject on the wire: Cyclone ignores endpoints that carry one it cannot read.
         type->auto_fill_type_information(false);
         type->auto_fill_type_object(false);

@@ -1,0 +1,21 @@
+// fastdds_types.h - the Fast DDS TopicDataType of each topic, as the Fast DDS adapter registers it.
+// Internal to lit_wire; the request fuzz target (tests/fuzz/fuzz_request.cpp) and test_wire_types use it
+// to deserialize untrusted bytes exactly as a lit-server reader does.
+#pragma once
+
+#include "lit/wire.h"
+
+namespace eprosima::fastdds::dds {
+class TopicDataType;
+}
+
+namespace lit::wire {
+
+// a new TopicDataType for the topic's samples (the caller owns it). Its deserialize() returns false for
+// any payload that is not a valid sample. fastddsgen's own deserialize() only catches Fast CDR's
+// NotEnoughMemoryException: a payload whose encapsulation header Fast CDR refuses (a non-zero first byte)
+// throws BadParamException out of it, through Fast DDS's take() and the reader's listener thread, and
+// terminates the process - one malformed DATA packet from anyone on the domain would stop lit-server.
+eprosima::fastdds::dds::TopicDataType* make_fastdds_type(Topic t);
+
+}  // namespace lit::wire
