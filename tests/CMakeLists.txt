@@ -23,7 +23,7 @@ if(LIT_WITH_DDS)
   lit_add_test(test_registry SOURCES test_registry.cpp LIBS lit_server)
   lit_add_test(test_broker SOURCES test_broker.cpp LIBS lit_client)
   # real lit-server processes on loopback; each test on its own domain so ctest -j works
-  lit_add_test(test_server_loopback SOURCES integration/test_server_loopback.cpp LIBS lit_server lit_client)
+  lit_add_test(test_server_loopback SOURCES integration/test_server_loopback.cpp LIBS lit_server lit_client fastrtps)
   target_compile_definitions(test_server_loopback PRIVATE LIT_SERVER_BIN="$<TARGET_FILE:lit-server>"
     LIT_LOAD_BIN="$<TARGET_FILE:lit-load>" LIT_CLIENT_BIN="$<TARGET_FILE:lit-client>" LIT_ADMIN_BIN="$<TARGET_FILE:lit-admin>")
   add_dependencies(test_server_loopback lit-server lit-load lit-client lit-admin)

@@ -4,9 +4,17 @@
 #include "loopback.h"
 #include "registry.h"
 
+#include <fastdds/dds/domain/DomainParticipant.hpp>
+#include <fastdds/dds/domain/DomainParticipantFactory.hpp>
+#include <fastdds/dds/publisher/DataWriter.hpp>
+#include <fastdds/dds/publisher/Publisher.hpp>
+#include <fastdds/dds/topic/Topic.hpp>
+#include <fastdds/dds/topic/TopicDataType.hpp>
 #include <nlohmann/json.hpp>
+#include <sys/wait.h>
 
 #include <atomic>
+#include <cstring>
 #include <fstream>
 #include <map>
 #include <set>
@@ -554,6 +562,81 @@ TEST(Server, ClientsRecoverWhenTheServerIsKilledAndRestarted) {
     expect_same_chunk(r.reply, repo.policy->infer(o.obs));
     EXPECT_NE(r.reply.server_id(), first_id);
     EXPECT_EQ(restarted.stop(SIGTERM), 0);
+}
+
+// Found by fuzz_request: fastddsgen's deserialize() lets Fast CDR's BadParamException (a payload whose
+// encapsulation header starts with a non-zero byte) escape through take() on the reader's listener
+// thread, which terminated lit-server. A peer that writes such payloads on the request topic (a raw
+// TopicDataType with the request's type name) must not stop the server: the samples are dropped and
+// the next valid request is answered.
+class RawBytesType final : public eprosima::fastdds::dds::TopicDataType {
+public:
+    RawBytesType() {
+        setName("lit::msg::Request");
+        m_typeSize = 256;
+        m_isGetKeyDefined = false;
+    }
+    bool serialize(void* data, eprosima::fastrtps::rtps::SerializedPayload_t* payload) override {
+        const auto& b = *static_cast<std::vector<uint8_t>*>(data);
+        std::memcpy(payload->data, b.data(), b.size());
+        payload->length = uint32_t(b.size());
+        return true;
+    }
+    bool deserialize(eprosima::fastrtps::rtps::SerializedPayload_t*, void*) override { return false; }
+    std::function<uint32_t()> getSerializedSizeProvider(void* data) override {
+        const auto n = uint32_t(static_cast<std::vector<uint8_t>*>(data)->size());
+        return [n] { return n; };
+    }
+    void* createData() override { return new std::vector<uint8_t>(); }
+    void deleteData(void* data) override { delete static_cast<std::vector<uint8_t>*>(data); }
+    bool getKey(void*, eprosima::fastrtps::rtps::InstanceHandle_t*, bool) override { return false; }
+};
+
+TEST(Server, MalformedPayloadsOnTheRequestTopicDoNotStopIt) {
+    namespace dds = eprosima::fastdds::dds;
+    constexpr int domain = 134;
+    Repo repo;
+    ServerProcess server(server_args(Vendor::fastdds, domain, repo));
+    lit::Client client(client_options(Vendor::fastdds, domain, 30000ms));  // loads the loopback profiles
+    ASSERT_TRUE(client.wait_for_server(20s));
+
+    auto* factory = dds::DomainParticipantFactory::get_instance();
+    dds::DomainParticipant* p = factory->create_participant_with_profile(domain, "lit_participant");
+    ASSERT_NE(p, nullptr);
+    dds::TypeSupport type(new RawBytesType());
+    type->auto_fill_type_information(false);
+    type->auto_fill_type_object(false);
+    ASSERT_EQ(type.register_type(p), eprosima::fastrtps::types::ReturnCode_t::RETCODE_OK);
+    dds::Topic* topic = p->create_topic(lit::wire::topic_name(lit::wire::Topic::policy_request), type.get_type_name(),
+                                        dds::TOPIC_QOS_DEFAULT);
+    ASSERT_NE(topic, nullptr);
+    dds::Publisher* pub = p->create_publisher(dds::PUBLISHER_QOS_DEFAULT);
+    dds::DataWriter* w = pub->create_datawriter_with_profile(topic, "policy_request_writer");
+    ASSERT_NE(w, nullptr);
+    for (int i = 0; i < 200; ++i) {  // until the server's reader matched
+        dds::PublicationMatchedStatus st;
+        w->get_publication_matched_status(st);
+        if (st.current_count > 0) break;
+        std::this_thread::sleep_for(50ms);
+    }
+    std::vector<std::vector<uint8_t>> payloads = {
+        {0x01, 0x01, 0x00, 0x00, 0x05, 0x00, 0x00, 0x00},  // non-zero first encapsulation byte
+        {0xff, 0xff, 0xff, 0xff},
+        {0x00, 0x01, 0x00, 0x00, 0xff, 0xff, 0xff, 0xff},  // a 4 GiB client_id in 8 bytes
+        {0x00},                                            // shorter than the encapsulation header
+    };
+    for (auto& b : payloads) EXPECT_TRUE(w->write(&b));
+    w->wait_for_acknowledgments(eprosima::fastrtps::Duration_t(5, 0));
+    std::this_thread::sleep_for(300ms);
+    int status = 0;
+    EXPECT_EQ(waitpid(server.pid(), &status, WNOHANG), 0) << "lit-server exited, status " << status;
+
+    const Obs o = make_obs(7);
+    const auto r = client.infer(o.obs);
+    expect_same_chunk(r.reply, repo.policy->infer(o.obs));
+    p->delete_contained_entities();
+    factory->delete_participant(p);
+    EXPECT_EQ(server.stop(SIGTERM), 0);
 }
 
 }  // namespace
