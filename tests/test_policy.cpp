@@ -317,6 +317,20 @@ TEST_F(PolicyTest, BadObservationsAreRefusedPerRequest) {
         {"out of range", [](OwnedObs& o) { o.obs.images[0].width = 100000; }},
         {"not a PNG image", [](OwnedObs& o) { o.obs.images[0].encoding = lit::ImageEncoding::png; }},
         {"not a JPEG image", [](OwnedObs& o) { o.obs.images[0].encoding = lit::ImageEncoding::jpeg; }},
+        // fuzz_image crash: "\x89PNG" without the rest of the signature, a DICOM header at byte 128;
+        // cv::imdecode handed it to GDCM, whose assertion aborted the process
+        {"not a PNG image",
+         [](OwnedObs& o) {
+             const std::string hex =
+                 "89504e470000000000000000008b00000000000000000000000000000000000000000000000000000000000000000000"
+                 "0000000000000000000000000000000000000000ffffffffffffffffffffffffffffffffffffffffffffffffff000000"
+                 "00000000000000800000000000000000000000000000000000000000000000004449434d0000000044544544f51a0a2f"
+                 "0d0042";
+             o.bytes[0].clear();
+             for (size_t i = 0; i < hex.size(); i += 2) o.bytes[0].push_back(uint8_t(std::stoi(hex.substr(i, 2), nullptr, 16)));
+             o.obs.images[0].encoding = lit::ImageEncoding::png;
+             o.obs.images[0].width = o.obs.images[0].height = 0;
+         }},
         {"cannot decode PNG",
          [](OwnedObs& o) {
              o.bytes[0] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n', 1, 2, 3};

@@ -31,8 +31,12 @@ cv::Mat decode_rgb(const CameraImage& img) {
                         " needs " + std::to_string(expected) + " bytes, got " + std::to_string(img.bytes.size()));
         return cv::Mat(img.height, img.width, CV_8UC3, const_cast<uint8_t*>(img.bytes.data()));
     }
+    // cv::imdecode picks its decoder from the bytes, not from the declared encoding: the whole signature
+    // (8 bytes for PNG) must be there, else data that starts like a PNG can reach another of OpenCV's
+    // decoders (fuzz_image: "\x89PNG" then a DICOM header at byte 128 ran GDCM, which aborts on bad input).
     const bool jpeg = img.encoding == ImageEncoding::jpeg;
-    if (jpeg ? !has_magic(img.bytes, {0xFF, 0xD8, 0xFF}) : !has_magic(img.bytes, {0x89, 'P', 'N', 'G'}))
+    if (jpeg ? !has_magic(img.bytes, {0xFF, 0xD8, 0xFF})
+             : !has_magic(img.bytes, {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'}))
         throw Error(who + "data is not a " + (jpeg ? "JPEG" : "PNG") + " image");
     cv::Mat decoded;
     try {
