@@ -7,6 +7,7 @@
 
 #include <gtest/gtest.h>
 #include <signal.h>
+#include <sys/prctl.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -78,8 +79,13 @@ class ServerProcess {
 public:
     explicit ServerProcess(std::vector<std::string> args) {
         args.insert(args.begin(), LIT_SERVER_BIN);
+        const pid_t parent = getpid();
         pid_ = fork();
         if (pid_ == 0) {
+            // dies with the test: a test that aborts (a failed assertion in a sanitizer build) leaves no
+            // server behind holding ctest's output pipe open until the timeout
+            prctl(PR_SET_PDEATHSIG, SIGKILL);
+            if (getppid() != parent) _exit(127);
             std::vector<char*> argv;
             for (auto& a : args) argv.push_back(a.data());
             argv.push_back(nullptr);
