@@ -4,7 +4,10 @@
 
 #include <gtest/gtest.h>
 
+#include <condition_variable>
 #include <deque>
+#include <future>
+#include <mutex>
 
 namespace {
 
@@ -19,15 +22,26 @@ lit::InferResult chunk(float base) {
     return r;
 }
 
+// the broker may call fn() on another thread than the test's (RequestsEarly... waits in std::async), so
+// fn() appends under the mutex and the test waits for it with wait_for() (ThreadSanitizer found the test
+// polling promises.empty() unsynchronised).
 struct Source {
+    std::mutex mutex;
+    std::condition_variable cv;
     std::deque<std::promise<lit::InferResult>> promises;
     std::vector<uint64_t> seeds;  // of the observations the broker sent
     lit::ActionBroker::Request fn() {
         return [this](const lit::Observation& o) {
+            std::lock_guard lock(mutex);
             seeds.push_back(o.seed);
             promises.emplace_back();
+            cv.notify_all();
             return promises.back().get_future();
         };
+    }
+    void wait_for(size_t n) {
+        std::unique_lock lock(mutex);
+        cv.wait(lock, [&] { return promises.size() >= n; });
     }
 };
 
@@ -44,7 +58,7 @@ TEST(Broker, RequestsEarlyAndBlendsOverlappingChunks) {
     lit::ActionBroker b(src.fn(), {.replan_threshold = 0.5, .blend = true, .new_weight = 0.7f});
     // tick 0: nothing queued, so it requests and waits
     auto f0 = std::async(std::launch::async, [&] { return b.next(obs_at(0), 10s); });
-    while (src.promises.empty()) std::this_thread::yield();
+    src.wait_for(1);
     src.promises[0].set_value(chunk(0));
     EXPECT_EQ(first(f0.get()), 0.0f);
     EXPECT_EQ(first(b.next(obs_at(1), 0ms)), 1.0f);  // 3 left > 0.5 * 4: no request
