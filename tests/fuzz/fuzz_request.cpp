@@ -115,6 +115,7 @@ bool same_values(const std::vector<float>& a, const std::vector<float>& b) {
 }
 
 // what Server::on_request decides before queueing: false for a ping, another replica's request or a refusal.
+// (The deadline check is left out: it depends on the clock, and only compares two integers.)
 bool admitted(const Harness& h, const lit::msg::Request& r) {
     if (!r.server_id().empty() && r.server_id() != server_id) return false;
     if (r.images().empty() && r.state().empty() && r.instruction().empty()) return false;  // handshake ping
