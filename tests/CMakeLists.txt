@@ -28,7 +28,7 @@ if(LIT_WITH_DDS)
   add_executable(stranger integration/stranger.cpp)
   target_link_libraries(stranger PRIVATE lit_wire)
   foreach(t test_server_loopback test_faults test_security)
-    lit_add_test(${t} SOURCES integration/${t}.cpp LIBS lit_server lit_client)
+    lit_add_test(${t} SOURCES integration/${t}.cpp LIBS lit_server lit_client fastrtps)
     target_compile_definitions(${t} PRIVATE LIT_SERVER_BIN="$<TARGET_FILE:lit-server>"
       LIT_LOAD_BIN="$<TARGET_FILE:lit-load>" LIT_CLIENT_BIN="$<TARGET_FILE:lit-client>" LIT_ADMIN_BIN="$<TARGET_FILE:lit-admin>"
       LIT_STRANGER_BIN="$<TARGET_FILE:stranger>" LIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

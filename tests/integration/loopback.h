@@ -8,6 +8,7 @@
 
 #include <gtest/gtest.h>
 #include <signal.h>
+#include <sys/prctl.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -94,8 +95,14 @@ public:
         std::vector<char*> argv;  // built before fork: the child only execs
         for (auto& a : args) argv.push_back(a.data());
         argv.push_back(nullptr);
+        const pid_t parent = getpid();
         pid_ = fork();
         if (pid_ == 0) {
+            // dies with the test (the forking thread, in fact: create servers on the test's own thread): a test
+            // that aborts (a failed assertion in a sanitizer build) leaves no server behind holding ctest's
+            // output pipe open until the timeout
+            prctl(PR_SET_PDEATHSIG, SIGKILL);
+            if (getppid() != parent) _exit(127);
             execv(argv[0], argv.data());
             _exit(127);
         }
