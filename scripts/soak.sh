@@ -9,7 +9,8 @@
 #   - every request is answered, and answered OK (the rate is below capacity: BUSY or timeouts are failures).
 #   SOAK_SECONDS=600 bash scripts/soak.sh build              # 20 windows of 30 s at 100 req/s
 #   SOAK_SECONDS=60 WINDOW_S=6 bash scripts/soak.sh build    # CI-sized: 10 windows, about 65 s
-# Per window also the machine's peak load average (load1_max), to tell p99 spikes caused by other work apart.
+# Per window also the machine's peak load average (load1_max), the server's CPU ms per request, the host's busy
+# share of all cores and the steal share (CPU taken by the hypervisor), to tell p99 spikes caused by other work apart.
 # Writes $OUT/soak.csv, $OUT/soak.json (windows and verdict), lit-load's table and lit-server's log; exits 1 on fail.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -46,9 +47,13 @@ cleanup() {
 }
 trap cleanup EXIT
 
-# VmRSS and the machine's load average once a second, stamped, for as long as the server lives
+# once a second, stamped, for as long as the server lives: its VmRSS (KiB), the load average, the server's CPU
+# time (utime + stime ticks) and the host's busy, total and steal ticks (/proc/stat), to tell a server doing
+# more work per request from one starved by other work (inside this machine or, steal, on its host)
 (while [[ -r /proc/$server/status ]]; do
-  echo "$(date +%s.%N) $(awk '/^VmRSS:/ {print $2}' "/proc/$server/status") $(cut -d' ' -f1 /proc/loadavg)"
+  echo "$(date +%s.%N) $(awk '/^VmRSS:/ {print $2}' "/proc/$server/status") $(cut -d' ' -f1 /proc/loadavg)" \
+    "$(awk '{print $14 + $15}' "/proc/$server/stat")" \
+    "$(awk '/^cpu / {print $2 + $3 + $4 + $7 + $8 + $9, $2 + $3 + $4 + $5 + $6 + $7 + $8 + $9, $9}' /proc/stat)"
   sleep 1
 done) > "$OUT/rss.txt" 2> /dev/null &
 sampler=$!
@@ -63,20 +68,33 @@ python3 - "$OUT" "$WARMUP_WINDOWS" "$MAX_RSS_GROWTH_MIB" "$MAX_P99_FACTOR" "$P99
 import json, os, sys
 out, warmup, max_growth, factor, slack, rate = sys.argv[1], int(sys.argv[2]), float(sys.argv[3]), float(sys.argv[4]), float(sys.argv[5]), float(sys.argv[6])
 steps = json.load(open(f"{out}/windows.json"))
-rss = [(float(t), int(k) / 1024, float(l)) for t, k, l in (line.split() for line in open(f"{out}/rss.txt") if len(line.split()) == 3)]
+samples = [[float(x) for x in line.split()] for line in open(f"{out}/rss.txt") if len(line.split()) == 7]
+rss = [(x[0], x[1] / 1024, x[2]) for x in samples]
+tick_ms = 1000 / os.sysconf("SC_CLK_TCK")
+def deltas(start, end):
+    # server CPU ms per request, host busy share (all cores) and steal share over [start, end]
+    inside = [x for x in samples if start <= x[0] <= end]
+    if len(inside) < 2: return None, None, None
+    a, b = inside[0], inside[-1]
+    total = b[5] - a[5]
+    return (b[3] - a[3]) * tick_ms, (b[4] - a[4]) / total if total else None, (b[6] - a[6]) / total if total else None
 rows = []
 for i, s in enumerate(steps):
     start, end = s["start_unix_s"], s["start_unix_s"] + s["seconds"]
     inside = [(m, l) for t, m, l in rss if start <= t <= end]
+    cpu_ms, host_busy, steal = deltas(start, end)
     # load1: the machine's, so p99 spikes from other work on a shared machine can be told apart
     rows.append({"window": i, "start_unix_s": round(start, 3), "rss_mib": round(max(m for m, _ in inside), 1) if inside else None,
                  "load1_max": max(l for _, l in inside) if inside else None,
+                 "server_cpu_ms_per_request": round(cpu_ms / s["requests"], 3) if cpu_ms is not None and s["requests"] else None,
+                 "host_busy": round(host_busy, 3) if host_busy is not None else None,
+                 "steal": round(steal, 3) if steal is not None else None,
                  "p50_ms": round(s["p50_ms"], 3), "p99_ms": round(s["p99_ms"], 3),
                  "throughput_rps": round(s["throughput_rps"], 2), "requests": s["requests"],
                  "no_reply": s["no_reply"], **{k: v for k, v in s["status"].items()}})
 codes = list(steps[0]["status"].keys())
 with open(f"{out}/soak.csv", "w") as f:
-    cols = ["window", "start_unix_s", "rss_mib", "load1_max", "p50_ms", "p99_ms", "throughput_rps", "requests", "no_reply"] + codes
+    cols = ["window", "start_unix_s", "rss_mib", "load1_max", "server_cpu_ms_per_request", "host_busy", "steal", "p50_ms", "p99_ms", "throughput_rps", "requests", "no_reply"] + codes
     f.write(",".join(cols) + "\n")
     for r in rows:
         f.write(",".join("" if r[c] is None else str(r[c]) for c in cols) + "\n")
@@ -108,9 +126,10 @@ verdict = {"pass": all(checks.values()), "checks": checks, "cores": cores, "over
            "p99_limit_ms": round(factor * p99_first + slack, 3), "p99_windows_compared": third,
            "throughput_rps_mean": round(sum(r["throughput_rps"] for r in measured) / len(measured), 2)}
 json.dump({"verdict": verdict, "windows": rows}, open(f"{out}/soak.json", "w"), indent=2)
-print(f"{'window':>6} {'rss MiB':>8} {'load1':>6} {'p50 ms':>8} {'p99 ms':>8} {'req/s':>8} {'requests':>8} {'no reply':>8} not OK")
+print(f"{'window':>6} {'rss MiB':>8} {'load1':>6} {'cpu/req':>7} {'busy':>5} {'steal':>5} {'p50 ms':>8} {'p99 ms':>8} {'req/s':>8} {'requests':>8} {'no reply':>8} not OK")
 for r in rows:
-    print(f"{r['window']:>6} {r['rss_mib']!s:>8} {r['load1_max']!s:>6} {r['p50_ms']:>8.2f} {r['p99_ms']:>8.2f} {r['throughput_rps']:>8.1f} "
+    print(f"{r['window']:>6} {r['rss_mib']!s:>8} {r['load1_max']!s:>6} {r['server_cpu_ms_per_request']!s:>7} "
+          f"{r['host_busy']!s:>5} {r['steal']!s:>5} {r['p50_ms']:>8.2f} {r['p99_ms']:>8.2f} {r['throughput_rps']:>8.1f} "
           f"{r['requests']:>8} {r['no_reply']:>8} {r['requests'] - r['OK']}")
 print(f"RSS {rss_first} -> {rss_last} MiB (peak {rss_peak}, limit +{max_growth}); p99 {p99_first:.2f} -> {p99_last:.2f} ms "
       f"(limit {factor * p99_first + slack:.2f}); {requests} requests, {lost} without reply, {not_ok} not OK")
