@@ -13,6 +13,7 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <stdexcept>
 
 namespace lit::wire {
@@ -340,8 +341,10 @@ public:
                 throw std::runtime_error("cyclone: cannot create domain " + std::to_string(o.domain) + " with " +
                                          o.cyclone_config + ": " + dds_strretcode(d));
         }
+        // the files are checked before any QoS is allocated: a missing one throws and leaks nothing
+        const auto files = o.security_enclave.empty() ? std::optional<EnclaveFiles>() : enclave_files(o.security_enclave);
         dds_qos_t* q = dds_create_qos();
-        if (!o.security_enclave.empty()) add_security(q, enclave_files(o.security_enclave));
+        if (files) add_security(q, *files);
         p_ = dds_create_participant(dds_domainid_t(o.domain), q, nullptr);
         dds_delete_qos(q);
         if (p_ < 0) throw std::runtime_error(std::string("cyclone: cannot create a participant: ") + dds_strretcode(p_));
@@ -352,8 +355,9 @@ public:
 
     std::unique_ptr<RawWriter> raw_writer(Topic t) override {
         const Binding b = binding(t);
+        const dds_entity_t topic = topic_for(t, b);  // may throw (access control): before anything is allocated
         dds_qos_t* q = make_qos(t);
-        const dds_entity_t w = dds_create_writer(p_, topic_for(t, b), q, nullptr);
+        const dds_entity_t w = dds_create_writer(p_, topic, q, nullptr);
         dds_delete_qos(q);
         if (w < 0)
             throw std::runtime_error(std::string("cyclone: cannot create the writer of ") + topic_name(t) + ": " +
@@ -363,11 +367,12 @@ public:
 
     std::unique_ptr<RawReader> raw_reader(Topic t, RawCallback cb) override {
         const Binding b = binding(t);
+        const dds_entity_t topic = topic_for(t, b);  // may throw (access control): before anything is allocated
         auto reader = std::make_unique<CycloneReader>(b, std::move(cb));
         dds_listener_t* l = dds_create_listener(reader.get());
         dds_lset_data_available(l, &CycloneReader::on_data_available);
         dds_qos_t* q = make_qos(t);
-        const dds_entity_t r = dds_create_reader(p_, topic_for(t, b), q, l);
+        const dds_entity_t r = dds_create_reader(p_, topic, q, l);
         dds_delete_qos(q);
         dds_delete_listener(l);
         if (r < 0)

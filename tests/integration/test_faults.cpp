@@ -166,7 +166,13 @@ TEST(Faults, OverloadIsAnsweredBusyWithBoundedMemoryAndRecovers) {
     EXPECT_GT(busy, 0u);
     EXPECT_GT(ok, 0u);
     EXPECT_EQ(ok + busy, requests);  // every request answered, none timed out
-    EXPECT_LT(peak, 2 * idle + 128 * 1024) << "idle " << idle << " KiB";
+    // under ASan freed memory waits in its quarantine (256 MiB by default) before reuse: a bound still, but larger
+#if defined(__SANITIZE_ADDRESS__)
+    constexpr long quarantine_kib = 256 * 1024;
+#else
+    constexpr long quarantine_kib = 0;
+#endif
+    EXPECT_LT(peak, 2 * idle + 128 * 1024 + quarantine_kib) << "idle " << idle << " KiB";
     // load gone: every request is OK again
     median_latency_ms(client, *repo.policy, 200);
 }
