@@ -258,12 +258,14 @@ std::vector<msg::ControlReply> Client::control(msg::ControlOp op, const std::str
         // made on first use: in secure mode a client identity may not publish control commands at all
         std::lock_guard lock(control_mutex_);
         if (!control_requests_) {
-            control_requests_ = dds_->writer<msg::ControlRequest>();
+            // both or neither: a refused reader must not leave a writer behind that the next call takes as made
+            auto writer = dds_->writer<msg::ControlRequest>();
             control_replies_ = dds_->reader<msg::ControlReply>([this](const msg::ControlReply& r) {
                 if (r.client_id() != o_.client_id) return;
                 std::lock_guard lock(mutex_);
                 if (auto it = control_pending_.find(r.request_id()); it != control_pending_.end()) it->second.push_back(r);
             });
+            control_requests_ = std::move(writer);
         }
     }
     const auto until = Clock::now() + timeout;

@@ -23,6 +23,12 @@ msg::ModelInfo model_info(const std::string& name, const std::string& version, c
     return m;
 }
 
+bool addressed_elsewhere(const msg::Request& r, const std::string& server_id) {
+    return !r.server_id().empty() && r.server_id() != server_id;
+}
+
+bool is_ping(const msg::Request& r) { return r.images().empty() && r.state().empty() && r.instruction().empty(); }
+
 Observation observation_of(const msg::Request& r) {
     Observation o;
     for (const auto& img : r.images())

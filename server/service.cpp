@@ -100,8 +100,8 @@ void Server::shutdown() {
 // listener thread: cheap checks only, then queue. Never blocks.
 void Server::on_request(const msg::Request& r) {
     const auto arrival = Clock::now();
-    if (!r.server_id().empty() && r.server_id() != o_.server_id) return;  // addressed to another replica
-    if (r.images().empty() && r.state().empty() && r.instruction().empty()) {  // handshake ping (lit.idl)
+    if (addressed_elsewhere(r, o_.server_id)) return;
+    if (is_ping(r)) {
         msg::Reply ping;
         ping.client_id(r.client_id());
         ping.request_id(r.request_id());

@@ -348,7 +348,7 @@ public:
         p_ = dds_create_participant(dds_domainid_t(o.domain), q, nullptr);
         dds_delete_qos(q);
         if (p_ < 0) throw std::runtime_error(std::string("cyclone: cannot create a participant: ") + dds_strretcode(p_));
-        if (!o.security_enclave.empty()) stop_cyclone_before_openssl();
+        if (files) stop_cyclone_before_openssl();
     }
     ~CycloneParticipant() override { dds_delete(p_); }
     Vendor vendor() const override { return Vendor::cyclone; }

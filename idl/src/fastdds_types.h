@@ -1,6 +1,6 @@
 // fastdds_types.h - the Fast DDS TopicDataType of each topic, as the Fast DDS adapter registers it.
-// Internal to lit_wire; the request fuzz target (tests/fuzz/fuzz_request.cpp) and test_wire_types use it
-// to deserialize untrusted bytes exactly as a lit-server reader does.
+// Internal to lit_wire; the request fuzz target (tests/fuzz/fuzz_request.cpp) uses it to deserialize
+// untrusted bytes exactly as a lit-server reader does.
 #pragma once
 
 #include "lit/wire.h"

@@ -117,8 +117,7 @@ bool same_values(const std::vector<float>& a, const std::vector<float>& b) {
 // what Server::on_request decides before queueing: false for a ping, another replica's request or a refusal.
 // (The deadline check is left out: it depends on the clock, and only compares two integers.)
 bool admitted(const Harness& h, const lit::msg::Request& r) {
-    if (!r.server_id().empty() && r.server_id() != server_id) return false;
-    if (r.images().empty() && r.state().empty() && r.instruction().empty()) return false;  // handshake ping
+    if (lit::server::addressed_elsewhere(r, server_id) || lit::server::is_ping(r)) return false;
     if (!r.model().empty() && r.model() != h.info.name()) return false;                     // UNKNOWN_MODEL
     return lit::wire::check_request(h.info, r).empty();
 }

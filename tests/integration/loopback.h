@@ -141,12 +141,14 @@ struct ThreadGroup {
     ~ThreadGroup() { join(); }
 };
 
-// a fresh folder per test, removed at the end.
+// a fresh folder, removed at the end; several in one test each get their own.
 class TempDir {
 public:
     TempDir() {
+        static std::atomic<int> made{0};
         path_ = fs::temp_directory_path() / ("lit_it_" + std::to_string(getpid()) + "_" +
-                                             ::testing::UnitTest::GetInstance()->current_test_info()->name());
+                                             ::testing::UnitTest::GetInstance()->current_test_info()->name() + "_" +
+                                             std::to_string(made++));
         fs::remove_all(path_);
         fs::create_directories(path_);
     }

@@ -23,8 +23,6 @@ using namespace lit::test;
 using lit::wire::Vendor;
 namespace msg = lit::msg;
 
-std::string vendor_name(Vendor v) { return lit::wire::to_string(v); }
-
 // the trusted keystore and a stranger's (its own CAs), made once per test process.
 struct Keystores {
     TempDir dir;
@@ -37,17 +35,6 @@ struct Keystores {
     std::string enclave(const std::string& id) const { return trusted + "/enclaves/" + id; }
 };
 
-struct Repo {
-    std::string path;
-    std::shared_ptr<const lit::Policy> policy;
-    std::string version;
-    Repo(const TempDir& dir, uint64_t seed) : path(dir.file("tiny.safetensors")) {
-        lit::write_random_checkpoint(path, tiny_config(), vocab, seed);
-        policy = lit::Policy::load(path);
-        version = lit::server::content_hash(path);
-    }
-};
-
 struct Pairing {
     Vendor server, client;
     int index;
@@ -56,23 +43,18 @@ struct Pairing {
 class Secure : public ::testing::TestWithParam<Pairing> {
 protected:
     Keystores keys;
-    Repo repo{keys.dir, 1};
+    Repo repo{1};
     int domain = -1;  // 140-145: one per test and pairing, so ctest -j works
 
     ServerProcess start_server(int test) {
         const Pairing p = GetParam();
         domain = 140 + 2 * test + p.index;
-        return ServerProcess({"--config", "configs/server.yaml", "--vendor", vendor_name(p.server), "--domain",
-                              std::to_string(domain), "--repository", keys.dir.str(), "--security-enclave",
-                              keys.enclave("lit-server"), "--log-level", "warn"});
+        return ServerProcess(server_args(p.server, domain, repo, {"--security-enclave", keys.enclave("lit-server")}));
     }
     // enclave empty: no security at all.
     lit::ClientOptions options(const std::string& enclave, std::chrono::milliseconds timeout = 5000ms) const {
-        lit::ClientOptions o;
-        o.dds = loopback(GetParam().client, domain);
+        lit::ClientOptions o = client_options(GetParam().client, domain, timeout);
         o.dds.security_enclave = enclave;
-        o.timeout = timeout;
-        o.max_attempts = 1;
         return o;
     }
 };
@@ -162,7 +144,7 @@ TEST_P(Secure, StrangersSeeNothingAndChangeNothing) {
 
 TEST_P(Secure, OnlyTheAdminIdentitySwapsModels) {
     auto server = start_server(2);
-    const std::string v2_path = keys.dir.file("v2.bin");
+    const std::string v2_path = repo.dir.file("v2.bin");
     lit::write_random_checkpoint(v2_path, tiny_config(), vocab, 2);
     const std::string v2 = lit::server::content_hash(v2_path);
 
@@ -208,18 +190,14 @@ INSTANTIATE_TEST_SUITE_P(Vendors, Secure,
 // a secure server and one client of the given identity in this process.
 struct SecurePair {
     Keystores keys;
-    Repo repo{keys.dir, 1};
+    Repo repo{1};
     ServerProcess server;
     lit::Client client;
     SecurePair(Vendor server_vendor, Vendor client_vendor, const std::string& identity, int domain)
-        : server({"--config", "configs/server.yaml", "--vendor", vendor_name(server_vendor), "--domain",
-                  std::to_string(domain), "--repository", keys.dir.str(), "--security-enclave",
-                  keys.enclave("lit-server"), "--log-level", "warn"}),
+        : server(server_args(server_vendor, domain, repo, {"--security-enclave", keys.enclave("lit-server")})),
           client([&] {
-              lit::ClientOptions o;
-              o.dds = loopback(client_vendor, domain);
+              lit::ClientOptions o = client_options(client_vendor, domain, 2000ms);
               o.dds.security_enclave = keys.enclave(identity);
-              o.max_attempts = 1;
               return o;
           }()) {}
 };
