@@ -48,20 +48,6 @@ std::string path_in_repository(const std::string& repository, const std::string&
     return real.string();
 }
 
-std::string content_hash(const std::string& path) {
-    std::ifstream in(path, std::ios::binary);
-    if (!in) throw Error("cannot read " + path);
-    uint64_t h = 14695981039346656037ull;
-    std::vector<char> buf(1 << 20);
-    while (in) {
-        in.read(buf.data(), std::streamsize(buf.size()));
-        for (std::streamsize i = 0; i < in.gcount(); ++i) h = (h ^ uint8_t(buf[size_t(i)])) * 1099511628211ull;
-    }
-    char hex[17];
-    std::snprintf(hex, sizeof hex, "%016llx", static_cast<unsigned long long>(h));
-    return hex;
-}
-
 std::shared_ptr<const Model> Registry::get(const std::string& name) const {
     std::lock_guard lock(mutex_);
     const std::string& n = name.empty() ? (default_.empty() && !models_.empty() ? models_.begin()->first : default_)

@@ -23,8 +23,7 @@ struct Model {
     msg::ModelInfo info;  // what clients see in the metadata
 };
 
-// 64-bit FNV-1a of the file's bytes as 16 hex digits. Throws lit::Error when unreadable.
-std::string content_hash(const std::string& path);
+using lit::content_hash;  // the model version clients see (lit/checkpoint.h)
 
 // model names are used in file names and logs: 1-64 of [A-Za-z0-9_.-], not starting with '.', no '..'.
 // Empty when fine, else the problem.

@@ -85,6 +85,15 @@ struct Env::Renderer {
     }
 };
 
+// one Env at a time inside MuJoCo's model compiler and Mesa: `lit-sim collect --jobs 2` died once with a general
+// protection fault inside swrast_dri.so (llvmpipe) while two threads rendered into their own EGL contexts, and
+// TSan reports races inside Mesa between such threads (tests/tsan.supp). Physics, the expert and the policy
+// still run in parallel; only compiling, GL setup and rendering take turns (docs/sim.md, "Threads").
+static std::mutex& library_mutex() {
+    static std::mutex m;
+    return m;
+}
+
 std::array<float, 8> Obs::state() const {
     return {ee_pos[0], ee_pos[1], ee_pos[2], ee_ori[0], ee_ori[1], ee_ori[2], gripper[0], gripper[1]};
 }
@@ -98,10 +107,16 @@ std::array<float, 3> quat_to_axis_angle(const double* q) {
     return {float(v[0] / n * angle), float(v[1] / n * angle), float(v[2] / n * angle)};
 }
 
-Env::Env(int image_size) : r_(image_size > 0 ? std::make_unique<Renderer>() : nullptr), image_size_(image_size) {}
+Env::Env(int image_size) : image_size_(image_size) {
+    std::lock_guard serial(library_mutex());  // EGL context creation, like model loading, one at a time
+    if (image_size > 0) r_ = std::make_unique<Renderer>();
+}
 
 Env::~Env() {
-    r_.reset();
+    {
+        std::lock_guard serial(library_mutex());
+        r_.reset();
+    }
     if (d_) mj_deleteData(d_);
     if (m_) mj_deleteModel(m_);
 }
@@ -115,6 +130,8 @@ void Env::load(const Scene& scene) {
     mj_makeEmptyFileVFS(vfs.get(), "scene.xml", int(xml.size()));
     std::memcpy(vfs->filedata[mj_findFileVFS(vfs.get(), "scene.xml")], xml.data(), xml.size());
     char err[1000] = "";
+    // MuJoCo 2.2 does not document its XML parser and compiler as reentrant: one Env at a time
+    std::lock_guard serial(library_mutex());
     mjModel* m = mj_loadXML("scene.xml", vfs.get(), err, sizeof err);
     mj_deleteVFS(vfs.get());
     if (!m) throw std::runtime_error(std::string("MuJoCo: ") + err);
@@ -178,6 +195,7 @@ Obs Env::observe() {
 }
 
 void Env::render(int camera, std::vector<uint8_t>& out) {
+    std::lock_guard serial(library_mutex());
     r_->current();
     r_->cam.type = mjCAMERA_FIXED;
     r_->cam.fixedcamid = camera;

@@ -7,6 +7,10 @@
 #include <opencv2/videoio.hpp>
 
 #include <atomic>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <optional>
 #include <cstdio>
 #include <map>
 #include <mutex>
@@ -37,11 +41,87 @@ EpisodeResult run_episode(Env& env, const Episode& ep, Planner& planner, int n_e
     return {false, ep.task->max_steps};
 }
 
+std::pair<double, double> wilson95(int k, int n) {
+    if (n <= 0) return {0.0, 1.0};
+    const double z = 1.959963984540054, p = double(k) / n, z2n = z * z / n;
+    const double centre = (p + z2n / 2) / (1 + z2n), half = z * std::sqrt(p * (1 - p) / n + z2n / (4.0 * n)) / (1 + z2n);
+    return {std::max(0.0, centre - half), std::min(1.0, centre + half)};
+}
+
+json to_json(const Outcome& o) {
+    return {{"id", o.id},         {"suite", o.suite}, {"task", o.task},       {"dimension", o.dimension},
+            {"level", o.level},   {"seed", o.seed},   {"success", o.success}, {"steps", o.steps},
+            {"version", o.version}};
+}
+
+Outcome outcome_from_json(const json& j) {
+    return {j.at("suite").get<std::string>(), j.at("task").get<std::string>(), j.at("dimension").get<std::string>(),
+            j.at("level").get<int>(),         j.at("success").get<bool>(),     j.at("steps").get<int>(),
+            j.at("id").get<int>(),            j.at("seed").get<uint64_t>(),    j.at("version").get<std::string>()};
+}
+
+EvalRecord::EvalRecord(const std::string& path, const json& settings) : path_(path) {
+    std::ifstream in(path);
+    if (in) {
+        std::string line;
+        if (!std::getline(in, line)) throw std::runtime_error(path + " is empty: delete it to start over");
+        json head;
+        try {
+            head = json::parse(line).at("settings");
+        } catch (const std::exception&) {
+            throw std::runtime_error(path + ": the first line is not an evaluation's settings");
+        }
+        for (const auto& [k, v] : settings.items())
+            if (!head.contains(k) || head[k] != v)
+                throw std::runtime_error(path + " records another evaluation (" + k + ": " +
+                                         (head.contains(k) ? head[k].dump() : "missing") + ", now " + v.dump() +
+                                         "); use another --out or delete it");
+        std::vector<std::string> lines;
+        while (std::getline(in, line)) lines.push_back(line);
+        for (size_t i = 0; i < lines.size(); ++i) {
+            try {
+                done_.push_back(outcome_from_json(json::parse(lines[i])));
+            } catch (const std::exception&) {
+                if (i + 1 < lines.size()) throw std::runtime_error(path + ": line " + std::to_string(i + 2) + " is corrupt");
+                break;  // a torn last line: the episode is run again
+            }
+        }
+        in.close();
+        for (const auto& o : done_)
+            if (!o.version.empty()) version_ = o.version;
+        // rewrite without a torn tail, so appends start on a fresh line
+        std::ofstream out(path + ".tmp");
+        out << json{{"settings", head}}.dump() << "\n";
+        for (const auto& o : done_) out << to_json(o).dump() << "\n";
+        out.close();
+        std::filesystem::rename(path + ".tmp", path);
+        return;
+    }
+    std::ofstream out(path);
+    if (!out) throw std::runtime_error("cannot write " + path);
+    out << json{{"settings", settings}}.dump() << "\n";
+}
+
+void EvalRecord::append(const Outcome& o) {
+    if (!version_.empty() && !o.version.empty() && o.version != version_)
+        throw std::runtime_error(path_ + " was recorded with policy version " + version_ + ", but " + o.version +
+                                 " answered now; use another --out or delete it");
+    if (!o.version.empty()) version_ = o.version;
+    std::ofstream out(path_, std::ios::app);
+    out << to_json(o).dump() << "\n";
+    out.flush();
+    if (!out) throw std::runtime_error("cannot append to " + path_);
+    done_.push_back(o);
+}
+
 json summarize(const std::vector<Outcome>& outcomes) {
     struct Tally {
         int n = 0, ok = 0;
         void add(bool s) { ++n, ok += s; }
-        json to_json() const { return {{"episodes", n}, {"successes", ok}, {"success_rate", n ? double(ok) / n : 0.0}}; }
+        json to_json() const {
+            const auto [lo, hi] = wilson95(ok, n);
+            return {{"episodes", n}, {"successes", ok}, {"success_rate", n ? double(ok) / n : 0.0}, {"ci95", {lo, hi}}};
+        }
     };
     std::map<std::string, Tally> tasks, suites, dims;
     std::map<std::string, std::map<int, Tally>> levels;
@@ -68,12 +148,14 @@ json summarize(const std::vector<Outcome>& outcomes) {
 std::string to_markdown(const json& s) {
     std::ostringstream o;
     auto pct = [](const json& t) {
-        char b[64];
-        std::snprintf(b, sizeof b, "%.1f%% (%d/%d)", 100 * t["success_rate"].get<double>(), t["successes"].get<int>(),
-                      t["episodes"].get<int>());
+        char b[96];
+        const auto [lo, hi] = wilson95(t["successes"].get<int>(), t["episodes"].get<int>());
+        std::snprintf(b, sizeof b, "%.1f%% (%d/%d) [%.0f, %.0f]", 100 * t["success_rate"].get<double>(),
+                      t["successes"].get<int>(), t["episodes"].get<int>(), 100 * lo, 100 * hi);
         return std::string(b);
     };
-    o << "# lit-sim evaluation\n\n" << s["episodes"].get<int>() << " episodes.\n\n";
+    o << "# lit-sim evaluation\n\n" << s["episodes"].get<int>()
+      << " episodes; success rates with their 95% Wilson intervals in brackets.\n\n";
     if (s.contains("overall")) {
         char b[96];
         std::snprintf(b, sizeof b, "**Overall** (unweighted mean of the perturbation dimensions): %.1f%%\n\n",
@@ -157,22 +239,31 @@ void write_success_chart(const json& summary, const std::string& path) {
     cv::imwrite(path, img);
 }
 
+namespace {
+std::atomic<bool> stop_flag{false};
+}  // namespace
+
+void request_stop() { stop_flag = true; }
+bool stop_requested() { return stop_flag; }
+
 std::vector<Outcome> evaluate(const std::vector<Job>& jobs, const PlannerFactory& make, int n_exec, int threads,
-                              int image_size, bool progress, int videos, const std::string& video_prefix) {
-    std::vector<Outcome> out(jobs.size());
+                              int image_size, bool progress, int videos, const std::string& video_prefix,
+                              const std::function<void(const Outcome&)>& on_outcome) {
+    std::vector<std::optional<Outcome>> out(jobs.size());
     std::atomic<size_t> next{0}, done{0}, ok{0};
+    std::atomic<bool> failed{false};
     std::mutex print;
     std::exception_ptr error;
     auto worker = [&] {
         try {
             Env env(image_size);
             std::unique_ptr<Planner> planner = make(env);
-            for (size_t i; (i = next++) < jobs.size();) {
+            for (size_t i; !stop_flag && !failed && (i = next++) < jobs.size();) {
                 const Job& j = jobs[i];
                 cv::VideoWriter video;
                 StepHook record;
                 if (int(i) < videos && image_size > 0) {
-                    const std::string file = video_prefix + "_" + std::to_string(i) + "_" + j.ep.task->name + ".avi";
+                    const std::string file = video_prefix + "_" + std::to_string(j.id) + "_" + j.ep.task->name + ".avi";
                     video.open(file, cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), 20.0,
                                cv::Size(2 * image_size, image_size));
                     if (!video.isOpened()) throw std::runtime_error("cannot write " + file);
@@ -186,11 +277,14 @@ std::vector<Outcome> evaluate(const std::vector<Job>& jobs, const PlannerFactory
                     };
                 }
                 EpisodeResult r = run_episode(env, j.ep, *planner, n_exec, record);
-                out[i] = {j.ep.task->suite, j.ep.task->name, j.dimension, j.level, r.success, r.steps};
+                const Outcome o{j.ep.task->suite, j.ep.task->name, j.dimension, j.level, r.success, r.steps,
+                                j.id, j.ep.seed, planner->version()};
+                std::lock_guard lock(print);
+                if (on_outcome) on_outcome(o);  // may throw (a record that cannot be written): stops everyone
+                out[i] = o;
                 ok += r.success;
                 size_t n = ++done;
                 if (progress) {
-                    std::lock_guard lock(print);
                     int bar = int(30 * n / jobs.size());
                     std::fprintf(stderr, "\r[%s%s] %zu/%zu episodes, %zu successes", std::string(bar, '#').c_str(),
                                  std::string(30 - bar, '.').c_str(), n, jobs.size(), size_t(ok));
@@ -198,8 +292,8 @@ std::vector<Outcome> evaluate(const std::vector<Job>& jobs, const PlannerFactory
             }
         } catch (...) {
             std::lock_guard lock(print);
-            error = std::current_exception();
-            next = jobs.size();
+            if (!error) error = std::current_exception();
+            failed = true;
         }
     };
     std::vector<std::thread> pool;
@@ -207,7 +301,10 @@ std::vector<Outcome> evaluate(const std::vector<Job>& jobs, const PlannerFactory
     for (auto& t : pool) t.join();
     if (progress) std::fprintf(stderr, "\n");
     if (error) std::rethrow_exception(error);
-    return out;
+    std::vector<Outcome> ran;
+    for (auto& o : out)
+        if (o) ran.push_back(std::move(*o));
+    return ran;
 }
 
 }  // namespace lit::sim

@@ -23,6 +23,8 @@ public:
     virtual ~Planner() = default;
     virtual void reset(const Episode& ep) = 0;
     virtual std::vector<Action> plan(const Obs& obs, const std::string& instruction) = 0;
+    // which policy answered the last plan (a checkpoint's content hash), "" when it has none (the expert)
+    virtual std::string version() const { return ""; }
 };
 
 struct EpisodeResult {
@@ -41,22 +43,51 @@ struct Outcome {
     int level = 0;
     bool success = false;
     int steps = 0;
+    int id = 0;           // the job's id
+    uint64_t seed = 0;    // the episode's layout seed
+    std::string version;  // the policy that ran it (Planner::version)
 };
+nlohmann::json to_json(const Outcome& o);
+Outcome outcome_from_json(const nlohmann::json& j);
 
 // one rollout to run: the episode and how to label its outcome.
 struct Job {
     Episode ep;
     std::string dimension = "nominal";
     int level = 0;
+    int id = 0;  // position in the evaluation's job list: what a record and a resume refer to
 };
 
 // makes one planner per environment (each worker thread owns an Env and a planner).
 using PlannerFactory = std::function<std::unique_ptr<Planner>(const Env& env)>;
 
 // runs the jobs on `threads` workers, each with its own Env (EGL context); a progress bar on stderr.
-// The first `videos` jobs are recorded (agentview | wrist, 20 fps MJPG) to <video_prefix>_<job>_<task>.avi.
+// The first `videos` jobs of the list are recorded (agentview | wrist, 20 fps MJPG) to <video_prefix>_<id>_<task>.avi.
+// on_outcome is called for each finished episode as it finishes (serialised: one call at a time), so results can
+// be written as they happen. After request_stop() workers take no new job and the episodes in progress finish;
+// the outcomes returned are those that ran, in job order. A worker's exception stops the others the same way and
+// is rethrown after they finish.
 std::vector<Outcome> evaluate(const std::vector<Job>& jobs, const PlannerFactory& make, int n_exec, int threads,
-                              int image_size, bool progress, int videos = 0, const std::string& video_prefix = "");
+                              int image_size, bool progress, int videos = 0, const std::string& video_prefix = "",
+                              const std::function<void(const Outcome&)>& on_outcome = {});
+// async-signal-safe: a SIGINT handler may call it.
+void request_stop();
+bool stop_requested();
+
+// PREFIX.jsonl: the settings on the first line, then one Outcome per line, appended and flushed as episodes end.
+// Opening an existing file with the same settings resumes it: done() lists what it holds (a torn last line, from
+// a crash mid-write, is dropped); other settings are refused with an Error naming the difference.
+class EvalRecord {
+public:
+    EvalRecord(const std::string& path, const nlohmann::json& settings);
+    const std::vector<Outcome>& done() const { return done_; }
+    void append(const Outcome& o);  // also checks that the policy version stays the one recorded
+
+private:
+    std::string path_;
+    std::vector<Outcome> done_;
+    std::string version_;
+};
 
 // the engine's observation of one step: both cameras as raw RGB (borrowing obs's bytes), the 8-D state.
 lit::Observation to_observation(const Obs& obs, const std::string& instruction, uint64_t seed);
@@ -66,16 +97,24 @@ std::vector<Action> to_actions(const float* chunk, int horizon, int action_dim);
 // asks a checkpoint in-process (lit::Policy, no DDS) for chunks.
 class PolicyPlanner : public Planner {
 public:
-    explicit PolicyPlanner(std::shared_ptr<const lit::Policy> policy) : policy_(std::move(policy)) {}
+    // version: what Planner::version reports, e.g. the checkpoint's content hash
+    explicit PolicyPlanner(std::shared_ptr<const lit::Policy> policy, std::string version = "")
+        : policy_(std::move(policy)), version_(std::move(version)) {}
+    std::string version() const override { return version_; }
     void reset(const Episode& ep) override { seed_ = ep.seed, calls_ = 0; }
     std::vector<Action> plan(const Obs& obs, const std::string& instruction) override;
 
 private:
     std::shared_ptr<const lit::Policy> policy_;
+    std::string version_;
     uint64_t seed_ = 0, calls_ = 0;
 };
 
-// success per task, per suite and per perturbation dimension; Overall = unweighted mean of the dimensions.
+// the 95% Wilson score interval of k successes in n trials, as [low, high].
+std::pair<double, double> wilson95(int k, int n);
+
+// success per task, per suite and per perturbation dimension, each with its 95% Wilson interval;
+// Overall = unweighted mean of the dimensions.
 nlohmann::json summarize(const std::vector<Outcome>& outcomes);
 std::string to_markdown(const nlohmann::json& summary);
 // a bar chart of success per suite and per dimension (PNG).

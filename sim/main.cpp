@@ -24,6 +24,9 @@
 #include <filesystem>
 #include <fstream>
 #include <mutex>
+#include <set>
+#include <csignal>
+#include <algorithm>
 #include <thread>
 
 namespace fs = std::filesystem;
@@ -35,6 +38,11 @@ namespace {
 // demonstrations use layout seeds seed * 1000003 + attempt (collect_demos); evaluation seeds come from the
 // manifest or start far above them.
 constexpr uint64_t eval_seed_base = 1ull << 40;
+
+extern "C" void on_interrupt(int sig) {
+    request_stop();
+    std::signal(sig, SIG_DFL);
+}
 
 struct CollectArgs {
     std::string suite = "all", task, out = "data/sim";
@@ -76,6 +84,7 @@ struct EvalArgs {
     bool expert = false;
     int episodes = -1, exec = 4, jobs = 2, size = 128, max_instances = 0, videos = 0;
     uint64_t seed = 0;
+    std::vector<int> ids;  // only these episodes of the list (e.g. to record videos of chosen outcomes)
 };
 
 std::vector<Job> make_jobs(const EvalArgs& a) {
@@ -94,22 +103,67 @@ std::vector<Job> make_jobs(const EvalArgs& a) {
             jobs.push_back({instantiate(i), i.dimension, i.level});
         }
     }
+    for (size_t i = 0; i < jobs.size(); ++i) jobs[i].id = int(i);
+    if (!a.ids.empty()) {
+        std::vector<Job> chosen;
+        for (int id : a.ids) {
+            if (id < 0 || id >= int(jobs.size()))
+                throw std::runtime_error("--ids: episode " + std::to_string(id) + " is not in the list of " + std::to_string(jobs.size()));
+            chosen.push_back(jobs[size_t(id)]);
+        }
+        jobs = chosen;
+    }
     return jobs;
 }
 
-// the episodes of eval-local and eval: the same jobs, the same loop, only the planner differs.
+// what a resumed evaluation must share with the recorded one: the episodes and how they are run.
+json eval_settings(const EvalArgs& a, const std::vector<Job>& jobs, const std::string& planner, int n_exec) {
+    uint64_t h = 14695981039346656037ull;  // FNV-1a over (task, seed, dimension, level) of every job
+    auto mix = [&h](const std::string& s) {
+        for (unsigned char c : s) h = (h ^ c) * 1099511628211ull;
+    };
+    for (const Job& j : jobs) mix(j.ep.task->name + "/" + std::to_string(j.ep.seed) + "/" + j.dimension + "/" + std::to_string(j.level) + ";");
+    char hex[17];
+    std::snprintf(hex, sizeof hex, "%016llx", static_cast<unsigned long long>(h));
+    return {{"planner", planner}, {"n_exec", n_exec}, {"size", a.size}, {"episodes", jobs.size()}, {"jobs_hash", hex}};
+}
+
+// the episodes of eval-local and eval: the same jobs, the same loop, only the planner differs. Every finished
+// episode is appended to PREFIX.jsonl at once; the same command again resumes from it (EvalRecord), and the
+// reports (PREFIX.md, .json, .png) are derived from all its records.
 // extra: more to report after the episodes ran (the served policy's latency), as json, or null.
-void run_and_report(const EvalArgs& a, const PlannerFactory& make, const std::string& planner, int n_exec,
+// Returns false when stopped (Ctrl-C) before every episode ran.
+bool run_and_report(const EvalArgs& a, const PlannerFactory& make, const std::string& planner, int n_exec,
                     const std::function<json()>& extra = {}) {
-    std::vector<Job> jobs = make_jobs(a);
+    const std::vector<Job> all = make_jobs(a);
+    EvalRecord record(a.out + ".jsonl", eval_settings(a, all, planner, n_exec));
+    std::set<int> recorded;
+    for (const auto& o : record.done()) recorded.insert(o.id);
+    std::vector<Job> jobs;
+    for (const Job& j : all)
+        if (!recorded.count(j.id)) jobs.push_back(j);
+    if (!recorded.empty())
+        std::fprintf(stderr, "resuming %s.jsonl: %zu of %zu episodes recorded, %zu to run\n", a.out.c_str(),
+                     recorded.size(), all.size(), jobs.size());
     auto t0 = std::chrono::steady_clock::now();
-    std::vector<Outcome> outcomes = evaluate(jobs, make, n_exec, a.jobs, a.size, true, a.videos, a.out);
+    evaluate(jobs, make, n_exec, a.jobs, a.size, true, a.videos, a.out, [&](const Outcome& o) { record.append(o); });
+    std::vector<Outcome> outcomes = record.done();
+    std::sort(outcomes.begin(), outcomes.end(), [](const Outcome& x, const Outcome& y) { return x.id < y.id; });
+    if (outcomes.size() < all.size()) {
+        std::fprintf(stderr, "stopped: %zu of %zu episodes recorded in %s.jsonl; run the same command to finish\n",
+                     outcomes.size(), all.size(), a.out.c_str());
+        return false;
+    }
     json summary = summarize(outcomes);
-    summary["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    summary["seconds_this_run"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     summary["planner"] = planner;
     summary["n_exec"] = n_exec;
+    std::set<std::string> versions;
+    for (const auto& o : outcomes)
+        if (!o.version.empty()) versions.insert(o.version);
+    if (!versions.empty()) summary["policy_versions"] = versions;
     std::string md = to_markdown(summary);
-    if (extra) {
+    if (extra && !jobs.empty()) {
         const json e = extra();
         summary["latency"] = e;
         char line[256];
@@ -124,20 +178,21 @@ void run_and_report(const EvalArgs& a, const PlannerFactory& make, const std::st
     std::ofstream(a.out + ".json") << summary.dump(2) << "\n";
     write_success_chart(summary, a.out + ".png");
     std::ofstream(a.out + ".md") << md;
-    std::printf("%s\nwrote %s.md, %s.json and %s.png (success chart)%s\n", md.c_str(), a.out.c_str(), a.out.c_str(),
-                a.out.c_str(), a.videos > 0 ? ", and rollout videos" : "");
+    std::printf("%s\nwrote %s.md, %s.json and %s.png (success chart) from %s.jsonl%s\n", md.c_str(), a.out.c_str(),
+                a.out.c_str(), a.out.c_str(), a.out.c_str(), a.videos > 0 ? ", and rollout videos" : "");
+    return true;
 }
 
-void eval_local(const EvalArgs& a) {
+bool eval_local(const EvalArgs& a) {
     if (a.expert == !a.checkpoint.empty()) throw std::runtime_error("give exactly one of --checkpoint and --expert");
     if (a.size == 0 && !a.expert) throw std::runtime_error("--size 0 (no cameras) only suits the scripted expert");
-    if (a.expert) {
-        run_and_report(a, [seed = a.seed](const Env& env) { return std::make_unique<ExpertPlanner>(env, seed); },
-                       "scripted expert", 1);
-        return;
-    }
+    if (a.expert)
+        return run_and_report(a, [seed = a.seed](const Env& env) { return std::make_unique<ExpertPlanner>(env, seed); },
+                              "scripted expert", 1);
     auto policy = lit::Policy::load(a.checkpoint);
-    run_and_report(a, [policy](const Env&) { return std::make_unique<PolicyPlanner>(policy); }, a.checkpoint, a.exec);
+    const std::string version = lit::content_hash(a.checkpoint);
+    return run_and_report(a, [policy, version](const Env&) { return std::make_unique<PolicyPlanner>(policy, version); },
+                          "checkpoint " + version, a.exec);
 }
 
 #ifdef LIT_SIM_REMOTE
@@ -148,7 +203,7 @@ struct RemoteArgs {
 };
 
 // every simulated robot is its own lit::Client (own id, own requests); they share one DDS participant.
-void eval_remote(const EvalArgs& a, const RemoteArgs& r) {
+bool eval_remote(const EvalArgs& a, const RemoteArgs& r) {
     if (a.size == 0) throw std::runtime_error("the served policy needs images: --size 0 is for the scripted expert");
     lit::wire::Options dds{lit::wire::parse_vendor(r.vendor), r.domain, r.fastdds_profiles, r.cyclone_config};
     auto participant = lit::wire::Participant::create(dds);
@@ -159,7 +214,7 @@ void eval_remote(const EvalArgs& a, const RemoteArgs& r) {
     if (!client()->wait_for_server(std::chrono::milliseconds(r.wait_ms)))
         throw std::runtime_error("no lit-server on " + r.vendor + " domain " + std::to_string(r.domain));
     LatencyLog latency;
-    run_and_report(
+    return run_and_report(
         a,
         [&](const Env&) {
             auto c = client();
@@ -233,7 +288,8 @@ int main(int argc, char** argv) {
         e->add_option("--max-instances", ea.max_instances, "at most this many manifest instances (0: all)");
         e->add_option("--episodes", ea.episodes, "unperturbed episodes per task (default 10, 0 with --manifest)");
         e->add_option("--exec", ea.exec, "actions executed from each chunk before replanning")->capture_default_str();
-        e->add_option("--videos", ea.videos, "record the first N episodes as PREFIX_<i>_<task>.avi");
+        e->add_option("--videos", ea.videos, "record the first N episodes run as PREFIX_<id>_<task>.avi");
+        e->add_option("--ids", ea.ids, "run only these episode ids of the list (ids as in PREFIX.jsonl)")->delimiter(',');
         e->add_option("--jobs", ea.jobs, "simulated robots in parallel")->capture_default_str();
         e->add_option("--size", ea.size, "image side in pixels; 0: no cameras (--expert only)")
             ->capture_default_str()
@@ -258,6 +314,10 @@ int main(int argc, char** argv) {
     ev->add_option("--wait-ms", ra.wait_ms, "how long to wait for a server")->capture_default_str();
 #endif
 
+    auto* tl = app.add_subcommand("tasks", "print the task names of a suite, one per line");
+    std::string tl_suite = "all";
+    tl->add_option("--suite", tl_suite)->capture_default_str();
+
     std::string r_task = "goal_red_cube_plate", r_manifest, r_instance, r_out = "sim_frames";
     uint64_t r_seed = 0;
     int r_size = 256, r_repeat = 0;
@@ -272,6 +332,8 @@ int main(int argc, char** argv) {
 
     CLI11_PARSE(app, argc, argv);
     try {
+        if (tl->parsed())
+            for (const Task* t : suite_tasks(tl_suite)) std::printf("%s\n", t->name.c_str());
         if (c->parsed()) collect(ca);
         if (m->parsed()) {
             auto inst = make_manifest(suite_tasks(m_suite), m_per_level, m_seed);
@@ -279,9 +341,13 @@ int main(int argc, char** argv) {
             std::ofstream(m_out) << manifest_to_json(inst, m_seed).dump(1) << "\n";
             std::printf("%zu instances written to %s\n", inst.size(), m_out.c_str());
         }
-        if (e->parsed()) eval_local(ea);
+        // Ctrl-C: the episodes in progress finish and are recorded, then the report says what is left;
+        // a second Ctrl-C ends the process at once
+        std::signal(SIGINT, on_interrupt);
+        std::signal(SIGTERM, on_interrupt);
+        if (e->parsed() && !eval_local(ea)) return 130;
 #ifdef LIT_SIM_REMOTE
-        if (ev->parsed()) eval_remote(ea, ra);
+        if (ev->parsed() && !eval_remote(ea, ra)) return 130;
 #endif
         if (r->parsed()) render(r_task, r_seed, r_manifest, r_instance, r_size, r_repeat, r_out);
     } catch (const std::exception& ex) {

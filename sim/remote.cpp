@@ -35,6 +35,7 @@ std::vector<Action> ClientPlanner::plan(const Obs& obs, const std::string& instr
     if (!r.ok())
         throw std::runtime_error(std::string("lit-server: ") + lit::wire::to_string(r.reply.status()) + ": " +
                                  r.reply.message());
+    version_ = r.reply.version();
     return to_actions(r.reply.actions().data(), int(r.reply.horizon()), int(r.reply.action_dim()));
 }
 

@@ -32,9 +32,11 @@ public:
         : client_(std::move(client)), log_(log) {}
     void reset(const Episode& ep) override { seed_ = ep.seed, calls_ = 0; }
     std::vector<Action> plan(const Obs& obs, const std::string& instruction) override;
+    std::string version() const override { return version_; }  // of the checkpoint that answered last
 
 private:
     std::unique_ptr<lit::Client> client_;
+    std::string version_;
     LatencyLog* log_;
     uint64_t seed_ = 0, calls_ = 0;
 };

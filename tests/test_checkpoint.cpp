@@ -237,6 +237,30 @@ TEST_F(PolicyCheckpointTest, RefusesBadMetadata) {
                    "appears twice");
 }
 
+TEST_F(PolicyCheckpointTest, ConvStemTensorsAreNamedAndShapedLikeTorchConvolutions) {
+    // 32x32 images, patch 8: three stride-2 layers of 6, 12, 24 channels, then patch_embed (d, 24)
+    lit::ModelConfig c = config_;
+    c.image_size = 32, c.patch_size = 8, c.visual_stem = lit::VisualStem::conv, c.stem_width = 6;
+    lit::write_random_checkpoint(path("conv.safetensors"), c, {"<unk>", "cube"}, 2);
+    const auto policy = lit::Policy::load(path("conv.safetensors"));
+    EXPECT_EQ(policy->config().visual_stem, lit::VisualStem::conv);  // kept in the checkpoint's config
+    const auto& t = policy->checkpoint().tensors();
+    const std::vector<std::pair<std::string, std::vector<int64_t>>> want = {
+        {"backbone.stem.0.weight", {6, 3, 3, 3}},   {"backbone.stem.0.bias", {6}},
+        {"backbone.stem.1.weight", {12, 6, 3, 3}},  {"backbone.stem.1.bias", {12}},
+        {"backbone.stem.2.weight", {24, 12, 3, 3}}, {"backbone.stem.2.bias", {24}},
+        {"backbone.patch_embed.weight", {16, 24}},  {"backbone.pos_embed", {16, 16}}};
+    for (const auto& [name, shape] : want) {
+        ASSERT_TRUE(t.count(name)) << name;
+        EXPECT_EQ(t.at(name).shape, shape) << name;
+    }
+    EXPECT_FALSE(t.count("backbone.stem.3.weight"));
+    // the patch stem has none of them, and a conv stem needs a power-of-two patch
+    EXPECT_FALSE(lit::Policy::load(path("good.safetensors"))->checkpoint().tensors().count("backbone.stem.0.weight"));
+    c.image_size = 36, c.patch_size = 12;
+    expect_refused([&] { c.validate(); }, "power-of-two patch_size");
+}
+
 TEST_F(PolicyCheckpointTest, RandomCheckpointsExistForEveryVariant) {
     for (auto cond : {lit::Conditioning::baseline, lit::Conditioning::stage1, lit::Conditioning::language_state,
                       lit::Conditioning::lit, lit::Conditioning::lit_direct_visual})

@@ -50,6 +50,31 @@ TEST(Layers, LinearMatchesLoops) {
     expect_near(y, ref, 1e-5f);
 }
 
+TEST(Layers, Conv3x3Stride2MatchesDirectConvolution) {
+    // two 6x5 images (odd width: the last column has no right neighbour in the window), 3 -> 4 channels
+    const int n = 2, h = 6, w = 5, c_in = 3, c_out = 4, ho = h / 2, wo = w / 2;
+    RowMat x = random_matrix(n * h * w, c_in, 21), kernel = random_matrix(c_out, c_in * 9, 22);
+    std::vector<float> b = random_vector(c_out, 23);
+    RowMat cols(n * ho * wo, c_in * 9), y(n * ho * wo, c_out), ref(n * ho * wo, c_out);
+    lit::conv3x3_s2({kernel.data(), b.data(), c_out, c_in * 9}, x, n, h, w, cols, y);
+    // torch's Conv2d(stride 2, padding 1): out[o](oy, ox) = b[o] + sum W[o][ci][ky][kx] in[ci](2oy-1+ky, 2ox-1+kx)
+    for (int img = 0; img < n; ++img)
+        for (int oy = 0; oy < ho; ++oy)
+            for (int ox = 0; ox < wo; ++ox)
+                for (int o = 0; o < c_out; ++o) {
+                    double s = b[o];
+                    for (int ci = 0; ci < c_in; ++ci)
+                        for (int ky = 0; ky < 3; ++ky)
+                            for (int kx = 0; kx < 3; ++kx) {
+                                const int iy = 2 * oy - 1 + ky, ix = 2 * ox - 1 + kx;
+                                if (iy < 0 || iy >= h || ix < 0 || ix >= w) continue;
+                                s += double(kernel(o, ci * 9 + ky * 3 + kx)) * x((img * h + iy) * w + ix, ci);
+                            }
+                    ref((img * ho + oy) * wo + ox, o) = float(s);
+                }
+    expect_near(y, ref, 1e-5f);
+}
+
 TEST(Layers, LayerNormMatchesLoops) {
     const int n = 4, d = 16;
     RowMat x = random_matrix(n, d, 4, 3.0f);

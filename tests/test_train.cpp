@@ -1,5 +1,6 @@
 // test_train.cpp - the LibTorch trainer: data, stages, ablation architectures, resume, and parity with the engine.
 #include "dataset.h"
+#include "distributed.h"
 #include "model.h"
 #include "synthetic.h"
 #include "trainer.h"
@@ -16,6 +17,8 @@
 #include <fstream>
 #include <numeric>
 #include <set>
+#include <sys/wait.h>
+#include <unistd.h>
 
 namespace fs = std::filesystem;
 using namespace lit;
@@ -78,7 +81,7 @@ void randomise(TorchPolicy& p, uint64_t seed) {
     torch::NoGradGuard g;
     torch::manual_seed(seed);
     for (auto& [name, t] : named_tensors(p)) {
-        if (t.dim() == 2) t.normal_(0.0, 1.0 / std::sqrt(double(t.size(1))));
+        if (t.dim() >= 2) t.normal_(0.0, 1.0 / std::sqrt(double(t[0].numel())));  // linear or conv kernel
         else if (name.find(".ln") != std::string::npos && name.ends_with(".weight")) t.normal_(1.0, 0.1);
         else t.normal_(0.0, 0.1);
     }
@@ -139,6 +142,62 @@ TEST(TrainData, FlipRotatesImages180Degrees) {
         EXPECT_EQ(plain[c], img[c]);
         EXPECT_EQ(flipped[c], img[(15 * 16 + 15) * 3 + c]);
     }
+}
+
+// one batch of tiny's two cameras, 16x16 each, from distinct pixel values: (patch rows, the images as (n, 3, s, s))
+std::pair<torch::Tensor, torch::Tensor> two_camera_batch(const ModelConfig& m, int B) {
+    const int s = m.image_size, n_cam = int(m.cameras.size()), P = m.patches_per_camera();
+    torch::Tensor rows = torch::empty({B, n_cam * P, m.patch_dim()}), images = torch::empty({B * n_cam, 3, s, s});
+    std::vector<uint8_t> img(size_t(s) * s * 3), px(size_t(P) * m.patch_dim());
+    for (int b = 0; b < B; ++b)
+        for (int cam = 0; cam < n_cam; ++cam) {
+            for (size_t i = 0; i < img.size(); ++i) img[i] = uint8_t((i * 7 + b * 13 + cam * 61) % 251);
+            image_to_patch_pixels(img.data(), s, s, m, false, px.data());
+            rows[b].slice(0, cam * P, (cam + 1) * P) =
+                torch::from_blob(px.data(), {P, m.patch_dim()}, torch::kUInt8).to(torch::kFloat32);
+            // independent layout: pixel (y, x, channel) of an HWC image
+            images[b * n_cam + cam] = torch::from_blob(img.data(), {s, s, 3}, torch::kUInt8).permute({2, 0, 1}).to(torch::kFloat32);
+        }
+    return {rows, images};
+}
+
+TEST(TrainData, PatchRowsAndImagesConvertExactly) {
+    const ModelConfig m = tiny();
+    const auto [rows, images] = two_camera_batch(m, 3);
+    EXPECT_TRUE(torch::equal(patch_rows_to_images(rows, m), images));
+    EXPECT_TRUE(torch::equal(images_to_patch_rows(images, m), rows));
+}
+
+TEST(TrainData, AugmentationShiftsEachImageWithinThePad) {
+    ModelConfig m = tiny();
+    const auto [rows, images] = two_camera_batch(m, 4);
+    DataOptions off;
+    std::mt19937_64 rng(5);
+    EXPECT_TRUE(torch::equal(augment_patches(rows, m, off, rng), rows));  // nothing asked, nothing changed
+
+    DataOptions shift;
+    shift.shift_pixels = 2;
+    const torch::Tensor out = patch_rows_to_images(augment_patches(rows, m, shift, rng), m);
+    // every output image is the input shifted by some (dy, dx) in [-2, 2]^2 with edge pixels repeated
+    const int s = m.image_size;
+    int moved = 0;
+    for (int64_t i = 0; i < out.size(0); ++i) {
+        bool found = false;
+        for (int dy = -2; dy <= 2 && !found; ++dy)
+            for (int dx = -2; dx <= 2 && !found; ++dx) {
+                const torch::Tensor ys = torch::arange(s).add(dy).clamp(0, s - 1), xs = torch::arange(s).add(dx).clamp(0, s - 1);
+                const torch::Tensor want = images[i].index_select(1, ys).index_select(2, xs);
+                if (torch::equal(out[i], want)) found = true, moved += (dy != 0 || dx != 0);
+            }
+        EXPECT_TRUE(found) << "image " << i << " is no shift of its input";
+    }
+    EXPECT_GT(moved, 0);  // 8 images with 25 offsets each: some moved
+
+    DataOptions jitter;
+    jitter.color_jitter = 0.2;
+    const torch::Tensor in_unit = rows / 127.5 - 1, jittered = augment_patches(in_unit, m, jitter, rng);
+    EXPECT_FALSE(torch::allclose(jittered, in_unit));
+    EXPECT_LE(jittered.abs().max().item<float>(), 1.0f);  // stays in the pixel range
 }
 
 TEST(TrainData, BadDatasetsNameTheProblem) {
@@ -388,6 +447,67 @@ TEST(TrainRun, ResumeAfterInterruptionGivesTheSameModel) {
     EXPECT_TRUE(fs::exists(dir / "whole/checkpoints/stage2_step2.safetensors"));
 }
 
+// lit-train as a child process; returns its exit status.
+int run_lit_train(std::vector<std::string> args) {
+    args.insert(args.begin(), LIT_TRAIN_BIN);
+    std::vector<char*> argv;
+    for (auto& a : args) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    const pid_t pid = fork();
+    if (pid == 0) {
+        execv(LIT_TRAIN_BIN, argv.data());
+        _exit(127);
+    }
+    int status = 0;
+    waitpid(pid, &status, 0);
+    return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+}
+
+TEST(TrainDistributed, TwoRanksOfHalfBatchesFollowOneRankOfTheWholeBatch) {
+    // lit (both stages, images, pose loss) at the tiny size: 1 rank x batch 8 against --nproc 2 (2 x 4 rows of the
+    // same global batch, gradients all-reduced through Gloo). Bitwise equality is not expected: the two
+    // reductions sum in another order and AdamW's first steps turn near-zero gradients into +-lr updates.
+    TempDir dir;
+    const auto files = two_tasks(dir);
+    auto train = [&](const std::string& out, std::vector<std::string> extra) {
+        std::vector<std::string> args = {"train", "--config", "configs/train/lit.yaml", "--model", "configs/models/tiny.yaml",
+                                         "--steps", "8", "--batch-size", "8", "--flow-samples", "2", "--log-every", "1",
+                                         "--threads", "1", "--no-progress", "--out", out, "--data"};
+        args.insert(args.end(), files.begin(), files.end());
+        args.insert(args.end(), extra.begin(), extra.end());
+        return run_lit_train(args);
+    };
+    ASSERT_EQ(train(dir / "one", {}), 0);
+    ASSERT_EQ(train(dir / "two", {"--nproc", "2"}), 0);
+    const auto one = read_log(dir / "one/train_log.jsonl", 1000), two = read_log(dir / "two/train_log.jsonl", 1000);
+    ASSERT_EQ(one.size(), 8u);
+    ASSERT_EQ(two.size(), 8u);  // rank 0 alone writes the log: one row per step
+    // step 1: the same weights see the same global batch, so the averaged loss is the whole batch's
+    EXPECT_NEAR(two[0].loss, one[0].loss, 1e-5 * std::abs(one[0].loss));
+    for (size_t i = 0; i < one.size(); ++i) EXPECT_NEAR(two[i].loss, one[i].loss, 0.02 * std::abs(one[i].loss)) << i;
+
+    // the weights moved by training, and the two runs moved them the same way: the distance between the runs is a
+    // small fraction of the distance travelled (sharding wrongly, e.g. both ranks on the same rows, is not)
+    const Checkpoint a = Checkpoint::open(dir / "one/model.safetensors"), b = Checkpoint::open(dir / "two/model.safetensors");
+    const Checkpoint start = Checkpoint::open(dir / "one/stage1.safetensors");
+    double apart = 0, travelled = 0;
+    for (const auto& [name, v] : a.tensors()) {
+        const torch::Tensor ta = from_view(v), tb = from_view(b.tensor(name));
+        apart += (ta - tb).square().sum().item<double>();
+        if (start.tensors().count(name)) travelled += (ta - from_view(start.tensor(name))).square().sum().item<double>();
+    }
+    EXPECT_GT(travelled, 0);
+    EXPECT_LT(std::sqrt(apart), 0.05 * std::sqrt(travelled));
+    EXPECT_FALSE(fs::exists(dir / "two/resume"));  // a finished run leaves no resume state, on any rank
+}
+
+TEST(TrainDistributed, BadMasterAddressesAreRefused) {
+    EXPECT_EQ(parse_master("10.0.0.2:29500"), (std::pair<std::string, uint16_t>{"10.0.0.2", 29500}));
+    for (const std::string bad : {"10.0.0.2", ":29500", "host:0", "host:70000", "host:12ab"})
+        EXPECT_THROW(parse_master(bad), Error) << bad;
+    EXPECT_THROW(DataParallel(2, 2, "127.0.0.1:29500"), Error);  // rank outside the world
+}
+
 TEST(TrainParity, EveryVariantMatchesTheEngine) {
     // every stage model of every variant, in both couplings: random weights, written by the trainer, loaded by
     // the engine, and both forwards run on the same raw inputs and noise seeds
@@ -404,11 +524,15 @@ TEST(TrainParity, EveryVariantMatchesTheEngine) {
     for (const auto& entry : fs::directory_iterator("configs/train")) {
         const TrainConfig cfg = train_config_from_yaml_file(entry.path().string());
         for (const auto& stage : cfg.stages)
-            for (auto coupling : {Coupling::cross, Coupling::joint}) {
+            for (auto [coupling, stem] : {std::pair{Coupling::cross, VisualStem::patch}, {Coupling::joint, VisualStem::patch},
+                                          {Coupling::cross, VisualStem::conv}}) {
                 ModelConfig c = tiny();
                 c.conditioning = stage.conditioning, c.pose_decoder = stage.pose_decoder, c.coupling = coupling;
+                c.visual_stem = stem, c.stem_width = 4;
                 c.vocab_size = int(vocab.size());
-                const std::string key = to_string(c.conditioning) + "/" + to_string(c.pose_decoder) + "/" + to_string(coupling);
+                if (stem == VisualStem::conv && !c.uses_images()) continue;  // the stem is only ever run on images
+                const std::string key = to_string(c.conditioning) + "/" + to_string(c.pose_decoder) + "/" +
+                                        to_string(coupling) + "/" + to_string(stem);
                 if (!seen.insert(key).second) continue;
                 SCOPED_TRACE(key);
                 TorchPolicy p(c);
@@ -480,5 +604,6 @@ TEST(TrainParity, EveryVariantMatchesTheEngine) {
                 }
             }
     }
-    EXPECT_EQ(seen.size(), 2u * 7);  // 7 distinct stage models across the variants, two couplings each
+    // 7 distinct stage models across the variants, two couplings each; the 5 that read images also with the conv stem
+    EXPECT_EQ(seen.size(), 2u * 7 + 5);
 }

@@ -1,17 +1,19 @@
-# The shipped default policy (models/default.safetensors): LIT at the `bench` size, trained on `lit-sim collect`
-# demonstrations (docs/results.md gives the recipe). A shorter schedule than `bench` so it trains within a session.
+# The shipped default policy (models/default.safetensors) and its recipe (docs/results.md, "Recipe"):
+# LIT exactly as the paper trains it (Stage 1 image-free and goal-conditioned, Stage 2 with the pose-supervised
+# latent interface as the expert's only visual pathway), on the conv64 front end (a small convolutional stem on
+# two 64x64 cameras), with DrQ-style random shifts. scripts/train_default.sh runs collect, train and evaluate.
 variant: lit
 stage1_fraction: 0.3333  # paper: 10K of 30K steps
 stages:
   - {name: stage1, conditioning: stage1, pose_decoder: none, freeze_backbone: true}
   - {name: stage2, conditioning: lit, pose_decoder: latent}
-model_config: configs/models/bench.yaml
-steps: 9000             # 3000 stage 1 + 6000 stage 2
+model_config: configs/models/conv64.yaml
+steps: 15000            # 5000 stage 1 + 10000 stage 2
 batch_size: 32
 flow_samples_per_obs: 4 # (tau, eps) draws per observation, one encoding
 lr: 3.0e-4
 weight_decay: 0.01
-warmup_steps: 200
+warmup_steps: 300
 min_lr_ratio: 0.1
 grad_clip: 1.0
 pose_weight: 0.3
@@ -20,3 +22,5 @@ log_every: 10
 checkpoint_every: 500
 data:
   flip_images: false    # true for LIBERO renders (stored upside-down)
+  shift_pixels: 4       # DrQ random shift: pad 4 px (edges repeated), crop back to 64x64 at random
+  color_jitter: 0.1     # brightness and contrast x (1 +- 0.1)

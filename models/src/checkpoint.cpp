@@ -11,6 +11,7 @@
 #include <algorithm>
 #include <cerrno>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <fstream>
 
@@ -203,6 +204,20 @@ void write_checkpoint(const std::string& path, const std::vector<TensorData>& te
     }
     if (std::rename(tmp.c_str(), path.c_str()) != 0)
         throw Error("write_checkpoint: cannot rename " + tmp + " to " + path + ": " + std::strerror(errno));
+}
+
+std::string content_hash(const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    if (!in) throw Error("cannot read " + path);
+    uint64_t h = 14695981039346656037ull;
+    std::vector<char> buf(1 << 20);
+    while (in) {
+        in.read(buf.data(), std::streamsize(buf.size()));
+        for (std::streamsize i = 0; i < in.gcount(); ++i) h = (h ^ uint8_t(buf[size_t(i)])) * 1099511628211ull;
+    }
+    char hex[17];
+    std::snprintf(hex, sizeof hex, "%016llx", static_cast<unsigned long long>(h));
+    return hex;
 }
 
 }  // namespace lit

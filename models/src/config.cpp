@@ -29,6 +29,7 @@ constexpr EnumNames<Conditioning> conditioning_names[] = {
 constexpr EnumNames<Coupling> coupling_names[] = {{Coupling::cross, "cross"}, {Coupling::joint, "joint"}};
 constexpr EnumNames<PoseDecoder> pose_names[] = {
     {PoseDecoder::none, "none"}, {PoseDecoder::latent, "latent"}, {PoseDecoder::backbone, "backbone"}};
+constexpr EnumNames<VisualStem> stem_names[] = {{VisualStem::patch, "patch"}, {VisualStem::conv, "conv"}};
 
 template <typename E, size_t N>
 std::string name_of(const EnumNames<E> (&names)[N], E v) {
@@ -90,6 +91,17 @@ void require(bool ok, const std::string& what) {
 std::string to_string(Conditioning c) { return name_of(conditioning_names, c); }
 std::string to_string(Coupling c) { return name_of(coupling_names, c); }
 std::string to_string(PoseDecoder p) { return name_of(pose_names, p); }
+std::string to_string(VisualStem v) { return name_of(stem_names, v); }
+
+int ModelConfig::stem_layers() const {
+    int n = 0;
+    while ((2 << n) <= patch_size) ++n;
+    return n;
+}
+
+int ModelConfig::token_in_dim() const {
+    return visual_stem == VisualStem::patch ? patch_dim() : stem_channels(stem_layers() - 1);
+}
 
 bool ModelConfig::uses_images() const {
     return conditioning != Conditioning::stage1 && conditioning != Conditioning::language_state;
@@ -109,6 +121,11 @@ void ModelConfig::validate() const {
             "camera names must be unique");
     require(image_size > 0 && patch_size > 0 && image_size % patch_size == 0,
             "image_size must be a positive multiple of patch_size");
+    if (visual_stem == VisualStem::conv) {
+        require(patch_size >= 2 && (patch_size & (patch_size - 1)) == 0,
+                "visual_stem 'conv' needs a power-of-two patch_size >= 2 (one stride-2 layer per factor of 2)");
+        require(stem_width > 0 && stem_width <= 1024, "stem_width must be in 1..1024");
+    }
     require(max_lang_tokens > 0, "max_lang_tokens must be positive");
     require(state_dim > 0 && action_dim > 0 && horizon > 0, "state_dim, action_dim, horizon must be positive");
     require(flow_steps > 0, "flow_steps must be positive");
@@ -140,7 +157,9 @@ json to_json(const ModelConfig& c) {
                 {"interface_share", c.interface_share},
                 {"n_goal_tokens", c.n_goal_tokens},
                 {"pose_decoder", to_string(c.pose_decoder)},
-                {"flow_steps", c.flow_steps}};
+                {"flow_steps", c.flow_steps},
+                {"visual_stem", to_string(c.visual_stem)},
+                {"stem_width", c.stem_width}};
 }
 
 ModelConfig config_from_json(const json& j) {
@@ -172,6 +191,7 @@ ModelConfig config_from_json(const json& j) {
     get_int("interface_share", c.interface_share);
     get_int("n_goal_tokens", c.n_goal_tokens);
     get_int("flow_steps", c.flow_steps);
+    get_int("stem_width", c.stem_width);
     if (j.contains("cameras")) {
         require(j["cameras"].is_array(), "cameras must be a list of names");
         c.cameras.clear();
@@ -185,6 +205,7 @@ ModelConfig config_from_json(const json& j) {
     if (j.contains("coupling")) c.coupling = parse_enum(coupling_names, "coupling", get_str("coupling"));
     if (j.contains("pose_decoder"))
         c.pose_decoder = parse_enum(pose_names, "pose_decoder", get_str("pose_decoder"));
+    if (j.contains("visual_stem")) c.visual_stem = parse_enum(stem_names, "visual_stem", get_str("visual_stem"));
     return c;
 }
 
@@ -221,7 +242,11 @@ std::vector<TensorSpec> expected_tensors(const ModelConfig& c) {
     t.push_back({"backbone.tok_embed", {c.vocab_size, d}});
     t.push_back({"backbone.lang_pos_embed", {c.max_lang_tokens, d}});
     linear("backbone.state_proj", d, S);
-    linear("backbone.patch_embed", d, c.patch_dim());
+    if (c.visual_stem == VisualStem::conv)
+        for (int i = 0, in = 3; i < c.stem_layers(); in = c.stem_channels(i++))
+            t.push_back({"backbone.stem." + std::to_string(i) + ".weight", {c.stem_channels(i), in, 3, 3}}),
+                t.push_back({"backbone.stem." + std::to_string(i) + ".bias", {c.stem_channels(i)}});
+    linear("backbone.patch_embed", d, c.token_in_dim());
     t.push_back({"backbone.pos_embed", {c.patches_per_camera(), d}});
     t.push_back({"backbone.cam_embed", {int64_t(c.cameras.size()), d}});
     for (int i = 0; i < c.n_layers; ++i) {

@@ -72,11 +72,10 @@ void Model::backbone(std::span<const Prepared> batch, Workspace& ws) const {
     linear(w_.state_proj, states, state_rows);
     for (int b = 0; b < B; ++b) x.row(ws.seq.offset[b] + ws.sem.length[b] - 1) = state_rows.row(b);
 
-    // visual rows: patches (B V, patch_dim) @ W_p^T + position + camera embedding
+    // visual rows: stem features (B V, token_in_dim) @ W_p^T + position + camera embedding
     if (V > 0) {
-        MatMap patches = ws.mlp.view(B * V, config_.patch_dim()), emb = ws.att.view(B * V, d);
-        for (int b = 0; b < B; ++b) patches.middleRows(b * V, V) = batch[b].patches;
-        linear(w_.patch_embed, patches, emb);
+        MatMap emb = ws.att.view(B * V, d);
+        linear(w_.patch_embed, visual_features(batch, ws), emb);
         const ConstMatMap pos(w_.pos_embed, P, d), cam(w_.cam_embed, int(config_.cameras.size()), d);
         for (int b = 0; b < B; ++b)
             for (int v = 0; v < V; ++v)
@@ -108,6 +107,42 @@ void Model::backbone(std::span<const Prepared> batch, Workspace& ws) const {
         gather({{x, sem_rows}}, ws.h_sem[l], unused, d);
         gather({{x, vis_rows}}, ws.h_vis[l], unused, d);
     }
+}
+
+MatMap Model::visual_features(std::span<const Prepared> batch, Workspace& ws) const {
+    const int B = int(batch.size()), V = config_.visual_tokens();
+    if (config_.visual_stem == VisualStem::patch) {
+        // the patch rows themselves: (B V, patch_dim)
+        MatMap patches = ws.mlp.view(B * V, config_.patch_dim());
+        for (int b = 0; b < B; ++b) patches.middleRows(b * V, V) = batch[b].patches;
+        return patches;
+    }
+    // conv stem over n = B n_cam images: patch rows back to HWC pixels (n s s, 3), then per layer
+    // x (n h w, c_in) -> GELU(conv3x3_s2(x)) (n h/2 w/2, c_out); the last map has one cell per patch,
+    // rows (b, camera, patch) in the patch order, so it lines up with the position and camera embeddings
+    const int s = config_.image_size, p = config_.patch_size, per_side = s / p, P = config_.patches_per_camera();
+    const int n = B * int(config_.cameras.size());
+    MatMap x = ws.stem_in.view(int64_t(n) * s * s, 3);
+    for (int b = 0; b < B; ++b)
+        for (int v = 0; v < V; ++v) {
+            const int img = b * int(config_.cameras.size()) + v / P, py = (v % P) / per_side, px = (v % P) % per_side;
+            const float* patch = batch[b].patches.row(v).data();  // (row, column, channel) inside the patch
+            for (int r = 0; r < p; ++r)
+                for (int c = 0; c < p; ++c)
+                    x.row((int64_t(img) * s + py * p + r) * s + px * p + c) = Eigen::Map<const RowVec>(patch + (r * p + c) * 3, 3);
+        }
+    int h = s;
+    Buffer *in = &ws.stem_in, *out = &ws.stem_out;
+    for (int i = 0; i < config_.stem_layers(); ++i, h /= 2) {
+        const Linear& conv = w_.stem[i];
+        const MatMap src = in->view(int64_t(n) * h * h, conv.in / 9);
+        MatMap cols = ws.stem_cols.view(int64_t(n) * (h / 2) * (h / 2), conv.in);
+        MatMap dst = out->view(int64_t(n) * (h / 2) * (h / 2), conv.out);
+        conv3x3_s2(conv, src, n, h, h, cols, dst);
+        gelu(dst);
+        std::swap(in, out);
+    }
+    return in->view(int64_t(B) * V, config_.token_in_dim());
 }
 
 void Model::latent_interface(Workspace& ws) const {
@@ -310,7 +345,11 @@ double Model::flops_per_request(int T) const {
     auto mm = [](double rows, double in, double out) { return 2 * rows * in * out; };
     auto attn = [](double nq, double nk, double width) { return 4 * nq * nk * width; };  // scores + weighted sum
 
-    double f = mm(V, config_.patch_dim(), d) + mm(1, S, d);
+    double f = mm(V, config_.token_in_dim(), d) + mm(1, S, d);
+    if (V > 0 && config_.visual_stem == VisualStem::conv)
+        for (int i = 0, in = 3, cells = config_.image_size * config_.image_size; i < config_.stem_layers();
+             in = config_.stem_channels(i++))
+            f += config_.cameras.size() * mm(cells /= 4, 9.0 * in, config_.stem_channels(i));
     f += L * (mm(n, d, 3 * d) + attn(n, n, d) + mm(n, d, d) + mm(n, d, M) + mm(n, M, d));
     double C = 0;
     switch (config_.conditioning) {

@@ -23,6 +23,7 @@ struct Workspace {
     // backbone
     Segments seq, sem, vis;  // per request: all backbone rows, language+state rows, visual rows
     Buffer x, h, qkv, att, mlp, small_in, small_out;
+    Buffer stem_in, stem_out, stem_cols;  // conv stem feature maps and im2col rows
     std::vector<Buffer> hidden;  // H_l (seq rows, d), l = 1..L
     std::vector<Buffer> h_sem, h_vis;  // gathered H_l^sem, H_l^vis
     // interface
@@ -55,6 +56,8 @@ public:
 
 private:
     void backbone(std::span<const Prepared> batch, Workspace& ws) const;
+    // what patch_embed reads, (B V, token_in_dim): patch rows, or the conv stem's last feature map
+    MatMap visual_features(std::span<const Prepared> batch, Workspace& ws) const;
     void latent_interface(Workspace& ws) const;
     void build_conditioning(std::span<const Prepared> batch, Workspace& ws) const;
     void pose_decoder(Workspace& ws) const;

@@ -17,6 +17,26 @@ void linear(const Linear& l, const ConstMatRef& x, MatRef y) {
     y.noalias() += x * ConstMatMap(l.weight, l.out, l.in).transpose();
 }
 
+void conv3x3_s2(const Linear& conv, const ConstMatRef& x, int n, int h, int w, MatRef cols, MatRef y) {
+    const int c_in = int(x.cols()), ho = h / 2, wo = w / 2;
+    // im2col: column (ci, ky, kx) -> ci * 9 + ky * 3 + kx, torch's kernel order; zero outside the image
+#pragma omp parallel for schedule(static) if (n * ho >= 2 * parallel_rows)
+    for (int r = 0; r < n * ho; ++r) {
+        const int img = r / ho, oy = r % ho;
+        for (int ox = 0; ox < wo; ++ox) {
+            float* col = cols.row((img * ho + oy) * wo + ox).data();
+            for (int ky = 0; ky < 3; ++ky)
+                for (int kx = 0; kx < 3; ++kx) {
+                    const int iy = 2 * oy - 1 + ky, ix = 2 * ox - 1 + kx;
+                    const bool inside = iy >= 0 && iy < h && ix >= 0 && ix < w;
+                    const float* src = inside ? x.row((img * h + iy) * w + ix).data() : nullptr;
+                    for (int ci = 0; ci < c_in; ++ci) col[ci * 9 + ky * 3 + kx] = inside ? src[ci] : 0.0f;
+                }
+        }
+    }
+    linear(conv, cols, y);
+}
+
 void layer_norm(const Norm& norm, const ConstMatRef& x, MatRef y) {
     const Eigen::Index d = x.cols();
 #pragma omp parallel for schedule(static) if (x.rows() >= 2 * parallel_rows)

@@ -65,6 +65,11 @@ void softmax_rows(MatRef s);
 // openpi's posemb_sincos: tau -> (dim) [sin(2 pi tau / p_i); cos(2 pi tau / p_i)], periods 4e-3..4
 void sincos_embedding(float tau, int dim, float* out);
 
+// 3x3 convolution, stride 2, padding 1, over n stacked HWC images:
+// x (n h w, c_in) -> y (n (h/2) (w/2), c_out), rows row-major per image; conv.weight is torch's
+// (c_out, c_in, 3, 3) read as (c_out, 9 c_in); cols is scratch (n (h/2) (w/2), 9 c_in) for the im2col rows.
+void conv3x3_s2(const Linear& conv, const ConstMatRef& x, int n, int h, int w, MatRef cols, MatRef y);
+
 // multi-head attention of every request's queries over that request's keys and values:
 // for request b, q rows q_seg[b], k/v rows kv_seg[b]; out (q rows, d) = softmax(q k^T / sqrt(hd)) v per head.
 void attention(const ConstMatRef& q, const Segments& q_seg, const ConstMatRef& k, const ConstMatRef& v,

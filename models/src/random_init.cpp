@@ -21,11 +21,13 @@ void write_random_checkpoint(const std::string& path, ModelConfig config, const 
         values[i].resize(n);
         gaussian_noise(seed * 1000003u + i, values[i].data(), n);
         const bool is_bias = s.name.ends_with(".bias");
-        const bool is_matrix = s.shape.size() == 2 && s.name.ends_with(".weight");
+        const bool is_matrix = s.shape.size() >= 2 && s.name.ends_with(".weight");  // linear or conv kernel
+        int64_t fan_in = 1;
+        for (size_t k = 1; k < s.shape.size(); ++k) fan_in *= s.shape[k];
         const bool is_norm_gain = s.shape.size() == 1 && s.name.ends_with(".weight");
         // every tensor is non-trivial (adaLN gates too) so tests exercise every path; the trainer zero-inits gates.
         for (float& v : values[i]) {
-            if (is_matrix) v /= std::sqrt(float(s.shape[1]));
+            if (is_matrix) v /= std::sqrt(float(fan_in));
             else if (is_norm_gain) v = 1.0f + 0.1f * v;
             else if (is_bias) v *= 0.02f;
             else v *= 0.5f;  // embeddings and latents

@@ -57,6 +57,12 @@ Weights bind_weights(const ModelConfig& c, const Checkpoint& ckpt) {
     w.lang_pos_embed = b.raw("backbone.lang_pos_embed");
     w.state_proj = b.linear("backbone.state_proj");
     w.patch_embed = b.linear("backbone.patch_embed");
+    if (c.visual_stem == VisualStem::conv)
+        for (int i = 0; i < c.stem_layers(); ++i) {
+            Linear conv = b.linear("backbone.stem." + std::to_string(i));  // shape (c_out, c_in, 3, 3)
+            conv.in = (i == 0 ? 3 : c.stem_channels(i - 1)) * 9;
+            w.stem.push_back(conv);
+        }
     w.pos_embed = b.raw("backbone.pos_embed");
     w.cam_embed = b.raw("backbone.cam_embed");
     for (int i = 0; i < c.n_layers; ++i) {

@@ -6,6 +6,7 @@ add_library(lit_train
   model.cpp
   trainer.cpp
   report.cpp
+  distributed.cpp
 )
 target_include_directories(lit_train
   PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}

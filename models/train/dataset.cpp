@@ -292,6 +292,50 @@ Batch Dataset::batch(std::span<const int64_t> samples, const Normalization& norm
     return b;
 }
 
+torch::Tensor patch_rows_to_images(const torch::Tensor& patches, const ModelConfig& m) {
+    // (B, n_cam, k, k, p, p, 3) as (image, py, px, row, column, channel) -> (image, channel, py row, px column)
+    const int64_t B = patches.size(0), n = B * int64_t(m.cameras.size()), p = m.patch_size, k = m.image_size / p;
+    return patches.reshape({n, k, k, p, p, 3}).permute({0, 5, 1, 3, 2, 4}).reshape({n, 3, k * p, k * p});
+}
+
+torch::Tensor images_to_patch_rows(const torch::Tensor& images, const ModelConfig& m) {
+    const int64_t n = images.size(0), p = m.patch_size, k = m.image_size / p, n_cam = int64_t(m.cameras.size());
+    return images.reshape({n, 3, k, p, k, p}).permute({0, 2, 4, 3, 5, 1}).reshape({n / n_cam, n_cam * k * k, p * p * 3});
+}
+
+torch::Tensor augment_patches(const torch::Tensor& patches, const ModelConfig& m, const DataOptions& o,
+                              std::mt19937_64& rng) {
+    if (o.shift_pixels <= 0 && o.color_jitter <= 0) return patches;
+    torch::Tensor img = patch_rows_to_images(patches, m);
+    const int64_t n = img.size(0), s = m.image_size, pad = o.shift_pixels;
+    std::uniform_int_distribution<int64_t> offset(0, 2 * std::max<int64_t>(pad, 0));
+    std::uniform_real_distribution<double> jitter(-o.color_jitter, o.color_jitter);
+    if (pad > 0) {
+        const torch::Tensor padded = torch::nn::functional::pad(
+            img, torch::nn::functional::PadFuncOptions({pad, pad, pad, pad}).mode(torch::kReplicate));
+        std::vector<torch::Tensor> crops;
+        for (int64_t i = 0; i < n; ++i) {
+            const int64_t dy = offset(rng), dx = offset(rng);
+            crops.push_back(padded[i].slice(1, dy, dy + s).slice(2, dx, dx + s));
+        }
+        img = torch::stack(crops);
+    }
+    if (o.color_jitter > 0) {
+        // contrast about the image's mean, then brightness, in pixel units of [-1, 1]
+        std::vector<float> contrast(static_cast<size_t>(n)), brightness(static_cast<size_t>(n));
+        for (int64_t i = 0; i < n; ++i) contrast[size_t(i)] = float(1 + jitter(rng)), brightness[size_t(i)] = float(jitter(rng));
+        const auto c = torch::tensor(contrast).view({n, 1, 1, 1}), b = torch::tensor(brightness).view({n, 1, 1, 1});
+        const auto mean = img.mean({1, 2, 3}, true);
+        img = ((img - mean) * c + mean + b).clamp(-1.0, 1.0);
+    }
+    return images_to_patch_rows(img.contiguous(), m);
+}
+
+Batch Batch::rows(int64_t begin, int64_t end) const {
+    auto cut = [&](const torch::Tensor& t) { return t.defined() ? t.slice(0, begin, end) : t; };
+    return {cut(tokens), cut(lang_mask), cut(state), cut(patches), cut(actions), cut(goal), cut(goal_valid)};
+}
+
 Batch Batch::to(const torch::Device& device) const {
     auto move = [&](const torch::Tensor& t) { return t.defined() ? t.to(device) : t; };
     return {move(tokens), move(lang_mask), move(state), move(patches), move(actions), move(goal), move(goal_valid)};

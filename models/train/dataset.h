@@ -6,6 +6,7 @@
 #include <torch/torch.h>
 
 #include <cstdint>
+#include <random>
 #include <span>
 #include <string>
 #include <vector>
@@ -23,6 +24,8 @@ struct Batch {
     torch::Tensor goal_valid;  // (B) 1 where t + H lies inside the episode, 0 where the goal was clamped
 
     Batch to(const torch::Device& device) const;
+    // rows [begin, end) of every tensor: one rank's shard of a global batch
+    Batch rows(int64_t begin, int64_t end) const;
 };
 
 // one demonstration in memory.
@@ -64,6 +67,14 @@ private:
     std::vector<std::pair<int, int>> index_;  // sample -> (demo, t)
     bool has_images_ = false;
 };
+
+// patch rows (B, n_cam P, p p 3) <-> images (B n_cam, 3, s, s), the engine's patch order.
+torch::Tensor patch_rows_to_images(const torch::Tensor& patches, const ModelConfig& model);
+torch::Tensor images_to_patch_rows(const torch::Tensor& images, const ModelConfig& model);
+// training augmentation of a batch's patch rows in [-1, 1] (DataOptions: shift_pixels, color_jitter), each image
+// with its own draw from rng; returns the patch rows unchanged when both are off.
+torch::Tensor augment_patches(const torch::Tensor& patches, const ModelConfig& model, const DataOptions& options,
+                              std::mt19937_64& rng);
 
 // resizes one (h, w, 3) RGB8 image to image_size^2 with INTER_AREA as the engine does (optionally rotated
 // 180 degrees first) and writes its pixels in the engine's patch order: (P, 3 patch_size^2).

@@ -13,17 +13,67 @@
 
 #include <csignal>
 #include <cstdlib>
+#include <exception>
+#include <string>
+#include <vector>
+
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <sys/prctl.h>
+#include <sys/socket.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 namespace {
 void on_interrupt(int) { lit::train::request_stop(); }
+
+// a TCP port that was free a moment ago on loopback (the kernel picks it)
+int free_port() {
+    const int fd = socket(AF_INET, SOCK_STREAM, 0);
+    sockaddr_in a{};
+    a.sin_family = AF_INET, a.sin_addr.s_addr = htonl(INADDR_LOOPBACK), a.sin_port = 0;
+    socklen_t len = sizeof a;
+    if (fd < 0 || bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0 ||
+        getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len) != 0)
+        throw lit::Error("--nproc: cannot find a free loopback port");
+    close(fd);
+    return ntohs(a.sin_port);
+}
+
+// removes "--name VALUE" / "--name=VALUE" from an argument list
+void drop_option(std::vector<std::string>& args, const std::string& name) {
+    for (size_t i = 0; i < args.size();) {
+        if (args[i] == name) args.erase(args.begin() + long(i), args.begin() + long(std::min(i + 2, args.size())));
+        else if (args[i].rfind(name + "=", 0) == 0) args.erase(args.begin() + long(i));
+        else ++i;
+    }
+}
+
+pid_t spawn(const std::vector<std::string>& args) {
+    std::vector<char*> cargv;
+    for (const auto& a : args) cargv.push_back(const_cast<char*>(a.c_str()));
+    cargv.push_back(nullptr);
+    const pid_t pid = fork();
+    if (pid == 0) {
+        prctl(PR_SET_PDEATHSIG, SIGTERM);  // a rank never outlives the launcher
+        execv("/proc/self/exe", cargv.data());
+        _exit(127);
+    }
+    if (pid < 0) throw lit::Error("--nproc: fork failed");
+    return pid;
+}
 }  // namespace
 
 int main(int argc, char** argv) {
     // OpenMP threads that spin while waiting made steps up to 20x slower on this shared 2-core machine
     // (docs/performance.md); libgomp reads the policy when it loads, so re-exec once with it set.
     // OMP_WAIT_POLICY=ACTIVE in the environment keeps spinning (best on an idle machine).
-    if (!std::getenv("OMP_WAIT_POLICY")) {
-        setenv("OMP_WAIT_POLICY", "PASSIVE", 1);
+    // Debian's LibTorch multiplies with OpenBLAS, whose own pthread pool (not the OpenMP team --threads sets)
+    // busy-waits too: with it at one thread a --threads 1 step ran 1.4-1.7x faster beside other work
+    // (docs/performance.md, "Training"). OPENBLAS_NUM_THREADS in the environment is kept.
+    if (!std::getenv("OMP_WAIT_POLICY") || !std::getenv("OPENBLAS_NUM_THREADS")) {
+        setenv("OMP_WAIT_POLICY", "PASSIVE", 0);
+        setenv("OPENBLAS_NUM_THREADS", "1", 0);
         execv("/proc/self/exe", argv);  // returns only on failure: then run as we are
     }
     CLI::App app{"lit-train: Latent Interface Training of LIT policies (LibTorch)"};
@@ -52,6 +102,13 @@ int main(int argc, char** argv) {
     train_cmd->add_flag("--resume", opt.resume, "continue the interrupted run in --out");
     train_cmd->add_flag("--flip-images", flip, "rotate images 180 degrees at load (LIBERO's renders)");
     train_cmd->add_flag("--no-progress", no_progress, "no progress bar");
+    int nproc = 1;
+    train_cmd->add_option("--world-size", opt.world_size, "data-parallel ranks in all (torch.distributed, Gloo)")
+        ->check(CLI::Range(1, 1024));
+    train_cmd->add_option("--rank", opt.rank, "this process's rank, 0 .. world-size - 1");
+    train_cmd->add_option("--master", opt.master, "HOST:PORT of rank 0's rendezvous store")->capture_default_str();
+    train_cmd->add_option("--nproc", nproc, "start this many local ranks (a free loopback port, one process each)")
+        ->check(CLI::Range(1, 64));
 
     auto* synth_cmd = app.add_subcommand("synth", "write a synthetic LIBERO-layout HDF5 file");
     std::string synth_out;
@@ -85,6 +142,28 @@ int main(int argc, char** argv) {
         opt.progress = !no_progress;
         std::signal(SIGINT, on_interrupt);
         std::signal(SIGTERM, on_interrupt);
+        std::vector<pid_t> children;
+        if (nproc > 1) {
+            // this process is rank 0; ranks 1.. are this command again with --rank r (same flags, same data)
+            opt.world_size = nproc, opt.rank = 0, opt.master = "127.0.0.1:" + std::to_string(free_port());
+            for (int r = 1; r < nproc; ++r) {
+                std::vector<std::string> args(argv, argv + argc);
+                drop_option(args, "--nproc");
+                for (const std::string& a : {std::string("--world-size"), std::to_string(nproc), std::string("--rank"),
+                                             std::to_string(r), std::string("--master"), opt.master,
+                                             std::string("--no-progress")})
+                    args.push_back(a);
+                children.push_back(spawn(args));
+            }
+        }
+        struct Reap {
+            std::vector<pid_t>& pids;
+            ~Reap() {  // a failed rank 0 takes its local ranks with it; a finished one waits for them
+                for (pid_t p : pids)
+                    if (std::uncaught_exceptions() > 0) kill(p, SIGTERM);
+                for (pid_t p : pids) waitpid(p, nullptr, 0);
+            }
+        } reap{children};
         const auto result = lit::train::run_training(cfg, opt);
         for (const auto& t : result.timing)
             spdlog::info("timing {}: {:.4f} s/step, {:.1f} samples/s ({} flow samples each), {} timed steps", t.stage,

@@ -88,11 +88,25 @@ BackboneImpl::BackboneImpl(const ModelConfig& config) : c(config) {
     tok_embed = register_parameter("tok_embed", torch::zeros({c.vocab_size, d}));
     lang_pos_embed = register_parameter("lang_pos_embed", torch::zeros({c.max_lang_tokens, d}));
     state_proj = register_module("state_proj", torch::nn::Linear(c.state_dim, d));
-    patch_embed = register_module("patch_embed", torch::nn::Linear(c.patch_dim(), d));
+    stem = register_module("stem", torch::nn::ModuleList());
+    if (c.visual_stem == VisualStem::conv)
+        for (int i = 0, in = 3; i < c.stem_layers(); in = c.stem_channels(i++))
+            stem->push_back(torch::nn::Conv2d(torch::nn::Conv2dOptions(in, c.stem_channels(i), 3).stride(2).padding(1)));
+    patch_embed = register_module("patch_embed", torch::nn::Linear(c.token_in_dim(), d));
     pos_embed = register_parameter("pos_embed", torch::zeros({c.patches_per_camera(), d}));
     cam_embed = register_parameter("cam_embed", torch::zeros({int64_t(c.cameras.size()), d}));
     layers = register_module("layers", torch::nn::ModuleList());
     for (int i = 0; i < c.n_layers; ++i) layers->push_back(BackboneLayer(c));
+}
+
+Tensor BackboneImpl::visual_features(const Tensor& patches) {
+    if (c.visual_stem == VisualStem::patch) return patches;
+    // patch rows (B, n_cam P, p p 3) -> images (B n_cam, 3, s, s), convolutions, then one row per cell in the
+    // patch order: (B n_cam, C, s/p, s/p) -> (B, n_cam P, C)
+    const int64_t B = patches.size(0), n_cam = int64_t(c.cameras.size()), k = c.image_size / c.patch_size;
+    Tensor x = patch_rows_to_images(patches, c);
+    for (const auto& conv : *stem) x = torch::gelu(conv->as<torch::nn::Conv2dImpl>()->forward(x));
+    return x.flatten(2).transpose(1, 2).reshape({B, n_cam * k * k, x.size(1)});
 }
 
 Encoded BackboneImpl::forward(const Batch& b, bool use_images) {
@@ -110,7 +124,7 @@ Encoded BackboneImpl::forward(const Batch& b, bool use_images) {
         const int64_t P = c.patches_per_camera();
         V = b.patches.size(1);
         const Tensor where = pos_embed.repeat({int64_t(c.cameras.size()), 1}) + cam_embed.repeat_interleave(P, 0);
-        rows.push_back(patch_embed(b.patches) + where);
+        rows.push_back(patch_embed(visual_features(b.patches)) + where);
         bias = cat_bias(bias, open_bias(bias, B, V));
     }
     Tensor x = torch::cat(rows, 1);
@@ -293,12 +307,14 @@ TorchPolicyImpl::Encoding TorchPolicyImpl::encode(const Batch& b, bool frozen_ba
     return enc;
 }
 
-Losses TorchPolicyImpl::loss(const Batch& b, int flow_samples, double pose_weight, bool frozen_backbone) {
+Losses TorchPolicyImpl::loss(const Batch& b, int flow_samples, double pose_weight, bool frozen_backbone,
+                             const Tensor& given_tau, const Tensor& given_eps, double pose_count) {
     const Encoding enc = encode(b, frozen_backbone);
     const int64_t B = b.tokens.size(0);
     // flow matching, tau = 1 is data: A_tau = (1 - tau) eps + tau A, target A - eps
-    const Tensor tau = torch::rand({B, flow_samples}, b.state.options());
-    const Tensor eps = torch::randn({B, flow_samples, c.horizon, c.action_dim}, b.state.options());
+    const Tensor tau = given_tau.defined() ? given_tau : torch::rand({B, flow_samples}, b.state.options());
+    const Tensor eps =
+        given_eps.defined() ? given_eps : torch::randn({B, flow_samples, c.horizon, c.action_dim}, b.state.options());
     const Tensor target = b.actions.unsqueeze(1);
     const Tensor tt = tau.view({B, flow_samples, 1, 1});
     const Tensor v = expert(eps + tt * (target - eps), tau, enc.cond);
@@ -308,7 +324,8 @@ Losses TorchPolicyImpl::loss(const Batch& b, int flow_samples, double pose_weigh
     if (enc.goal_hat.defined()) {
         // normalised state space, averaged over valid targets
         const Tensor per = (enc.goal_hat - b.goal).square().mean(-1);
-        out.pose = (per * b.goal_valid).sum() / b.goal_valid.sum().clamp_min(1.0);
+        out.pose = pose_count > 0 ? (per * b.goal_valid).sum() / pose_count
+                                  : (per * b.goal_valid).sum() / b.goal_valid.sum().clamp_min(1.0);
         out.total = out.total + pose_weight * out.pose;
     }
     return out;
@@ -334,7 +351,7 @@ void init_weights(TorchPolicy& p, uint64_t seed) {
         for (auto& kv : part->named_parameters(true)) {
             const std::string& name = kv.key();
             Tensor& t = kv.value();
-            const bool is_linear = name.ends_with(".weight") && t.dim() == 2;
+            const bool is_linear = name.ends_with(".weight") && t.dim() >= 2;  // linear or conv kernel
             if (zero_ada && (name.rfind("final_ada.", 0) == 0 || name.rfind("action_out.", 0) == 0 ||
                              name.find(".ada.") != std::string::npos))
                 t.zero_();  // adaLN-Zero: every expert block starts as the identity, the output at zero

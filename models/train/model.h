@@ -72,7 +72,10 @@ struct BackboneImpl : torch::nn::Module {
     ModelConfig c;
     torch::Tensor tok_embed, lang_pos_embed, pos_embed, cam_embed;
     torch::nn::Linear state_proj{nullptr}, patch_embed{nullptr};
+    torch::nn::ModuleList stem;  // conv stem: 3x3 stride-2 convolutions (empty for the patch stem)
     torch::nn::ModuleList layers;
+    // what patch_embed reads: the patch rows (B, V, patch_dim), or the conv stem's last map (B, V, channels)
+    torch::Tensor visual_features(const torch::Tensor& patches);
 };
 TORCH_MODULE(Backbone);
 
@@ -157,8 +160,12 @@ struct TorchPolicyImpl : torch::nn::Module {
         torch::Tensor goal_hat;  // (B, S) normalised, when there is a pose decoder
     };
     Encoding encode(const Batch& b, bool frozen_backbone);
-    // flow matching with F = flow_samples (tau, eps) pairs per observation sharing one encoding.
-    Losses loss(const Batch& b, int flow_samples, double pose_weight, bool frozen_backbone);
+    // flow matching with F = flow_samples (tau, eps) pairs per observation sharing one encoding. tau (B, F) and
+    // eps (B, F, H, A) may come from the caller (a shard of a global batch's draws); undefined: drawn here.
+    // pose_count > 0 divides the summed pose error by it instead of by this batch's valid targets (a shard's
+    // share of the global batch's valid targets, so the ranks' mean is the global batch's loss).
+    Losses loss(const Batch& b, int flow_samples, double pose_weight, bool frozen_backbone,
+                const torch::Tensor& tau = {}, const torch::Tensor& eps = {}, double pose_count = 0);
     // N Euler steps from the given noise (B, H, A); returns the normalised chunk (B, H, A).
     torch::Tensor sample(const Batch& b, const torch::Tensor& noise, torch::Tensor* goal_hat = nullptr);
 

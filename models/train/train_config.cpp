@@ -81,6 +81,8 @@ void TrainConfig::validate() const {
     require(lr > 0 && weight_decay >= 0 && grad_clip > 0 && pose_weight >= 0, "lr, grad_clip must be positive");
     require(warmup_steps >= 0 && min_lr_ratio >= 0 && min_lr_ratio <= 1, "warmup_steps, min_lr_ratio out of range");
     require(log_every > 0 && checkpoint_every > 0, "log_every and checkpoint_every must be positive");
+    require(data.shift_pixels >= 0 && data.shift_pixels < model.image_size, "data.shift_pixels must be in 0..image_size-1");
+    require(data.color_jitter >= 0 && data.color_jitter < 1, "data.color_jitter must be in [0, 1)");
     std::set<std::string> names;
     for (const auto& s : stages) {
         require(names.insert(s.name).second, "stage name '" + s.name + "' appears twice");
@@ -155,6 +157,8 @@ TrainConfig train_config_from_yaml_file(const std::string& path) {
                 const std::string k = kv.first.as<std::string>();
                 if (k == "flip_images") t.data.flip_images = kv.second.as<bool>();
                 else if (k == "state_keys") t.data.state_keys = kv.second.as<std::vector<std::string>>();
+                else if (k == "shift_pixels") t.data.shift_pixels = kv.second.as<int>();
+                else if (k == "color_jitter") t.data.color_jitter = kv.second.as<double>();
                 else if (k == "action_key") t.data.action_key = kv.second.as<std::string>();
                 else if (k == "camera_keys") t.data.camera_keys = kv.second.as<std::map<std::string, std::string>>();
                 else require(false, "unknown data key '" + k + "'");

@@ -25,6 +25,9 @@ struct DataOptions {
     std::vector<std::string> state_keys = {"ee_pos", "ee_ori", "gripper_states"};  // concatenated, under obs/
     std::string action_key = "actions";
     bool flip_images = false;  // LIBERO renders upside-down: rotate 180 degrees at load
+    // training-time image augmentation, per image of every sample (drawn from the step's seed):
+    int shift_pixels = 0;       // DrQ random shift: pad this many pixels (edge-replicated), crop back at random
+    double color_jitter = 0.0;  // brightness and contrast each scaled by 1 + U(-j, j)
 };
 
 struct TrainConfig {

@@ -1,6 +1,8 @@
 // trainer.cpp - the training loop shared by every variant: only the stage list differs between them.
 #include "trainer.h"
 
+#include "distributed.h"
+
 #include <nlohmann/json.hpp>
 #include <spdlog/spdlog.h>
 
@@ -95,6 +97,16 @@ TrainResult run_training(const TrainConfig& cfg, const TrainOptions& opt) {
     const torch::Device device(opt.device);
     if (device.is_cuda() && !torch::cuda::is_available()) throw Error("--device cuda: this LibTorch has no CUDA device");
 
+    if (cfg.batch_size % opt.world_size != 0)
+        throw Error("batch_size " + std::to_string(cfg.batch_size) + " does not split over " +
+                    std::to_string(opt.world_size) + " ranks");
+    const bool writer = opt.rank == 0;  // rank 0 writes logs, checkpoints, plots and the resume state
+    std::optional<DataParallel> dp;
+    if (opt.world_size > 1) {
+        dp.emplace(opt.world_size, opt.rank, opt.master);
+        spdlog::info("rank {} of {} joined at {}", opt.rank, opt.world_size, opt.master);
+    }
+    const int64_t shard = cfg.batch_size / opt.world_size, shard_begin = opt.rank * shard;
     const fs::path out(opt.out_dir), resume_dir = out / "resume", ckpt_dir = out / "checkpoints";
     fs::create_directories(ckpt_dir);
     const std::string log_path = (out / "train_log.jsonl").string(), plot_path = (out / "loss.png").string();
@@ -121,11 +133,11 @@ TrainResult run_training(const TrainConfig& cfg, const TrainOptions& opt) {
         vocab = checkpoint_vocabulary(ck);
         norm = normalization_from_json(metadata_json(ck, "normalization"));
         log = read_log(log_path, st.at("step").get<int64_t>());
-        write_log(log_path, log);
+        if (writer) write_log(log_path, log);
     } else {
         vocab = cfg.backbone_init.empty() ? data.build_vocabulary() : checkpoint_vocabulary(Checkpoint::open(cfg.backbone_init));
         norm = data.compute_statistics();
-        fs::remove(log_path);
+        if (writer) fs::remove(log_path);
     }
     data.set_vocabulary(vocab);
 
@@ -163,10 +175,12 @@ TrainResult run_training(const TrainConfig& cfg, const TrainOptions& opt) {
         const bool images = model->c.uses_images();
 
         auto save = [&](const std::string& path, int64_t step) {
+            if (!writer) return;
             save_policy(model, path, norm, vocab,
                         {{"variant", cfg.variant}, {"stage", spec.name}, {"step", std::to_string(step)}});
         };
         auto save_resume = [&](int64_t stage_step, int64_t step) {
+            if (!writer) return;
             fs::create_directories(resume_dir);
             save((resume_dir / "model.safetensors").string(), step);
             torch::save(optimizer, (resume_dir / "optimizer.pt.tmp").string());
@@ -188,34 +202,60 @@ TrainResult run_training(const TrainConfig& cfg, const TrainOptions& opt) {
         auto window_start = std::chrono::steady_clock::now();
         std::vector<int64_t> idx(size_t(cfg.batch_size));
         int64_t s = resumed ? rs.stage_step : 0;
+        bool any_rank_stopped = false;  // a stop request seen by any rank, agreed at the last step's all-reduce
         for (; s < n; ++s) {
-            if (stop_requested || (opt.stop_after >= 0 && global + s >= opt.stop_after)) break;
+            if ((dp ? any_rank_stopped : bool(stop_requested)) || (opt.stop_after >= 0 && global + s >= opt.stop_after))
+                break;
             const auto t0 = std::chrono::steady_clock::now();
             // every step's randomness comes from (seed, stage, step): a resumed run draws what the original would
             const uint64_t step_seed = mix(mix(cfg.seed, uint64_t(k)), uint64_t(s));
             std::mt19937_64 rng(step_seed);
             std::uniform_int_distribution<int64_t> pick(0, data.size() - 1);
             for (auto& i : idx) i = pick(rng);
+            // the global batch, its augmentation and its flow noise are drawn whole on every rank, so a step
+            // is the same for any number of ranks; each rank then computes its shard of rows
+            Batch cpu_batch = data.batch(idx, norm, images);
+            if (images) cpu_batch.patches = augment_patches(cpu_batch.patches, model->c, cfg.data, rng);
             torch::manual_seed(step_seed);
-            const Batch batch = data.batch(idx, norm, images).to(device);
+            const int64_t F = cfg.flow_samples_per_obs;
+            const torch::Tensor tau = torch::rand({int64_t(cfg.batch_size), F});
+            const torch::Tensor eps = torch::randn({int64_t(cfg.batch_size), F, model->c.horizon, model->c.action_dim});
+            const double pose_count =
+                std::max(1.0, cpu_batch.goal_valid.sum().item<double>()) / double(opt.world_size);
+            const Batch batch = cpu_batch.rows(shard_begin, shard_begin + shard).to(device);
 
             const double lr = learning_rate(cfg, s, n);
             for (auto& g : optimizer.param_groups()) static_cast<torch::optim::AdamWOptions&>(g.options()).lr(lr);
-            const Losses losses = model->loss(batch, cfg.flow_samples_per_obs, cfg.pose_weight, spec.freeze_backbone);
+            const Losses losses = model->loss(batch, cfg.flow_samples_per_obs, cfg.pose_weight, spec.freeze_backbone,
+                                              tau.slice(0, shard_begin, shard_begin + shard).to(device),
+                                              eps.slice(0, shard_begin, shard_begin + shard).to(device),
+                                              dp ? pose_count : 0.0);
             optimizer.zero_grad();
             losses.total.backward();
+            // the scalars to log and the stop request travel with the gradients, averaged over the ranks
+            torch::Tensor scalars = torch::tensor({losses.total.item<float>(), losses.action.item<float>(),
+                                                   losses.pose.defined() ? losses.pose.item<float>() : -1.0f,
+                                                   stop_requested ? 1.0f : 0.0f});
+            if (dp) {
+                std::vector<torch::Tensor> grads;
+                for (auto& t : trained)
+                    if (t.grad().defined()) grads.push_back(t.grad());
+                grads.push_back(scalars);
+                dp->average(grads);
+                any_rank_stopped = scalars[3].item<float>() > 0;
+            }
             torch::nn::utils::clip_grad_norm_(trained, cfg.grad_clip);
             optimizer.step();
 
-            const double loss = losses.total.item<double>(), act = losses.action.item<double>();
-            const double pose = losses.pose.defined() ? losses.pose.item<double>() : -1;
+            const double loss = scalars[0].item<double>(), act = scalars[1].item<double>();
+            const double pose = losses.pose.defined() ? scalars[2].item<double>() : -1;
             if (!std::isfinite(loss)) throw Error("stage " + spec.name + " step " + std::to_string(s + 1) + ": loss is not finite");
             sum_loss += loss, sum_act += act, sum_pose += pose, ++window;
             const double dt = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
             if (s - (resumed ? rs.stage_step : 0) >= 2) timed_seconds += dt, ++timed_steps;  // the first steps warm up
 
             const int64_t done = s + 1;
-            if (done % cfg.log_every == 0 || done == n) {
+            if (writer && (done % cfg.log_every == 0 || done == n)) {
                 const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - window_start).count();
                 LogRow row{spec.name, global + done, done, sum_loss / window, sum_act / window,
                            pose >= 0 ? sum_pose / window : -1, lr, window / secs, window * cfg.batch_size / secs};
@@ -224,7 +264,7 @@ TrainResult run_training(const TrainConfig& cfg, const TrainOptions& opt) {
                 sum_loss = sum_act = sum_pose = 0, window = 0;
                 window_start = std::chrono::steady_clock::now();
             }
-            if (opt.progress) {
+            if (opt.progress && writer) {
                 char m[96];
                 if (pose >= 0) std::snprintf(m, sizeof m, "action %.4f pose %.4f lr %.2e", act, pose, lr);
                 else std::snprintf(m, sizeof m, "action %.4f lr %.2e", act, lr);
@@ -233,16 +273,17 @@ TrainResult run_training(const TrainConfig& cfg, const TrainOptions& opt) {
             if (done % cfg.checkpoint_every == 0 && done < n) {
                 save((ckpt_dir / (spec.name + "_step" + std::to_string(done) + ".safetensors")).string(), global + done);
                 save_resume(done, global + done);
-                plot_losses(log, plot_path, cfg.variant);
+                if (writer) plot_losses(log, plot_path, cfg.variant);
             }
         }
-        if (opt.progress) progress.finish();
+        if (opt.progress && writer) progress.finish();
         if (timed_steps > 0)
             result.timing.push_back({spec.name, timed_steps, timed_seconds / double(timed_steps),
                                      double(cfg.batch_size) * double(timed_steps) / timed_seconds});
         if (s < n) {
             save_resume(s, global + s);
-            plot_losses(log, plot_path, cfg.variant);
+            if (writer) plot_losses(log, plot_path, cfg.variant);
+            if (dp) dp->barrier();  // the resume state is whole before any rank returns
             spdlog::info("stopped at {} step {}; continue with --resume", spec.name, s);
             result.stopped = true;
             result.log = log;
@@ -253,13 +294,13 @@ TrainResult run_training(const TrainConfig& cfg, const TrainOptions& opt) {
         save(stage_path, global);
         result.stage_checkpoints.push_back(stage_path);
         // a resume after this point starts the next stage from this stage's checkpoint
-        if (k + 1 < int(cfg.stages.size())) {
+        if (writer && k + 1 < int(cfg.stages.size())) {
             fs::create_directories(resume_dir);
             const json st{{"variant", cfg.variant}, {"stage", k + 1}, {"stage_step", 0}, {"step", global}};
             std::ofstream(resume_dir / "state.json.tmp") << st.dump(2);
             fs::rename(resume_dir / "state.json.tmp", resume_dir / "state.json");
         }
-        plot_losses(log, plot_path, cfg.variant);
+        if (writer) plot_losses(log, plot_path, cfg.variant);
         if (!result.timing.empty())
             spdlog::info("stage '{}' done: {:.3f} s/step, {:.1f} samples/s; wrote {}", spec.name,
                          result.timing.back().seconds_per_step, result.timing.back().samples_per_s, stage_path);
@@ -267,8 +308,11 @@ TrainResult run_training(const TrainConfig& cfg, const TrainOptions& opt) {
         previous.emplace(model);
     }
     result.final_checkpoint = (out / "model.safetensors").string();
-    fs::copy_file(result.stage_checkpoints.back(), result.final_checkpoint, fs::copy_options::overwrite_existing);
-    fs::remove_all(resume_dir);
+    if (writer) {
+        fs::copy_file(result.stage_checkpoints.back(), result.final_checkpoint, fs::copy_options::overwrite_existing);
+        fs::remove_all(resume_dir);
+    }
+    if (dp) dp->barrier();  // every file is written before any rank returns
     result.log = log;
     return result;
 }

@@ -20,6 +20,10 @@ struct TrainOptions {
     bool resume = false;      // continue from out_dir/resume
     int64_t stop_after = -1;  // stop after this global step as if interrupted (resume state written); -1: never
     bool progress = true;     // the progress bar on stderr
+    // data parallelism (distributed.h): this process is `rank` of `world_size`, meeting at master "host:port".
+    // Each rank computes batch_size / world_size of every step's batch; rank 0 writes every file.
+    int world_size = 1, rank = 0;
+    std::string master = "127.0.0.1:29500";
     // called when a stage starts fresh (not when resumed), after its initialisation; tests watch the trainer here
     std::function<void(const StageSpec&, TorchPolicy&)> on_stage_start;
 };

@@ -61,6 +61,10 @@ struct TensorData {
 void write_checkpoint(const std::string& path, const std::vector<TensorData>& tensors,
                       const std::map<std::string, std::string>& metadata);
 
+// 64-bit FNV-1a of a file's bytes as 16 hex digits: a checkpoint's version (served models, evaluation records).
+// Throws Error when unreadable.
+std::string content_hash(const std::string& path);
+
 // the metadata a policy checkpoint carries (format, config, normalization, vocabulary, plus any extra keys).
 std::map<std::string, std::string> policy_metadata(const ModelConfig& config, const Normalization& norm,
                                                    const std::vector<std::string>& vocabulary,

@@ -21,6 +21,9 @@ enum class Conditioning { baseline, stage1, language_state, lit, lit_direct_visu
 enum class Coupling { cross, joint };
 // where the pose decoder reads from, if there is one.
 enum class PoseDecoder { none, latent, backbone };
+// how camera images become visual tokens: one linear map per patch (ViT), or a small convolutional stem
+// whose feature map has one cell per patch (ViT-hybrid): log2(patch_size) 3x3 stride-2 convolutions with GELU.
+enum class VisualStem { patch, conv };
 
 struct ModelConfig {
     int d_model = 128;
@@ -41,11 +44,18 @@ struct ModelConfig {
     int n_goal_tokens = 4;
     PoseDecoder pose_decoder = PoseDecoder::latent;
     int flow_steps = 10;
+    VisualStem visual_stem = VisualStem::patch;
+    int stem_width = 16;  // conv stem: layer i has stem_width * 2^i channels
     int vocab_size = 0;  // set from the checkpoint's vocabulary, not from the config json
 
     int head_dim() const { return d_model / n_heads; }
     int patches_per_camera() const { return (image_size / patch_size) * (image_size / patch_size); }
     int patch_dim() const { return 3 * patch_size * patch_size; }
+    // conv stem: number of stride-2 layers and the channels of layer i (0-based)
+    int stem_layers() const;
+    int stem_channels(int layer) const { return stem_width << layer; }
+    // width of one visual token before patch_embed: patch_dim for the patch stem, the last channels for conv
+    int token_in_dim() const;
     int visual_tokens() const { return static_cast<int>(cameras.size()) * patches_per_camera(); }
     int interface_blocks() const { return (n_layers + interface_share - 1) / interface_share; }
     // whether the backbone reads images at all (stage-1 style conditionings are image-free).
@@ -64,6 +74,7 @@ ModelConfig config_from_yaml_file(const std::string& path);
 std::string to_string(Conditioning c);
 std::string to_string(Coupling c);
 std::string to_string(PoseDecoder p);
+std::string to_string(VisualStem s);
 
 // one tensor the checkpoint of a config must hold.
 struct TensorSpec {

@@ -1,0 +1,57 @@
+#!/usr/bin/env bash
+# Regenerates the shipped default policy from nothing: scripted demonstrations, both LIT stages, and the
+# in-distribution evaluation, in process and through lit-server (docs/results.md, "Recipe"). Every step resumes:
+# run it again after an interruption and it goes on where it stopped (finished steps are skipped; training
+# continues from its last checkpoint with --resume; evaluations skip the episodes already in their .jsonl).
+#   STOP_AFTER=N     stop training after global step N (time-boxed sessions), then run again to continue
+#   DATA, RUN        data and run directories (default data/sim64x50, runs/default)
+#   NPROC, THREADS   data-parallel ranks and threads per rank (default 2 x 1: both cores, docs/training.md)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+data=${DATA:-data/sim64x50}
+run=${RUN:-runs/default}
+threads=${THREADS:-1}
+nproc=${NPROC:-2}
+config=configs/train/default.yaml
+[ -x build/models/train/lit-train ] && [ -x build/sim/lit-sim ] || bash scripts/build.sh
+
+# 1. demonstrations: 50 per task (LIBERO's count), 64x64 cameras; layout seeds 0 * 1000003 + attempt. One process
+# per task, two at a time (separate processes share nothing of Mesa); a task's file counts once it is marked done
+mkdir -p "$data"
+collect_task() {
+  [ -f "$1/$2.done" ] && return 0
+  build/sim/lit-sim collect --task "$2" --demos 50 --size 64 --jobs 1 --seed 0 --out "$1" > "$1/$2.log" 2>&1 && touch "$1/$2.done"
+}
+export -f collect_task
+build/sim/lit-sim tasks --suite all | xargs -P 2 -I{} bash -c 'collect_task "$0" "$1"' "$data" {}
+for t in $(build/sim/lit-sim tasks --suite all); do
+  [ -f "$data/$t.done" ] || { echo "collecting $t failed: $data/$t.log"; exit 1; }
+done
+
+# 2. training: both stages, resumable
+if [ ! -f "$run/model.safetensors" ]; then
+  resume=()
+  [ -f "$run/resume/state.json" ] && resume=(--resume)
+  stop=()
+  [ -n "${STOP_AFTER:-}" ] && stop=(--stop-after "$STOP_AFTER")
+  set +e
+  build/models/train/lit-train train --config "$config" --data "$data"/*.hdf5 --out "$run" --threads "$threads" \
+    --nproc "$nproc" --no-progress "${resume[@]}" "${stop[@]}"
+  rc=$?
+  set -e
+  if [ $rc -eq 130 ]; then echo "training stopped; run $0 again to continue"; exit 0; fi
+  [ $rc -eq 0 ] || exit $rc
+fi
+
+# 3. evaluation on the fixed protocol of configs/eval/default_protocol.md: 10 held-out layouts per task (160
+# episodes), 4 of 8 actions executed per chunk; first in process, then through lit-server over DDS
+OMP_NUM_THREADS=1 build/sim/lit-sim eval-local --checkpoint "$run/model.safetensors" --episodes 10 --jobs 2 --size 64 \
+  --exec 4 --seed 0 --out "$run/eval_local"
+domain=${DOMAIN:-78}
+repo=$(mktemp -d)
+OMP_NUM_THREADS=1 build/server/lit-server --config configs/server.yaml --domain "$domain" --repository "$repo" \
+  --model default="$run/model.safetensors" --log-level warn &
+server=$!
+trap 'kill -TERM $server 2>/dev/null; wait $server 2>/dev/null; rm -rf "$repo"' EXIT
+build/sim/lit-sim eval --domain "$domain" --episodes 10 --jobs 2 --size 64 --exec 4 --seed 0 --out "$run/eval_server"
+echo "reports: $run/eval_local.md, $run/eval_server.md; checkpoint: $run/model.safetensors"
