@@ -7,7 +7,7 @@ packages=(
   # inference engine
   libeigen3-dev libopencv-dev libopenblas-dev nlohmann-json3-dev libyaml-cpp-dev libspdlog-dev libcli11-dev
   # training
-  libtorch-dev libhdf5-dev
+  libtorch-dev libhdf5-dev libgloo-dev  # libgloo-dev: the headers of c10d's ProcessGroupGloo (data-parallel lit-train)
   # DDS, both vendors (with their DDS Security plugins: built into libfastrtps, libddsc0debian for Cyclone)
   libfastrtps-dev libfastcdr-dev fastddsgen fastdds-tools cyclonedds-dev cyclonedds-tools
   # simulation (libqhull-dev: mujoco's CMake target names its include dir; libgl1-mesa-dri: llvmpipe for EGL)

@@ -125,7 +125,10 @@ Registry::ScanResult Registry::scan(const std::string& dir) {
             r.errors.push_back(e.what());
         }
     }
-    if (ec) r.errors.push_back("cannot list " + dir + ": " + ec.message());
+    // a repository that cannot be listed (missing, unreadable) is reported once, and again only when that changes
+    const std::string problem = ec ? "cannot list " + dir + ": " + ec.message() : "";
+    if (problem != list_problem_ && !problem.empty()) r.errors.push_back(problem + " (reported again only if this changes)");
+    list_problem_ = problem;
     return r;
 }
 

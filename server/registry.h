@@ -62,6 +62,7 @@ public:
     ScanResult scan(const std::string& dir);
 
 private:
+    std::string list_problem_;  // the last scan's listing error, reported once
     const CheckpointLimits limits_;
     const CheckpointStorage storage_;
     mutable std::mutex mutex_;

@@ -85,7 +85,18 @@ struct EvalArgs {
     int episodes = -1, exec = 4, jobs = 2, size = 128, max_instances = 0, videos = 0;
     uint64_t seed = 0;
     std::vector<int> ids;  // only these episodes of the list (e.g. to record videos of chosen outcomes)
+    std::string shard;     // "K/N": only the episodes whose id % N == K (one of N hosts), merged by `lit-sim merge`
 };
+
+// "K/N" -> (K, N); ("", 0/1) when empty
+std::pair<int, int> parse_shard(const std::string& s) {
+    if (s.empty()) return {0, 1};
+    int k = -1, n = 0;
+    char slash = 0, extra = 0;
+    if (std::sscanf(s.c_str(), "%d%c%d%c", &k, &slash, &n, &extra) != 3 || slash != '/' || n < 1 || k < 0 || k >= n)
+        throw std::runtime_error("--shard '" + s + "': expected K/N with 0 <= K < N, e.g. 0/2");
+    return {k, n};
+}
 
 std::vector<Job> make_jobs(const EvalArgs& a) {
     std::vector<Job> jobs;
@@ -113,6 +124,12 @@ std::vector<Job> make_jobs(const EvalArgs& a) {
         }
         jobs = chosen;
     }
+    if (const auto [k, n] = parse_shard(a.shard); n > 1) {
+        std::vector<Job> mine;
+        for (const Job& j : jobs)
+            if (j.id % n == k) mine.push_back(j);
+        jobs = mine;
+    }
     return jobs;
 }
 
@@ -125,7 +142,70 @@ json eval_settings(const EvalArgs& a, const std::vector<Job>& jobs, const std::s
     for (const Job& j : jobs) mix(j.ep.task->name + "/" + std::to_string(j.ep.seed) + "/" + j.dimension + "/" + std::to_string(j.level) + ";");
     char hex[17];
     std::snprintf(hex, sizeof hex, "%016llx", static_cast<unsigned long long>(h));
-    return {{"planner", planner}, {"n_exec", n_exec}, {"size", a.size}, {"episodes", jobs.size()}, {"jobs_hash", hex}};
+    return {{"planner", planner}, {"n_exec", n_exec}, {"size", a.size}, {"episodes", jobs.size()}, {"jobs_hash", hex},
+            {"shard", a.shard}};
+}
+
+// PREFIX.md, .json and .png from a whole evaluation's outcomes; extra: latency json (eval) or null.
+void write_reports(std::vector<Outcome> outcomes, const std::string& planner, int n_exec, const std::string& out,
+                   const json& extra, double seconds, int videos) {
+    std::sort(outcomes.begin(), outcomes.end(), [](const Outcome& x, const Outcome& y) { return x.id < y.id; });
+    json summary = summarize(outcomes);
+    summary["seconds_this_run"] = seconds;
+    summary["planner"] = planner;
+    summary["n_exec"] = n_exec;
+    std::set<std::string> versions;
+    for (const auto& o : outcomes)
+        if (!o.version.empty()) versions.insert(o.version);
+    if (!versions.empty()) summary["policy_versions"] = versions;
+    std::string md = to_markdown(summary);
+    if (!extra.is_null()) {
+        summary["latency"] = extra;
+        char line[256];
+        std::snprintf(line, sizeof line,
+                      "\nlatency over %zu requests: round trip p50 %.1f ms, p99 %.1f ms; server (queue + preprocess + "
+                      "inference) p50 %.1f ms; mean batch size %.2f\n",
+                      extra["requests"].get<size_t>(), extra["round_trip"]["p50_ms"].get<double>(),
+                      extra["round_trip"]["p99_ms"].get<double>(), extra["server"]["p50_ms"].get<double>(),
+                      extra["mean_batch_size"].get<double>());
+        md += line;
+    }
+    std::ofstream(out + ".json") << summary.dump(2) << "\n";
+    write_success_chart(summary, out + ".png");
+    std::ofstream(out + ".md") << md;
+    std::printf("%s\nwrote %s.md, %s.json and %s.png (success chart)%s\n", md.c_str(), out.c_str(), out.c_str(),
+                out.c_str(), videos > 0 ? ", and rollout videos" : "");
+}
+
+// lit-sim merge: the shards' records (same settings but the shard, together every shard once) -> one report.
+void merge(const std::vector<std::string>& records, const std::string& out) {
+    if (records.empty()) throw std::runtime_error("merge: give the shards' PREFIX.jsonl files");
+    json first;
+    std::set<std::string> shards;
+    std::vector<Outcome> all;
+    std::set<int> ids;
+    int of = 0;
+    for (const auto& path : records) {
+        std::ifstream in(path);
+        std::string line;
+        if (!in || !std::getline(in, line)) throw std::runtime_error("merge: cannot read " + path);
+        json settings = json::parse(line).at("settings");
+        const std::string shard = settings.value("shard", "");
+        const int n = parse_shard(shard).second;
+        if (n < 2) throw std::runtime_error("merge: " + path + " is not a shard (no --shard K/N)");
+        if (!shards.insert(shard).second) throw std::runtime_error("merge: shard " + shard + " given twice");
+        settings.erase("shard"), settings.erase("episodes"), settings.erase("jobs_hash");
+        if (first.is_null()) first = settings, of = n;
+        else if (settings != first || n != of)
+            throw std::runtime_error("merge: " + path + " comes from another evaluation (" + settings.dump() + ")");
+        for (const auto& o : EvalRecord(path, json::parse(line).at("settings")).done()) {
+            if (!ids.insert(o.id).second) throw std::runtime_error("merge: episode " + std::to_string(o.id) + " appears twice");
+            all.push_back(o);
+        }
+    }
+    if (int(shards.size()) != of)
+        throw std::runtime_error("merge: " + std::to_string(shards.size()) + " of " + std::to_string(of) + " shards given");
+    write_reports(all, first.at("planner").get<std::string>(), first.at("n_exec").get<int>(), out, json(), 0, 0);
 }
 
 // the episodes of eval-local and eval: the same jobs, the same loop, only the planner differs. Every finished
@@ -147,39 +227,14 @@ bool run_and_report(const EvalArgs& a, const PlannerFactory& make, const std::st
                      recorded.size(), all.size(), jobs.size());
     auto t0 = std::chrono::steady_clock::now();
     evaluate(jobs, make, n_exec, a.jobs, a.size, true, a.videos, a.out, [&](const Outcome& o) { record.append(o); });
-    std::vector<Outcome> outcomes = record.done();
-    std::sort(outcomes.begin(), outcomes.end(), [](const Outcome& x, const Outcome& y) { return x.id < y.id; });
+    const std::vector<Outcome>& outcomes = record.done();
     if (outcomes.size() < all.size()) {
         std::fprintf(stderr, "stopped: %zu of %zu episodes recorded in %s.jsonl; run the same command to finish\n",
                      outcomes.size(), all.size(), a.out.c_str());
         return false;
     }
-    json summary = summarize(outcomes);
-    summary["seconds_this_run"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    summary["planner"] = planner;
-    summary["n_exec"] = n_exec;
-    std::set<std::string> versions;
-    for (const auto& o : outcomes)
-        if (!o.version.empty()) versions.insert(o.version);
-    if (!versions.empty()) summary["policy_versions"] = versions;
-    std::string md = to_markdown(summary);
-    if (extra && !jobs.empty()) {
-        const json e = extra();
-        summary["latency"] = e;
-        char line[256];
-        std::snprintf(line, sizeof line,
-                      "\nlatency over %zu requests: round trip p50 %.1f ms, p99 %.1f ms; server (queue + preprocess + "
-                      "inference) p50 %.1f ms; mean batch size %.2f\n",
-                      e["requests"].get<size_t>(), e["round_trip"]["p50_ms"].get<double>(),
-                      e["round_trip"]["p99_ms"].get<double>(), e["server"]["p50_ms"].get<double>(),
-                      e["mean_batch_size"].get<double>());
-        md += line;
-    }
-    std::ofstream(a.out + ".json") << summary.dump(2) << "\n";
-    write_success_chart(summary, a.out + ".png");
-    std::ofstream(a.out + ".md") << md;
-    std::printf("%s\nwrote %s.md, %s.json and %s.png (success chart) from %s.jsonl%s\n", md.c_str(), a.out.c_str(),
-                a.out.c_str(), a.out.c_str(), a.out.c_str(), a.videos > 0 ? ", and rollout videos" : "");
+    write_reports(outcomes, planner, n_exec, a.out, extra && !jobs.empty() ? extra() : json(),
+                  std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), a.videos);
     return true;
 }
 
@@ -290,6 +345,7 @@ int main(int argc, char** argv) {
         e->add_option("--exec", ea.exec, "actions executed from each chunk before replanning")->capture_default_str();
         e->add_option("--videos", ea.videos, "record the first N episodes run as PREFIX_<id>_<task>.avi");
         e->add_option("--ids", ea.ids, "run only these episode ids of the list (ids as in PREFIX.jsonl)")->delimiter(',');
+        e->add_option("--shard", ea.shard, "K/N: run only episodes with id % N == K (one host of N; lit-sim merge)");
         e->add_option("--jobs", ea.jobs, "simulated robots in parallel")->capture_default_str();
         e->add_option("--size", ea.size, "image side in pixels; 0: no cameras (--expert only)")
             ->capture_default_str()
@@ -314,6 +370,12 @@ int main(int argc, char** argv) {
     ev->add_option("--wait-ms", ra.wait_ms, "how long to wait for a server")->capture_default_str();
 #endif
 
+    auto* mg = app.add_subcommand("merge", "one report from the PREFIX.jsonl records of every --shard K/N of an evaluation");
+    std::vector<std::string> mg_records;
+    std::string mg_out = "sim_eval";
+    mg->add_option("records", mg_records, "the shards' PREFIX.jsonl files")->required();
+    mg->add_option("--out", mg_out, "report prefix")->capture_default_str();
+
     auto* tl = app.add_subcommand("tasks", "print the task names of a suite, one per line");
     std::string tl_suite = "all";
     tl->add_option("--suite", tl_suite)->capture_default_str();
@@ -332,6 +394,7 @@ int main(int argc, char** argv) {
 
     CLI11_PARSE(app, argc, argv);
     try {
+        if (mg->parsed()) merge(mg_records, mg_out);
         if (tl->parsed())
             for (const Task* t : suite_tasks(tl_suite)) std::printf("%s\n", t->name.c_str());
         if (c->parsed()) collect(ca);

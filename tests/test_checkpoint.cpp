@@ -109,7 +109,14 @@ TEST_F(CheckpointTest, RefusesMalformedFiles) {
     }
     expect_refused(open(raw_file("len", R"({})", "", 4096)), "truncated");
     expect_refused(open(raw_file("json", R"({"w": {"dtype": )", "")), "not valid JSON");
-    expect_refused(open(raw_file("arr", R"([1,2])", "")), "not a JSON object");
+    // the safetensors spec: the header begins with '{'; anything else is named by its own magic where known
+    expect_refused(open(raw_file("arr", R"([1,2])", "")), "not a safetensors file");
+    {
+        std::ofstream(path("image.png"), std::ios::binary) << std::string("\x89PNG\r\n\x1a\n\0\0\0\rIHDR", 16);
+        expect_refused(open(path("image.png")), "not a safetensors file (looks like PNG)");
+        std::ofstream(path("data.hdf5"), std::ios::binary) << std::string("\x89HDF\r\n\x1a\n\0\0\0\0\0\0\0\0", 16);
+        expect_refused(open(path("data.hdf5")), "(looks like HDF5)");
+    }
     expect_refused(open(raw_file("range", R"({"w":{"dtype":"F32","shape":[2],"data_offsets":[0,16]}})", two)),
                    "out of range");
     expect_refused(open(raw_file("span", R"({"w":{"dtype":"F32","shape":[3],"data_offsets":[0,8]}})", two)),

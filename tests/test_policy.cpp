@@ -1,6 +1,7 @@
 // test_policy: batched inference equals one-at-a-time, determinism, conditioning of every variant,
 // preprocessing paths, un-normalisation, and every bad observation refused per request.
 #include "forward.h"
+#include "lit/observation_files.h"
 #include "lit/policy.h"
 #include "tokenizer.h"
 
@@ -380,6 +381,19 @@ TEST(Tokenizer, LowerCasesSplitsTruncatesAndMapsUnknown) {
     EXPECT_TRUE(tok.encode("  ,; ", 10).empty());
     EXPECT_THROW(lit::Tokenizer({"pick"}), lit::Error);
     EXPECT_THROW(lit::Tokenizer({"<unk>", "Two words"}), lit::Error);
+}
+
+TEST(ToolInputs, StateNumbersAreParsedWithTheFlagInTheError) {
+    EXPECT_EQ(lit::tools::parse_floats("0.5,-2,3e-2"), (std::vector<float>{0.5f, -2.0f, 0.03f}));
+    for (const std::string bad : {"0.1,x,0.3", "0.1,,0.3", "1.5abc", "nan?"}) {
+        try {
+            lit::tools::parse_floats(bad, "--goal");
+            ADD_FAILURE() << bad << " was accepted";
+        } catch (const lit::Error& e) {
+            EXPECT_NE(std::string(e.what()).find("--goal: '"), std::string::npos) << e.what();
+            EXPECT_NE(std::string(e.what()).find("is not a number"), std::string::npos) << e.what();
+        }
+    }
 }
 
 }  // namespace

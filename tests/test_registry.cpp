@@ -110,6 +110,19 @@ TEST_F(RegistryTest, ScanLoadsNewAndChangedFilesAndReportsBrokenOnesOnce) {
     EXPECT_TRUE(r.scan(dir_.string()).errors.empty());  // reported once
 }
 
+TEST_F(RegistryTest, AMissingRepositoryIsReportedOnceUntilItAppears) {
+    Registry r;
+    const std::string missing = (dir_ / "not-yet").string();
+    auto s = r.scan(missing);
+    ASSERT_EQ(s.errors.size(), 1u);
+    EXPECT_NE(s.errors[0].find("cannot list " + missing), std::string::npos);
+    EXPECT_TRUE(r.scan(missing).errors.empty());  // the watch loop scans every second: no error per scan
+    fs::create_directories(missing);
+    EXPECT_TRUE(r.scan(missing).errors.empty());
+    fs::remove(missing);
+    EXPECT_EQ(r.scan(missing).errors.size(), 1u);  // gone again: a new problem, reported again
+}
+
 TEST_F(RegistryTest, ModelNamesAreASafeCharset) {
     using lit::server::model_name_problem;
     for (const std::string& ok : std::vector<std::string>{"tiny", "policy-v2.1_b", "A9", std::string(64, 'm')})

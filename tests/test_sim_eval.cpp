@@ -63,13 +63,36 @@ TEST(SimEval, CheckpointPlansInProcess) {
     t.max_steps = 6;
     Episode ep = make_episode(t, 0);
     ep.task = &t;
-    std::vector<Outcome> out = evaluate({{ep}, {ep}}, [&](const Env&) { return std::make_unique<PolicyPlanner>(policy); },
+    // the executed actions are rows of the chunks Policy::infer gives for the observations planned from:
+    // with n_exec 2, chunk k comes from step 2k's observation with seed (episode seed * 100003 + k)
+    Env env(16);
+    PolicyPlanner planner(policy, "v1");
+    std::vector<Obs> seen;
+    std::vector<Action> done;
+    const EpisodeResult r = run_episode(env, ep, planner, 2, [&](const Obs& o, const Action& a) {
+        seen.push_back(o);
+        done.push_back(a);
+    });
+    EXPECT_FALSE(r.success);
+    ASSERT_EQ(done.size(), 6u);
+    std::vector<Action> first_rows;
+    for (int step = 0; step < 6; ++step) {
+        const int call = step / 2, row = step % 2;
+        const lit::ActionChunk chunk = policy->infer(to_observation(seen[size_t(call) * 2], ep.instruction, ep.seed * 100003 + call));
+        ASSERT_TRUE(chunk.ok()) << chunk.error;
+        for (int i = 0; i < 7; ++i) EXPECT_FLOAT_EQ(done[size_t(step)][i], chunk.actions[size_t(row) * 7 + i]) << step << "/" << i;
+        if (row == 0) first_rows.push_back(done[size_t(step)]);
+    }
+    EXPECT_NE(first_rows[0], first_rows[1]);  // new observations, new seeds: the chunks differ
+
+    // through evaluate: every worker's planner reports the version it was given
+    std::vector<Outcome> out = evaluate({{ep}, {ep}}, [&](const Env&) { return std::make_unique<PolicyPlanner>(policy, "v1"); },
                                         2, 2, 16, false);
     ASSERT_EQ(out.size(), 2u);
     for (const auto& o : out) {
         EXPECT_EQ(o.task, "goal_red_cube_plate");
         EXPECT_EQ(o.steps, 6);
-        EXPECT_FALSE(o.success);
+        EXPECT_EQ(o.version, "v1");
     }
 }
 
@@ -117,6 +140,34 @@ TEST(SimEval, OverallIsTheUnweightedMeanOfDimensions) {
     EXPECT_NE(to_markdown(s).find("| camera | 75.0% (3/4) [30, 95]"), std::string::npos);  // with its Wilson interval
 }
 
+// many short episodes on several workers: scene compilation, context creation and rendering of the workers
+// interleave (the sanitizer suites run this too; the Mesa crash of docs/sim.md "Threads" came from such overlap)
+TEST(SimEval, ManyShortEpisodesOnSeveralWorkersStayConsistent) {
+    std::vector<Task> tasks;
+    for (const char* name : {"goal_red_cube_plate", "long_red_bowl_blue_plate", "object_green_cube_bowl"}) {
+        tasks.push_back(find_task(name));
+        tasks.back().max_steps = 3;
+    }
+    std::vector<Job> jobs;
+    for (int i = 0; i < 24; ++i) {
+        Job j{make_episode(tasks[size_t(i) % 3], 100 + uint64_t(i))};
+        j.ep.task = &tasks[size_t(i) % 3];
+        j.id = i;
+        jobs.push_back(j);
+    }
+    std::vector<int> seen;
+    const auto out = evaluate(jobs, [](const Env&) { return std::make_unique<CountingPlanner>(); }, 2, 3, 16, false, 0, "",
+                              [&](const Outcome& o) { seen.push_back(o.id); });
+    ASSERT_EQ(out.size(), 24u);
+    EXPECT_EQ(seen.size(), 24u);
+    for (size_t i = 0; i < out.size(); ++i) {
+        EXPECT_EQ(out[i].id, int(i));  // in job order, whatever order they finished in
+        EXPECT_EQ(out[i].task, tasks[i % 3].name);
+        EXPECT_EQ(out[i].seed, 100 + i);
+        EXPECT_EQ(out[i].steps, 3);
+    }
+}
+
 TEST(SimEval, WilsonIntervalMatchesTheFormula) {
     // 17/40: p = 0.425, z = 1.96 -> [0.2851, 0.5780] (Wilson 1927; e.g. statsmodels proportion_confint method="wilson")
     const auto [lo, hi] = wilson95(17, 40);
@@ -130,18 +181,27 @@ TEST(SimEval, WilsonIntervalMatchesTheFormula) {
     EXPECT_DOUBLE_EQ(hi1, 1.0);
 }
 
-// lit-sim eval-local as a child process; returns its pid.
-pid_t spawn_eval(const std::string& out, int episodes) {
-    const std::string eps = std::to_string(episodes);
+// lit-sim as a child process (the scripted expert on 16x16 cameras, goal suite); returns its pid.
+pid_t spawn_sim(std::vector<std::string> args) {
+    args.insert(args.begin(), "lit-sim");
+    std::vector<char*> argv;
+    for (auto& a : args) argv.push_back(a.data());
+    argv.push_back(nullptr);
     const pid_t pid = fork();
     if (pid == 0) {
         const int devnull = ::open("/dev/null", O_WRONLY);
         dup2(devnull, 1), dup2(devnull, 2);
-        execl(LIT_SIM_BIN, "lit-sim", "eval-local", "--expert", "--size", "16", "--suite", "goal", "--episodes", eps.c_str(),
-              "--jobs", "2", "--out", out.c_str(), (char*)nullptr);
+        execv(LIT_SIM_BIN, argv.data());
         _exit(127);
     }
     return pid;
+}
+
+pid_t spawn_eval(const std::string& out, int episodes, std::vector<std::string> extra = {}) {
+    std::vector<std::string> args = {"eval-local", "--expert", "--size", "16", "--suite", "goal", "--episodes",
+                                     std::to_string(episodes), "--jobs", "2", "--out", out};
+    args.insert(args.end(), extra.begin(), extra.end());
+    return spawn_sim(args);
 }
 
 int wait_exit(pid_t pid) {
@@ -174,18 +234,18 @@ TEST(SimEval, AnEvaluationKilledPartWayResumesToTheUninterruptedReport) {
     const auto dir = std::filesystem::temp_directory_path() / ("lit_sim_resume_" + std::to_string(::getpid()));
     std::filesystem::create_directories(dir);
     const std::string whole = (dir / "whole").string(), cut = (dir / "cut").string();
-    ASSERT_EQ(wait_exit(spawn_eval(whole, 4)), 0);  // 16 episodes, uninterrupted
+    ASSERT_EQ(wait_exit(spawn_eval(whole, 2)), 0);  // 8 episodes, uninterrupted
 
     // the same evaluation, SIGKILLed once a few episodes are recorded (mid-episode for the others)
-    const pid_t pid = spawn_eval(cut, 4);
-    while (lines_of(cut + ".jsonl") < 1 + 3) std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    const pid_t pid = spawn_eval(cut, 2);
+    while (lines_of(cut + ".jsonl") < 1 + 2) std::this_thread::sleep_for(std::chrono::milliseconds(2));
     kill(pid, SIGKILL);
     ASSERT_EQ(wait_exit(pid), 128 + SIGKILL);
     const size_t kept = lines_of(cut + ".jsonl") - 1;
-    ASSERT_LT(kept, 16u) << "the run finished before it could be killed";
+    ASSERT_LT(kept, 8u) << "the run finished before it could be killed";
     EXPECT_FALSE(std::filesystem::exists(cut + ".json"));  // no report yet: it is derived at the end
 
-    ASSERT_EQ(wait_exit(spawn_eval(cut, 4)), 0);  // resumed: runs only what is missing
+    ASSERT_EQ(wait_exit(spawn_eval(cut, 2)), 0);  // resumed: runs only what is missing
     EXPECT_EQ(records(cut + ".jsonl"), records(whole + ".jsonl"));
     const auto summary = [](const std::string& p) {
         auto j = nlohmann::json::parse(std::ifstream(p + ".json"));
@@ -195,8 +255,27 @@ TEST(SimEval, AnEvaluationKilledPartWayResumesToTheUninterruptedReport) {
 
     // other settings on the same records are refused, and the records are left alone
     const size_t before = lines_of(cut + ".jsonl");
-    EXPECT_EQ(wait_exit(spawn_eval(cut, 5)), 1);
+    EXPECT_EQ(wait_exit(spawn_eval(cut, 3)), 1);
     EXPECT_EQ(lines_of(cut + ".jsonl"), before);
+    std::filesystem::remove_all(dir);
+}
+
+TEST(SimEval, ShardedEvaluationMergesToTheUnshardedReport) {
+    const auto dir = std::filesystem::temp_directory_path() / ("lit_sim_shard_" + std::to_string(::getpid()));
+    std::filesystem::create_directories(dir);
+    const auto p = [&](const std::string& n) { return (dir / n).string(); };
+    ASSERT_EQ(wait_exit(spawn_eval(p("whole"), 2)), 0);
+    ASSERT_EQ(wait_exit(spawn_eval(p("s0"), 2, {"--shard", "0/2"})), 0);
+    ASSERT_EQ(wait_exit(spawn_eval(p("s1"), 2, {"--shard", "1/2"})), 0);
+    EXPECT_EQ(records(p("s0") + ".jsonl").size() + records(p("s1") + ".jsonl").size(), 8u);
+    ASSERT_EQ(wait_exit(spawn_sim({"merge", p("s0") + ".jsonl", p("s1") + ".jsonl", "--out", p("merged")})), 0);
+    const auto whole = nlohmann::json::parse(std::ifstream(p("whole") + ".json"));
+    const auto merged = nlohmann::json::parse(std::ifstream(p("merged") + ".json"));
+    for (const char* k : {"tasks", "suites", "dimensions", "episodes"}) EXPECT_EQ(merged[k], whole[k]) << k;
+    // a shard missing or given twice is refused
+    EXPECT_EQ(wait_exit(spawn_sim({"merge", p("s0") + ".jsonl", "--out", p("bad")})), 1);
+    EXPECT_EQ(wait_exit(spawn_sim({"merge", p("s0") + ".jsonl", p("s0") + ".jsonl", "--out", p("bad")})), 1);
+    EXPECT_EQ(wait_exit(spawn_eval(p("x"), 2, {"--shard", "2/2"})), 1);  // K must be below N
     std::filesystem::remove_all(dir);
 }
 

@@ -89,6 +89,19 @@ Checkpoint Checkpoint::open(const std::string& path, const CheckpointLimits& lim
 
     uint64_t header_len = 0;
     for (int i = 7; i >= 0; --i) header_len = (header_len << 8) | mapping->bytes[i];  // little-endian
+    // a safetensors header starts with '{' right after its length: name what the file is instead
+    if (mapping->size > 8 && mapping->bytes[8] != '{') {
+        const auto starts = [&](std::initializer_list<uint8_t> magic) {
+            return mapping->size >= magic.size() && std::equal(magic.begin(), magic.end(), mapping->bytes);
+        };
+        const char* kind = starts({0x89, 'P', 'N', 'G'})         ? " (looks like PNG)"
+                           : starts({0xFF, 0xD8, 0xFF})          ? " (looks like JPEG)"
+                           : starts({0x89, 'H', 'D', 'F'})       ? " (looks like HDF5)"
+                           : starts({'P', 'K', 0x03, 0x04})      ? " (looks like a zip archive, e.g. a PyTorch .pt)"
+                           : starts({0x80})                      ? " (looks like a Python pickle)"
+                                                                 : "";
+        throw fail(std::string("not a safetensors file") + kind);
+    }
     if (header_len > max_header_bytes) throw fail("header length " + std::to_string(header_len) + " is implausible");
     if (8 + header_len > mapping->size)
         throw fail("truncated: header needs " + std::to_string(header_len) + " bytes, file has " +

@@ -54,7 +54,13 @@ int main(int argc, char** argv) {
             auto policy = lit::Policy::load(info_path);
             size_t params = 0;
             for (const auto& [name, t] : policy->checkpoint().tensors()) params += t.numel;
+            // every metadata key as it is (variant, stage, step, seed...), the big JSON ones parsed
+            nlohmann::json metadata = nlohmann::json::object();
+            for (const auto& [k, v] : policy->checkpoint().metadata())
+                if (k != "config" && k != "vocabulary") metadata[k] = nlohmann::json::accept(v) ? nlohmann::json::parse(v) : nlohmann::json(v);
             std::cout << nlohmann::json{{"config", lit::to_json(policy->config())},
+                                        {"metadata", metadata},
+                                        {"vocabulary", policy->vocabulary()},
                                         {"vocabulary_size", policy->vocabulary().size()},
                                         {"tensors", policy->checkpoint().tensors().size()},
                                         {"parameters", params},

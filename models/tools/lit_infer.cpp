@@ -24,7 +24,7 @@ int main(int argc, char** argv) {
         auto policy = lit::Policy::load(checkpoint);
         std::vector<std::vector<uint8_t>> buffers;
         lit::Observation obs = lit::tools::observation_from_files(images, instruction, state_csv, seed, buffers);
-        if (!goal_csv.empty()) obs.goal = lit::tools::parse_floats(goal_csv);
+        if (!goal_csv.empty()) obs.goal = lit::tools::parse_floats(goal_csv, "--goal");
         const lit::ActionChunk r = policy->infer(obs);
         if (!r.ok()) {
             std::cerr << "lit-infer: request refused: " << r.error << "\n";

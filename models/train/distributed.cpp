@@ -7,6 +7,7 @@
 #include <torch/csrc/distributed/c10d/TCPStore.hpp>
 
 #include <chrono>
+#include <cstdlib>
 
 namespace lit::train {
 
@@ -38,8 +39,11 @@ DataParallel::DataParallel(int world_size, int rank, const std::string& master) 
         so.timeout = std::chrono::seconds(120);
         store_ = c10::make_intrusive<c10d::TCPStore>(host, so);
         auto opts = c10d::ProcessGroupGloo::Options::create(std::chrono::seconds(600));
-        // the ranks talk over the master's network: loopback for local ranks
-        opts->devices.push_back(host == "127.0.0.1" || host == "localhost"
+        // the ranks talk over loopback when the master is local, else over GLOO_SOCKET_IFNAME's interface (as
+        // PyTorch's own launcher reads it) or the one this host's name resolves to
+        const char* ifname = std::getenv("GLOO_SOCKET_IFNAME");
+        opts->devices.push_back(ifname && *ifname ? c10d::ProcessGroupGloo::createDeviceForInterface(ifname)
+                                : host == "127.0.0.1" || host == "localhost"
                                     ? c10d::ProcessGroupGloo::createDeviceForHostname("127.0.0.1")
                                     : c10d::ProcessGroupGloo::createDefaultDevice());
         opts->threads = 1;  // one collective at a time; the cores belong to the training step

@@ -65,6 +65,15 @@ struct ResumeState {
 
 void request_stop() { stop_requested = true; }
 
+void configure_torch_backend() {
+    // Debian's LibTorch 1.13 runs Conv2d through its bundled oneDNN (mkldnn). On this project's Intel Xeon
+    // (AVX-512) hosts its backward pass returned garbage: gradient norms of 1e11-1e15 that changed from run to
+    // run, against 55-87 and identical runs with it off (docs/training.md, "Backend"). LibTorch's own convolution
+    // is used unless LIT_TRAIN_MKLDNN=1.
+    const char* mkldnn = std::getenv("LIT_TRAIN_MKLDNN");
+    at::globalContext().setUserEnabledMkldnn(mkldnn && std::string(mkldnn) == "1");
+}
+
 TorchPolicy build_stage_model(const TrainConfig& cfg, int stage, int vocab_size, TorchPolicy* previous) {
     ModelConfig c = cfg.stage_model(cfg.stages[size_t(stage)]);
     c.vocab_size = vocab_size;
@@ -92,6 +101,7 @@ double learning_rate(const TrainConfig& cfg, int64_t step, int64_t stage_steps) 
 TrainResult run_training(const TrainConfig& cfg, const TrainOptions& opt) {
     cfg.validate();
     stop_requested = false;
+    configure_torch_backend();
     const int threads = opt.threads > 0 ? opt.threads : int(std::max(1u, std::thread::hardware_concurrency()));
     at::set_num_threads(threads);
     const torch::Device device(opt.device);
@@ -202,7 +212,8 @@ TrainResult run_training(const TrainConfig& cfg, const TrainOptions& opt) {
         auto window_start = std::chrono::steady_clock::now();
         std::vector<int64_t> idx(size_t(cfg.batch_size));
         int64_t s = resumed ? rs.stage_step : 0;
-        bool any_rank_stopped = false;  // a stop request seen by any rank, agreed at the last step's all-reduce
+        bool any_rank_stopped = false;
+        int bad_in_a_row = 0;  // consecutive steps skipped for a non-finite loss or gradient  // a stop request seen by any rank, agreed at the last step's all-reduce
         for (; s < n; ++s) {
             if ((dp ? any_rank_stopped : bool(stop_requested)) || (opt.stop_after >= 0 && global + s >= opt.stop_after))
                 break;
@@ -244,18 +255,43 @@ TrainResult run_training(const TrainConfig& cfg, const TrainOptions& opt) {
                 dp->average(grads);
                 any_rank_stopped = scalars[3].item<float>() > 0;
             }
-            torch::nn::utils::clip_grad_norm_(trained, cfg.grad_clip);
-            optimizer.step();
-
+            // the norm in double: a float32 sum of squares overflows long before the gradients are unusable
+            double sq = 0;
+            for (const auto& t : trained)
+                if (t.grad().defined()) sq += t.grad().to(torch::kFloat64).square().sum().item<double>();
+            const double grad_norm = std::sqrt(sq);
+            if (std::isfinite(grad_norm) && grad_norm > cfg.grad_clip)
+                for (auto& t : trained)
+                    if (t.grad().defined()) t.grad().mul_(cfg.grad_clip / (grad_norm + 1e-6));
             const double loss = scalars[0].item<double>(), act = scalars[1].item<double>();
             const double pose = losses.pose.defined() ? scalars[2].item<double>() : -1;
-            if (!std::isfinite(loss)) throw Error("stage " + spec.name + " step " + std::to_string(s + 1) + ": loss is not finite");
-            sum_loss += loss, sum_act += act, sum_pose += pose, ++window;
+            if (std::isfinite(loss) && std::isfinite(grad_norm)) {
+                optimizer.step();
+                bad_in_a_row = 0;
+                sum_loss += loss, sum_act += act, sum_pose += pose, ++window;
+            } else {
+                // one batch with a non-finite loss or gradient must not poison the weights: its update is skipped
+                // (the values are the ranks' averages, so every rank skips the same step); a run that keeps
+                // producing them has diverged
+                std::string where;
+                for (const auto& [name, t] : named_tensors(model))
+                    if (t.grad().defined() && (!torch::isfinite(t.grad()).all().item<bool>() ||
+                                               t.grad().abs().max().item<double>() > 1e6))
+                        where += (where.empty() ? "" : ", ") + name + " (max |g| " +
+                                 std::to_string(t.grad().abs().max().item<double>()) + ")";
+                spdlog::warn("stage {} step {}: loss {}, gradient norm {}: update skipped (gradients over 1e6 or "
+                             "non-finite, before clipping: {})",
+                             spec.name, s + 1, loss, grad_norm, where.empty() ? "none" : where);
+                ++result.skipped_steps;
+                if (++bad_in_a_row >= 20)
+                    throw Error("stage " + spec.name + " step " + std::to_string(s + 1) +
+                                ": 20 steps in a row had a non-finite loss or gradient (diverged; try a lower lr)");
+            }
             const double dt = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
             if (s - (resumed ? rs.stage_step : 0) >= 2) timed_seconds += dt, ++timed_steps;  // the first steps warm up
 
             const int64_t done = s + 1;
-            if (writer && (done % cfg.log_every == 0 || done == n)) {
+            if (writer && window > 0 && (done % cfg.log_every == 0 || done == n)) {
                 const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - window_start).count();
                 LogRow row{spec.name, global + done, done, sum_loss / window, sum_act / window,
                            pose >= 0 ? sum_pose / window : -1, lr, window / secs, window * cfg.batch_size / secs};

@@ -41,6 +41,7 @@ struct TrainResult {
     std::vector<LogRow> log;
     std::vector<StageTiming> timing;
     bool stopped = false;  // interrupted (stop_after or request_stop) before the end
+    int64_t skipped_steps = 0;  // updates skipped for a non-finite loss or gradient (logged as warnings)
 };
 
 // the model of stage k: fresh DiT-style initialisation from the run's seed, the backbone from backbone_init if
@@ -54,5 +55,8 @@ TrainResult run_training(const TrainConfig& cfg, const TrainOptions& options);
 
 // asks a running run_training() to write its resume state and return (e.g. from a SIGINT handler).
 void request_stop();
+
+// LibTorch backend choices run_training() makes (oneDNN off: its convolution backward is wrong on some hosts).
+void configure_torch_backend();
 
 }  // namespace lit::train

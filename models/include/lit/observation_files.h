@@ -9,10 +9,22 @@
 
 namespace lit::tools {
 
-inline std::vector<float> parse_floats(const std::string& csv) {
+// "0.1,-2,3e-2" -> floats; `what` names the flag in the error ("--state: 'x1' is not a number").
+inline std::vector<float> parse_floats(const std::string& csv, const std::string& what = "--state") {
     std::vector<float> v;
     std::stringstream ss(csv);
-    for (std::string item; std::getline(ss, item, ',');) v.push_back(std::stof(item));
+    for (std::string item; std::getline(ss, item, ',');) {
+        size_t used = 0;
+        float x = 0;
+        try {
+            x = std::stof(item, &used);
+        } catch (const std::exception&) {
+            used = 0;
+        }
+        if (used == 0 || item.find_first_not_of(" \t", used) != std::string::npos)
+            throw Error(what + ": '" + item + "' is not a number (expected comma-separated numbers, e.g. 0.1,0,0.2)");
+        v.push_back(x);
+    }
     return v;
 }
 
