@@ -198,7 +198,8 @@ void merge(const std::vector<std::string>& records, const std::string& out) {
         if (first.is_null()) first = settings, of = n;
         else if (settings != first || n != of)
             throw std::runtime_error("merge: " + path + " comes from another evaluation (" + settings.dump() + ")");
-        for (const auto& o : EvalRecord(path, json::parse(line).at("settings")).done()) {
+        const EvalRecord record(path, json::parse(line).at("settings"));  // named: done() refers into it
+        for (const auto& o : record.done()) {
             if (!ids.insert(o.id).second) throw std::runtime_error("merge: episode " + std::to_string(o.id) + " appears twice");
             all.push_back(o);
         }

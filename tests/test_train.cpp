@@ -264,7 +264,9 @@ TEST(TrainConfigs, EveryVariantBuildsTheArchitectureItsNameSays) {
         const auto steps = cfg.stage_steps();
         EXPECT_EQ(std::accumulate(steps.begin(), steps.end(), int64_t(0)), cfg.steps);
         if (want.size() == 2) {
-            EXPECT_NEAR(double(steps[0]) / double(cfg.steps), 1.0 / 3.0, 1e-3);
+            // the paper's 10K + 20K split everywhere but the shipped recipe's budget (docs/results.md: 4K + 6K)
+            const double first = entry.path().filename() == "default.yaml" ? 0.4 : 1.0 / 3.0;
+            EXPECT_NEAR(double(steps[0]) / double(cfg.steps), first, 1e-3);
         }
         for (size_t k = 0; k < want.size(); ++k) {
             EXPECT_EQ(cfg.stages[k].conditioning, want[k].cond);
