@@ -135,13 +135,10 @@ std::vector<Job> make_jobs(const EvalArgs& a) {
 
 // what a resumed evaluation must share with the recorded one: the episodes and how they are run.
 json eval_settings(const EvalArgs& a, const std::vector<Job>& jobs, const std::string& planner, int n_exec) {
-    uint64_t h = 14695981039346656037ull;  // FNV-1a over (task, seed, dimension, level) of every job
-    auto mix = [&h](const std::string& s) {
-        for (unsigned char c : s) h = (h ^ c) * 1099511628211ull;
-    };
-    for (const Job& j : jobs) mix(j.ep.task->name + "/" + std::to_string(j.ep.seed) + "/" + j.dimension + "/" + std::to_string(j.level) + ";");
-    char hex[17];
-    std::snprintf(hex, sizeof hex, "%016llx", static_cast<unsigned long long>(h));
+    std::string episodes;  // (task, seed, dimension, level) of every job, hashed like a checkpoint
+    for (const Job& j : jobs)
+        episodes += j.ep.task->name + "/" + std::to_string(j.ep.seed) + "/" + j.dimension + "/" + std::to_string(j.level) + ";";
+    const std::string hex = lit::content_hash_of(episodes);
     return {{"planner", planner}, {"n_exec", n_exec}, {"size", a.size}, {"episodes", jobs.size()}, {"jobs_hash", hex},
             {"shard", a.shard}};
 }

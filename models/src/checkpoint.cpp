@@ -219,18 +219,31 @@ void write_checkpoint(const std::string& path, const std::vector<TensorData>& te
         throw Error("write_checkpoint: cannot rename " + tmp + " to " + path + ": " + std::strerror(errno));
 }
 
-std::string content_hash(const std::string& path) {
-    std::ifstream in(path, std::ios::binary);
-    if (!in) throw Error("cannot read " + path);
-    uint64_t h = 14695981039346656037ull;
-    std::vector<char> buf(1 << 20);
-    while (in) {
-        in.read(buf.data(), std::streamsize(buf.size()));
-        for (std::streamsize i = 0; i < in.gcount(); ++i) h = (h ^ uint8_t(buf[size_t(i)])) * 1099511628211ull;
-    }
+namespace {
+constexpr uint64_t fnv_offset = 14695981039346656037ull, fnv_prime = 1099511628211ull;
+uint64_t fnv1a(uint64_t h, const char* data, size_t n) {
+    for (size_t i = 0; i < n; ++i) h = (h ^ uint8_t(data[i])) * fnv_prime;
+    return h;
+}
+std::string hex16(uint64_t h) {
     char hex[17];
     std::snprintf(hex, sizeof hex, "%016llx", static_cast<unsigned long long>(h));
     return hex;
 }
+}  // namespace
+
+std::string content_hash(const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    if (!in) throw Error("cannot read " + path);
+    uint64_t h = fnv_offset;
+    std::vector<char> buf(1 << 20);
+    while (in) {
+        in.read(buf.data(), std::streamsize(buf.size()));
+        h = fnv1a(h, buf.data(), size_t(in.gcount()));
+    }
+    return hex16(h);
+}
+
+std::string content_hash_of(std::string_view bytes) { return hex16(fnv1a(fnv_offset, bytes.data(), bytes.size())); }
 
 }  // namespace lit

@@ -8,6 +8,7 @@
 #include <memory>
 #include <span>
 #include <string>
+#include <string_view>
 #include <vector>
 
 namespace lit {
@@ -64,6 +65,8 @@ void write_checkpoint(const std::string& path, const std::vector<TensorData>& te
 // 64-bit FNV-1a of a file's bytes as 16 hex digits: a checkpoint's version (served models, evaluation records).
 // Throws Error when unreadable.
 std::string content_hash(const std::string& path);
+// the same hash of bytes in memory (e.g. a description of an evaluation's episodes)
+std::string content_hash_of(std::string_view bytes);
 
 // the metadata a policy checkpoint carries (format, config, normalization, vocabulary, plus any extra keys).
 std::map<std::string, std::string> policy_metadata(const ModelConfig& config, const Normalization& norm,
