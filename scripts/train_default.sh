@@ -1,18 +1,18 @@
 #!/usr/bin/env bash
-# Regenerates the shipped default policy from nothing: scripted demonstrations, both LIT stages, and the
+# Regenerates the shipped default policy from nothing: scripted demonstrations, both LIT stages (Stage 2 in two
+# legs: configs/train/default.yaml, then configs/train/default_extend.yaml from its result), and the
 # in-distribution evaluation, in process and through lit-server (docs/results.md, "Recipe"). Every step resumes:
 # run it again after an interruption and it goes on where it stopped (finished steps are skipped; training
 # continues from its last checkpoint with --resume; evaluations skip the episodes already in their .jsonl).
 #   STOP_AFTER=N     stop training after global step N (time-boxed sessions), then run again to continue
-#   DATA, RUN        data and run directories (default data/sim64x50, runs/default)
+#   DATA             data directory (default data/sim64x50); the runs are runs/default and runs/default_extend
+#                    (the second leg's config starts from runs/default/model.safetensors)
 #   NPROC, THREADS   data-parallel ranks and threads per rank (default 2 x 1: both cores, docs/training.md)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 data=${DATA:-data/sim64x50}
-run=${RUN:-runs/default}
 threads=${THREADS:-1}
 nproc=${NPROC:-2}
-config=configs/train/default.yaml
 [ -x build/models/train/lit-train ] && [ -x build/sim/lit-sim ] || bash scripts/build.sh
 
 # 1. demonstrations: 50 per task (LIBERO's count), 64x64 cameras; layout seeds 0 * 1000003 + attempt. One process
@@ -28,22 +28,25 @@ for t in $(build/sim/lit-sim tasks --suite all); do
   [ -f "$data/$t.done" ] || { echo "collecting $t failed: $data/$t.log"; exit 1; }
 done
 
-# 2. training: both stages, resumable
-if [ ! -f "$run/model.safetensors" ]; then
-  resume=()
-  [ -f "$run/resume/state.json" ] && resume=(--resume)
-  stop=()
+# 2. training: Stage 1 + Stage 2, then Stage 2 continued; each leg resumable and skipped once finished
+train_leg() {  # CONFIG RUN
+  [ -f "$2/model.safetensors" ] && return 0
+  local resume=() stop=() rc
+  [ -f "$2/resume/state.json" ] && resume=(--resume)
   [ -n "${STOP_AFTER:-}" ] && stop=(--stop-after "$STOP_AFTER")
   set +e
-  build/models/train/lit-train train --config "$config" --data "$data"/*.hdf5 --out "$run" --threads "$threads" \
+  build/models/train/lit-train train --config "$1" --data "$data"/*.hdf5 --out "$2" --threads "$threads" \
     --nproc "$nproc" --no-progress "${resume[@]}" "${stop[@]}"
   rc=$?
   set -e
   if [ $rc -eq 130 ]; then echo "training stopped; run $0 again to continue"; exit 0; fi
   [ $rc -eq 0 ] || exit $rc
-fi
+}
+train_leg configs/train/default.yaml runs/default
+train_leg configs/train/default_extend.yaml runs/default_extend
+run=runs/default_extend
 
-# 3. evaluation on the fixed protocol of configs/eval/default_protocol.md: 10 held-out layouts per task (160
+# 3. evaluation on the fixed protocol of configs/eval/protocol.md: 10 held-out layouts per task (160
 # episodes), 4 of 8 actions executed per chunk; first in process, then through lit-server over DDS
 OMP_NUM_THREADS=1 build/sim/lit-sim eval-local --checkpoint "$run/model.safetensors" --episodes 10 --jobs 2 --size 64 \
   --exec 4 --seed 0 --out "$run/eval_local"

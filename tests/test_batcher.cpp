@@ -18,6 +18,7 @@ struct Recorder {
     std::mutex mutex;
     std::condition_variable cv;
     std::vector<std::vector<B::Item>> batches;
+    std::vector<Clock::time_point> batch_times;  // when each batch reached the worker
     std::vector<int> expired;
     size_t done = 0;
 
@@ -25,6 +26,7 @@ struct Recorder {
         return [this](std::vector<B::Item>&& b) {
             std::lock_guard lock(mutex);
             done += b.size();
+            batch_times.push_back(Clock::now());
             batches.push_back(std::move(b));
             cv.notify_all();
         };
@@ -60,11 +62,14 @@ TEST(Batcher, FullBatchGoesWithoutWaitingForTheDelay) {
 
 TEST(Batcher, LoneRequestGoesAfterTheDelay) {
     Recorder r;
-    B b({.max_batch_size = 8, .max_queue_delay = 20ms, .max_queue_size = 64}, r.run(), r.on_expired());
+    const auto delay = 150ms;
+    B b({.max_batch_size = 8, .max_queue_delay = delay, .max_queue_size = 64}, r.run(), r.on_expired());
     ASSERT_TRUE(submit(b, "m", 7));
     ASSERT_TRUE(r.wait_for(1));
     ASSERT_EQ(r.batches.size(), 1u);
     EXPECT_EQ(r.batches[0].size(), 1u);
+    // never early (a lower bound holds on any machine, however loaded); lateness is not asserted
+    EXPECT_GE(r.batch_times[0] - r.batches[0][0].arrival, delay);
 }
 
 TEST(Batcher, BatchesNeverMixModelsAndRespectTheMaximum) {

@@ -9,6 +9,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <set>
 
 namespace {
 
@@ -268,9 +269,18 @@ TEST_F(PolicyCheckpointTest, ConvStemTensorsAreNamedAndShapedLikeTorchConvolutio
     expect_refused([&] { c.validate(); }, "power-of-two patch_size");
 }
 
-TEST_F(PolicyCheckpointTest, RandomCheckpointsExistForEveryVariant) {
-    for (auto cond : {lit::Conditioning::baseline, lit::Conditioning::stage1, lit::Conditioning::language_state,
-                      lit::Conditioning::lit, lit::Conditioning::lit_direct_visual})
+TEST_F(PolicyCheckpointTest, EveryVariantHasTheTensorsOfItsPartsNamedByHand) {
+    // written from docs/model.md, not from expected_tensors(): the parts each conditioning owns, and the
+    // expert block's tensors per coupling (cross: adaLN of 9 d for self-attention, cross-attention and MLP)
+    using Parts = std::set<std::string>;
+    const std::vector<std::pair<lit::Conditioning, Parts>> parts = {
+        {lit::Conditioning::baseline, {"backbone", "expert", "pose_decoder"}},
+        {lit::Conditioning::stage1, {"backbone", "expert", "goal_encoder", "pose_decoder"}},
+        {lit::Conditioning::language_state, {"backbone", "expert", "pose_decoder"}},
+        {lit::Conditioning::lit, {"backbone", "expert", "interface", "pose_decoder"}},
+        {lit::Conditioning::lit_direct_visual, {"backbone", "expert", "interface", "pose_decoder"}}};
+    const int64_t d = config_.d_model;
+    for (const auto& [cond, want] : parts)
         for (auto coupling : {lit::Coupling::cross, lit::Coupling::joint}) {
             lit::ModelConfig c = config_;
             c.conditioning = cond, c.coupling = coupling;
@@ -278,8 +288,32 @@ TEST_F(PolicyCheckpointTest, RandomCheckpointsExistForEveryVariant) {
             const std::string p = path("v.safetensors");
             lit::write_random_checkpoint(p, c, {"<unk>", "cube"}, 1);
             auto policy = lit::Policy::load(p);
+            SCOPED_TRACE(lit::to_string(cond) + "/" + lit::to_string(coupling));
             EXPECT_EQ(policy->config().conditioning, cond);
-            EXPECT_EQ(policy->checkpoint().tensors().size(), lit::expected_tensors(policy->config()).size());
+            const auto& t = policy->checkpoint().tensors();
+            Parts got;
+            for (const auto& [name, _] : t) got.insert(name.substr(0, name.find('.')));
+            EXPECT_EQ(got, want);
+            auto shape = [&](const std::string& name) {
+                return t.count(name) ? t.at(name).shape : std::vector<int64_t>{};
+            };
+            const bool cross = coupling == lit::Coupling::cross;
+            EXPECT_EQ(shape("expert.layers.1.ada.weight"), (std::vector<int64_t>{(cross ? 9 : 6) * d, d}));
+            EXPECT_EQ(t.count("expert.layers.1.ca.kv.weight"), cross ? 1u : 0u);
+            EXPECT_EQ(t.count("expert.layers.1.attn.cond_kv.weight"), cross ? 0u : 1u);
+            EXPECT_EQ(shape("expert.action_pos"), (std::vector<int64_t>{config_.horizon, d}));
+            EXPECT_EQ(shape("backbone.tok_embed"), (std::vector<int64_t>{2, d}));  // the vocabulary's size
+            EXPECT_EQ(shape("pose_decoder.fc2.weight"), (std::vector<int64_t>{8, d}));  // g in R^8
+            if (want.count("interface")) {
+                EXPECT_EQ(shape("interface.latents"), (std::vector<int64_t>{config_.n_latents, d}));
+                EXPECT_EQ(shape("interface.blocks.0.ca_vis.kv.weight"), (std::vector<int64_t>{2 * d, d}));
+                EXPECT_EQ(shape("interface.blocks.0.ca_sem.kv.weight"), (std::vector<int64_t>{2 * d, d}));
+            }
+            if (want.count("goal_encoder")) {  // the paper's 3-layer MLP from g (R^8) to goal tokens
+                EXPECT_EQ(shape("goal_encoder.fc1.weight"), (std::vector<int64_t>{d, 8}));
+                EXPECT_EQ(shape("goal_encoder.fc2.weight"), (std::vector<int64_t>{d, d}));
+                EXPECT_EQ(shape("goal_encoder.fc3.weight"), (std::vector<int64_t>{config_.n_goal_tokens * d, d}));
+            }
         }
 }
 

@@ -265,29 +265,35 @@ TEST_F(PolicyTest, ActionsAndPoseAreUnNormalised) {
     lit::ModelConfig c = tiny_config();
     const std::string p = (dir_ / "n.safetensors").string(), q = (dir_ / "m.safetensors").string();
     lit::write_random_checkpoint(p, c, vocab, 5);
+    lit::Normalization norm;  // non-identity statistics for every quantity
+    norm.state_mean = {0.4f, -0.2f, 0.9f, 0.1f, -1.5f, 0.3f, 0.02f, -0.03f};
+    norm.state_std = {0.1f, 0.2f, 0.05f, 2.0f, 0.7f, 1.3f, 0.01f, 0.02f};
+    norm.action_mean = {1, 2, 3, 4, 5, 6, 7};
+    norm.action_std = {0.5f, 2, 1, 1, 1, 1, 3};
     {  // same weights, other statistics
         const auto ck = lit::Checkpoint::open(p);
         std::vector<lit::TensorData> t;
         for (const auto& [n, v] : ck.tensors()) t.push_back({n, v.shape, {v.data, v.numel}});
-        lit::Normalization norm;
-        norm.state_mean.assign(8, 0.0f), norm.state_std.assign(8, 1.0f);
-        norm.action_mean = {1, 2, 3, 4, 5, 6, 7};
-        norm.action_std = {0.5f, 2, 1, 1, 1, 1, 3};
         auto meta = ck.metadata();
         meta["normalization"] = lit::to_json(norm).dump();
         lit::write_checkpoint(q, t, meta);
     }
     auto identity = lit::Policy::load(p), scaled = lit::Policy::load(q);
+    ASSERT_EQ(identity->normalization().state_std, std::vector<float>(8, 1.0f));  // write_random_checkpoint's identity
     auto o = make_obs(4);
     rebind(o);
-    const auto a = identity->infer(o.obs), b = scaled->infer(o.obs);
+    // the state the scaled policy normalises to the identity policy's input: x' = x * std + mean
+    auto o2 = o;
+    rebind(o2);
+    for (int s = 0; s < 8; ++s) o2.obs.state[s] = o.obs.state[s] * norm.state_std[s] + norm.state_mean[s];
+    const auto a = identity->infer(o.obs), b = scaled->infer(o2.obs);
     ASSERT_TRUE(a.ok() && b.ok());
-    const auto& n = scaled->normalization();
     for (int h = 0; h < 4; ++h)
         for (int k = 0; k < 7; ++k)
-            EXPECT_NEAR(b.actions[h * 7 + k], a.actions[h * 7 + k] * n.action_std[k] + n.action_mean[k], 1e-5);
-    for (int s = 0; s < 8; ++s) EXPECT_NEAR(a.goal_pose[s], b.goal_pose[s], 1e-5);  // same state statistics
-    EXPECT_EQ(a.goal_pose.size(), 8u);
+            EXPECT_NEAR(b.actions[h * 7 + k], a.actions[h * 7 + k] * norm.action_std[k] + norm.action_mean[k], 1e-4);
+    ASSERT_EQ(a.goal_pose.size(), 8u);
+    // the decoded terminal pose g is in state units: g = g_n * state_std + state_mean
+    for (int s = 0; s < 8; ++s) EXPECT_NEAR(b.goal_pose[s], a.goal_pose[s] * norm.state_std[s] + norm.state_mean[s], 1e-4);
 }
 
 TEST_F(PolicyTest, NoPoseDecoderNoGoalPose) {

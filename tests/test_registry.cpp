@@ -5,8 +5,11 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <array>
+#include <atomic>
 #include <fstream>
 #include <set>
+#include <thread>
 
 namespace {
 
@@ -32,9 +35,9 @@ protected:
         fs::create_directories(dir_);
     }
     void TearDown() override { fs::remove_all(dir_); }
-    std::string ckpt(const std::string& name, uint64_t seed) {
+    std::string ckpt(const std::string& name, uint64_t seed, const lit::ModelConfig& c = tiny()) {
         const auto p = (dir_ / (name + ".safetensors")).string();
-        lit::write_random_checkpoint(p, tiny(), vocab, seed);
+        lit::write_random_checkpoint(p, c, vocab, seed);
         return p;
     }
     fs::path dir_;
@@ -62,6 +65,44 @@ TEST_F(RegistryTest, SwapIsAtomicAndOldVersionStaysUsable) {
     EXPECT_EQ(r.get("m")->version, v2->version);
     EXPECT_EQ(held->version, v1->version);
     EXPECT_EQ(held->policy->config().horizon, 4);  // still alive and whole
+}
+
+TEST_F(RegistryTest, ConcurrentReadersSeeOneWholeVersionOrTheOtherDuringSwaps) {
+    // two checkpoints that differ in their version, their path and their model: a reader that got a mix of
+    // the two (v1's hash with v2's policy, a half-built entry) would see a pair that belongs to neither
+    lit::ModelConfig c2 = tiny();
+    c2.horizon = 6;
+    const std::string p1 = ckpt("v1", 1), p2 = ckpt("v2", 2, c2);
+    Registry r;
+    const std::string v1 = r.load("m", p1)->version, v2 = r.load("m", p2)->version;
+    ASSERT_NE(v1, v2);
+    constexpr int readers = 4;
+    std::atomic<bool> stop{false};
+    std::atomic<int> mixed{0};
+    std::vector<std::array<std::atomic<int>, 2>> seen(readers);
+    std::vector<std::thread> threads;
+    for (int t = 0; t < readers; ++t)
+        threads.emplace_back([&, t] {
+            while (!stop) {
+                const auto m = r.get("m");
+                const bool is1 = m->version == v1 && m->path == p1 && m->policy->config().horizon == 4 && m->info.horizon() == 4u;
+                const bool is2 = m->version == v2 && m->path == p2 && m->policy->config().horizon == 6 && m->info.horizon() == 6u;
+                if (!is1 && !is2) ++mixed;
+                ++seen[size_t(t)][is2 ? 1 : 0];
+            }
+        });
+    // swap back and forth until every reader has seen both versions (bounded)
+    auto all_saw_both = [&] {
+        for (auto& s : seen)
+            if (s[0] == 0 || s[1] == 0) return false;
+        return true;
+    };
+    int swaps = 0;
+    for (; swaps < 400 && !(swaps >= 20 && all_saw_both()); ++swaps) r.load("m", swaps % 2 ? p2 : p1);
+    stop = true;
+    for (auto& th : threads) th.join();
+    EXPECT_EQ(mixed, 0);
+    EXPECT_TRUE(all_saw_both()) << "after " << swaps << " swaps";
 }
 
 TEST_F(RegistryTest, FailedLoadKeepsTheOldVersion) {

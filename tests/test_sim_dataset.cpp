@@ -44,7 +44,7 @@ TEST(SimDataset, LiberoLayoutReadsBack) {
         Env env(S);
         DatasetWriter w(path, task, {{"env_name", "lit-sim"}});
         int attempts = collect_demos(env, task, 2, 0, w);
-        EXPECT_GE(attempts, 2);
+        EXPECT_EQ(attempts, 2);  // the scripted expert succeeds on both layouts: nothing to retry
         EXPECT_EQ(w.demos(), 2);
     }
     H5::H5File f(path, H5F_ACC_RDONLY);
@@ -89,6 +89,28 @@ TEST(SimDataset, LiberoLayoutReadsBack) {
         EXPECT_EQ(rewards.front(), 0);
     }
     EXPECT_EQ(long_attr(data, "total"), total);
+    f.close();
+    fs::remove_all(dir);
+}
+
+TEST(SimDataset, FailedAttemptsAreNotKeptAndAttemptsAreBounded) {
+    fs::path dir = fs::temp_directory_path() / ("lit_sim_ds_fail_" + std::to_string(::getpid()));
+    fs::create_directories(dir);
+    const std::string path = (dir / "short_demo.hdf5").string();
+    Task task = find_task("goal_red_cube_plate");
+    task.max_steps = 5;  // no pick-and-place finishes in 5 steps: every attempt fails
+    int attempts = 0;
+    {
+        Env env(16);
+        DatasetWriter w(path, task, {{"env_name", "lit-sim"}});
+        attempts = collect_demos(env, task, 2, 0, w);
+        EXPECT_EQ(w.demos(), 0);
+    }
+    EXPECT_EQ(attempts, 6);  // at most 3x the demonstrations asked for, then it gives up
+    H5::H5File f(path, H5F_ACC_RDONLY);
+    H5::Group data = f.openGroup("data");
+    EXPECT_EQ(long_attr(data, "num_demos"), 0);
+    EXPECT_FALSE(data.nameExists("demo_0"));  // a failed attempt's steps are never written
     f.close();
     fs::remove_all(dir);
 }

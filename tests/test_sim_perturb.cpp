@@ -40,6 +40,14 @@ std::pair<Obs, Obs> first_frames(Env& env, const Instance& inst) {
     return {nominal, perturbed};
 }
 
+// the physical state (every joint's position and velocity: robot and objects) a scene starts in.
+std::vector<float> start_state(Env& env, const Scene& scene) {
+    env.load(scene);
+    return env.full_state();
+}
+
+Scene nominal_scene(const Instance& inst) { return make_episode(find_task(inst.task), inst.seed).scene; }
+
 TEST(SimPerturb, ManifestIsDeterministicAndComplete) {
     auto tasks = suite_tasks("goal");
     auto a = make_manifest(tasks, 2, 11), b = make_manifest(tasks, 2, 11), c = make_manifest(tasks, 2, 12);
@@ -71,10 +79,22 @@ TEST(SimPerturb, CameraMovesOnlyTheAgentview) {
         const double* moved = env.model()->cam_pos + 3 * cam;
         double shift = std::hypot(moved[0] - pos[0], moved[1] - pos[1], moved[2] - pos[2]);
         if (inst.params["kind"] != "turn") {
-            EXPECT_GT(shift, 0.01) << inst.id;  // a turn rotates in place
+            EXPECT_GT(shift, 0.01) << inst.id;
+        } else {
+            // a turn rotates in place: same position; the yaw turns the view's heading about the world's z, the
+            // pitch then tilts it in its vertical plane, so heading and elevation change by exactly those angles
+            EXPECT_LT(shift, 1e-6) << inst.id;
+            const double* r = env.model()->cam_mat0 + 9 * cam;  // columns: the camera's x, y, z axes in the world
+            const Vec3 forward = {-r[2], -r[5], -r[8]};          // a MuJoCo camera looks along -z
+            const Vec3 nominal_forward = {y[1] * x[2] - y[2] * x[1], y[2] * x[0] - y[0] * x[2], y[0] * x[1] - y[1] * x[0]};  // y x x
+            auto heading = [](const Vec3& f) { return std::atan2(f[1], f[0]) * 180 / M_PI; };
+            auto elevation = [](const Vec3& f) { return std::asin(f[2] / std::hypot(f[0], f[1], f[2])) * 180 / M_PI; };
+            EXPECT_NEAR(std::remainder(heading(forward) - heading(nominal_forward), 360.0), inst.params["yaw"].get<double>(), 1e-3) << inst.id;
+            EXPECT_NEAR(elevation(forward) - elevation(nominal_forward), inst.params["pitch"].get<double>(), 1e-3) << inst.id;
         }
         EXPECT_GT(mean_abs_diff(nominal.agentview, perturbed.agentview), 1.0) << inst.id;
         EXPECT_EQ(nominal.wrist, perturbed.wrist) << inst.id;
+        EXPECT_EQ(start_state(env, nominal_scene(inst)), start_state(env, instantiate(inst).scene)) << inst.id;
     }
 }
 
@@ -109,6 +129,7 @@ TEST(SimPerturb, LanguageRewritesKeepTheTaskWords) {
             if (inst.level >= 4) {
                 EXPECT_GT(s.size(), t.instruction.size() + 20) << s;  // padded
             }
+            EXPECT_EQ(to_mjcf(instantiate(inst).scene), to_mjcf(nominal_scene(inst))) << inst.id;  // words only
         }
     }
 }
@@ -119,6 +140,7 @@ TEST(SimPerturb, LightingChangesPixelsNotLayout) {
         auto [nominal, perturbed] = first_frames(env, inst);
         EXPECT_GT(mean_abs_diff(nominal.agentview, perturbed.agentview), 1.0) << inst.id;
         EXPECT_EQ(nominal.state(), perturbed.state()) << inst.id;
+        EXPECT_EQ(start_state(env, nominal_scene(inst)), start_state(env, instantiate(inst).scene)) << inst.id;
     }
 }
 
@@ -130,6 +152,7 @@ TEST(SimPerturb, BackgroundSwapsTableAndWallTextures) {
         Scene s = instantiate(inst).scene, n;
         EXPECT_NE(s.table.rgb1, n.table.rgb1);
         EXPECT_EQ(s.wall.rgb1 != n.wall.rgb1, inst.level >= 3) << inst.id;
+        EXPECT_EQ(start_state(env, nominal_scene(inst)), start_state(env, s)) << inst.id;  // objects where they were
     }
 }
 

@@ -259,7 +259,9 @@ TEST(TrainConfigs, EveryVariantBuildsTheArchitectureItsNameSays) {
         SCOPED_TRACE(entry.path().string());
         ASSERT_TRUE(expected.count(cfg.variant)) << "unknown variant " << cfg.variant;
         seen.insert(cfg.variant);
-        const auto& want = expected.at(cfg.variant);
+        auto want = expected.at(cfg.variant);
+        // a config that continues a finished run (init) trains the last stages of its variant
+        if (!cfg.init.empty()) want.erase(want.begin(), want.end() - std::ptrdiff_t(std::min(want.size(), cfg.stages.size())));
         ASSERT_EQ(cfg.stages.size(), want.size());
         const auto steps = cfg.stage_steps();
         EXPECT_EQ(std::accumulate(steps.begin(), steps.end(), int64_t(0)), cfg.steps);
@@ -422,6 +424,42 @@ TEST(TrainRun, Stage2StartsFromTheStage1Expert) {
     EXPECT_EQ(final_ck.metadata().at("variant"), "lit");
     EXPECT_EQ(final_ck.metadata().at("stage"), "stage2");
     EXPECT_EQ(final_ck.metadata().at("step"), "6");
+}
+
+TEST(TrainRun, InitContinuesAFinishedPolicyWithItsVocabularyAndNormalisation) {
+    TempDir dir;
+    const TrainResult first = run_training(tiny_variant("lit", 6), quiet(two_tasks(dir), dir / "first"));
+    const Checkpoint a = Checkpoint::open(first.final_checkpoint);
+    // other data: one task with other layouts (other statistics) and fewer words than the first run's vocabulary
+    SyntheticSpec c;
+    c.demos = 3, c.steps = 12, c.image_size = 24, c.instruction = "pick up the red cube", c.seed = 9;
+    write_synthetic_libero(dir / "c.hdf5", c);
+    TrainConfig cfg = tiny_variant("lit", 3);
+    cfg.stages.erase(cfg.stages.begin());  // Stage 2 only, continued
+    cfg.init = first.final_checkpoint;
+    int checked = 0;
+    TrainOptions o = quiet({dir / "c.hdf5"}, dir / "second");
+    o.on_stage_start = [&](const StageSpec&, TorchPolicy& p) {
+        for (auto& [name, t] : named_tensors(p)) {  // every tensor starts where the first run ended
+            EXPECT_TRUE(torch::equal(t.detach().cpu(), from_view(a.tensor(name)))) << name;
+            ++checked;
+        }
+    };
+    const TrainResult second = run_training(cfg, o);
+    EXPECT_EQ(checked, int(a.tensors().size()));
+    const Checkpoint b = Checkpoint::open(second.final_checkpoint);
+    EXPECT_EQ(b.metadata().at("vocabulary"), a.metadata().at("vocabulary"));
+    EXPECT_EQ(b.metadata().at("normalization"), a.metadata().at("normalization"));
+    EXPECT_FALSE(torch::equal(from_view(b.tensor("interface.latents")), from_view(a.tensor("interface.latents"))));  // it trained
+    // a checkpoint of another size is refused, naming a tensor
+    TrainConfig wider = cfg;
+    wider.model.d_model *= 2;
+    try {
+        run_training(wider, quiet({dir / "c.hdf5"}, dir / "third"));
+        ADD_FAILURE() << "a mis-sized init checkpoint was accepted";
+    } catch (const lit::Error& e) {
+        EXPECT_NE(std::string(e.what()).find("has another shape"), std::string::npos) << e.what();
+    }
 }
 
 TEST(TrainRun, ResumeAfterInterruptionGivesTheSameModel) {

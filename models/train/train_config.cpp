@@ -38,11 +38,18 @@ void merge_model_keys(const YAML::Node& map, json& into) {
     for (const auto& kv : map) into[kv.first.as<std::string>()] = scalar_json(kv.second);
 }
 
-// a path written in a config: as given, next to the config, or from the repository root (configs/train/..).
-std::string resolve(const std::string& p, const fs::path& config_dir) {
+// a path written in a config: as given, next to the config, or from the repository root (configs/train/..);
+// the path as written when none of those exists.
+std::string resolve_if_present(const std::string& p, const fs::path& config_dir) {
     for (const fs::path& c : {fs::path(p), config_dir / p, config_dir / ".." / ".." / p})
         if (fs::exists(c)) return c.string();
-    throw Error("train config: file '" + p + "' not found");
+    return p;
+}
+
+std::string resolve(const std::string& p, const fs::path& config_dir) {
+    const std::string found = resolve_if_present(p, config_dir);
+    if (!fs::exists(found)) throw Error("train config: file '" + p + "' not found");
+    return found;
 }
 
 template <typename E>
@@ -93,6 +100,7 @@ void TrainConfig::validate() const {
                 "stage '" + s.name + "' freezes the backbone but its conditioning reads images");
     }
     for (auto n : stage_steps()) require(n > 0, "a stage would get no steps (check stage1_fraction)");
+    require(init.empty() || backbone_init.empty(), "init and backbone_init exclude each other (init loads the backbone too)");
 }
 
 TrainConfig train_config_from_yaml_file(const std::string& path) {
@@ -106,7 +114,7 @@ TrainConfig train_config_from_yaml_file(const std::string& path) {
     const std::set<std::string> known = {"variant", "model_config", "model", "stages", "stage1_fraction", "data",
                                          "steps", "batch_size", "flow_samples_per_obs", "lr", "weight_decay",
                                          "beta1", "beta2", "warmup_steps", "min_lr_ratio", "grad_clip",
-                                         "pose_weight", "seed", "log_every", "checkpoint_every", "backbone_init"};
+                                         "pose_weight", "seed", "log_every", "checkpoint_every", "backbone_init", "init"};
     TrainConfig t;
     try {
         require(root.IsMap(), "expected a map");
@@ -130,6 +138,8 @@ TrainConfig train_config_from_yaml_file(const std::string& path) {
         get("pose_weight", t.pose_weight), get("seed", t.seed), get("log_every", t.log_every);
         get("checkpoint_every", t.checkpoint_every);
         if (root["backbone_init"]) t.backbone_init = resolve(root["backbone_init"].as<std::string>(), dir);
+        // init names a run's output, which may not exist yet when the config is read: Checkpoint::open names it then
+        if (root["init"]) t.init = resolve_if_present(root["init"].as<std::string>(), dir);
 
         require(root["stages"] && root["stages"].IsSequence(), "stages must be a list");
         const std::set<std::string> stage_keys = {"name", "conditioning", "pose_decoder", "freeze_backbone"};

@@ -50,6 +50,9 @@ struct TrainConfig {
     int log_every = 10;
     int64_t checkpoint_every = 1000;
     std::string backbone_init;  // optional safetensors file whose backbone.* tensors initialise the backbone
+    // optional policy checkpoint that initialises every tensor of the first stage's model (fine-tuning, or
+    // continuing a finished run); its vocabulary and normalisation are kept, so the policy's inputs mean the same
+    std::string init;
 
     // the model a stage trains: sizes from `model`, conditioning and pose decoder from the stage.
     ModelConfig stage_model(const StageSpec& s) const;

@@ -84,6 +84,7 @@ TorchPolicy build_stage_model(const TrainConfig& cfg, int stage, int vocab_size,
         const Checkpoint ck = Checkpoint::open(cfg.backbone_init);
         if (load_tensors(p, ck, "backbone.") == 0) throw Error(cfg.backbone_init + ": holds no backbone.* tensor");
     }
+    if (!cfg.init.empty() && stage == 0) load_tensors(p, Checkpoint::open(cfg.init));  // every tensor, or an error naming it
     if (previous) {
         copy_tensors(*previous, p, "backbone.");
         copy_tensors(*previous, p, "expert.");
@@ -145,8 +146,10 @@ TrainResult run_training(const TrainConfig& cfg, const TrainOptions& opt) {
         log = read_log(log_path, st.at("step").get<int64_t>());
         if (writer) write_log(log_path, log);
     } else {
-        vocab = cfg.backbone_init.empty() ? data.build_vocabulary() : checkpoint_vocabulary(Checkpoint::open(cfg.backbone_init));
-        norm = data.compute_statistics();
+        const std::string& vocab_source = !cfg.init.empty() ? cfg.init : cfg.backbone_init;
+        vocab = vocab_source.empty() ? data.build_vocabulary() : checkpoint_vocabulary(Checkpoint::open(vocab_source));
+        norm = cfg.init.empty() ? data.compute_statistics()
+                                : normalization_from_json(metadata_json(Checkpoint::open(cfg.init), "normalization"));
         if (writer) fs::remove(log_path);
     }
     data.set_vocabulary(vocab);

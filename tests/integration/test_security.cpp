@@ -220,6 +220,14 @@ TEST(SecureCrossVendor, WorksWhereCycloneStartsTheHandshake) {
 // cross-vendor pairings into Vendors/Secure and update docs/serving.md).
 TEST(SecureCrossVendor, FailsWhereFastDdsStartsTheHandshake) {
     SecurePair x(Vendor::fastdds, Vendor::cyclone, "lit-client", 148);  // fastdds server < cyclone client
+    // the server is up and admits this identity: a Fast DDS client holding the same keys gets an answer
+    lit::ClientOptions o = client_options(Vendor::fastdds, 148, 2000ms);
+    o.dds.security_enclave = x.keys.enclave("lit-client");
+    lit::Client same_vendor(o);
+    ASSERT_TRUE(same_vendor.wait_for_server(20s));
+    const Obs obs = make_obs(6);
+    expect_same_chunk(same_vendor.infer(obs.obs).reply, x.repo.policy->infer(obs.obs));
+    // while it serves, the Cyclone DDS client's handshake never completes
     EXPECT_FALSE(x.client.wait_for_server(5s));
 }
 

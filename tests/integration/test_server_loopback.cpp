@@ -569,20 +569,23 @@ TEST(Server, MalformedPayloadsOnTheRequestTopicDoNotStopIt) {
     dds::Publisher* pub = p->create_publisher(dds::PUBLISHER_QOS_DEFAULT);
     dds::DataWriter* w = pub->create_datawriter_with_profile(topic, "policy_request_writer");
     ASSERT_NE(w, nullptr);
+    dds::PublicationMatchedStatus matched;
     for (int i = 0; i < 200; ++i) {  // until the server's reader matched
-        dds::PublicationMatchedStatus st;
-        w->get_publication_matched_status(st);
-        if (st.current_count > 0) break;
+        w->get_publication_matched_status(matched);
+        if (matched.current_count > 0) break;
         std::this_thread::sleep_for(50ms);
     }
+    ASSERT_GT(matched.current_count, 0) << "the raw writer never matched the server's request reader";
     std::vector<std::vector<uint8_t>> payloads = {
         {0x01, 0x01, 0x00, 0x00, 0x05, 0x00, 0x00, 0x00},  // non-zero first encapsulation byte
         {0xff, 0xff, 0xff, 0xff},
         {0x00, 0x01, 0x00, 0x00, 0xff, 0xff, 0xff, 0xff},  // a 4 GiB client_id in 8 bytes
         {0x00},                                            // shorter than the encapsulation header
     };
-    for (auto& b : payloads) EXPECT_TRUE(w->write(&b));
-    w->wait_for_acknowledgments(eprosima::fastrtps::Duration_t(5, 0));
+    for (auto& b : payloads) ASSERT_TRUE(w->write(&b));
+    // reliable QoS: acknowledged means the server's reader received every malformed sample
+    ASSERT_EQ(w->wait_for_acknowledgments(eprosima::fastrtps::Duration_t(10, 0)),
+              eprosima::fastrtps::types::ReturnCode_t::RETCODE_OK);
     std::this_thread::sleep_for(300ms);
     int status = 0;
     EXPECT_EQ(waitpid(server.pid(), &status, WNOHANG), 0) << "lit-server exited, status " << status;
