@@ -20,6 +20,36 @@ if(LIT_WITH_TORCH)
   # the data-parallel test runs the real lit-train with --nproc
   target_compile_definitions(test_train PRIVATE LIT_TRAIN_BIN="$<TARGET_FILE:lit-train>")
   add_dependencies(test_train lit-train)
+else()
+  # a build without LibTorch says so in ctest's output instead of losing the trainer tests silently
+  add_test(NAME TrainNotBuilt COMMAND sh -c "echo 'test_train not built: configured with LIT_WITH_TORCH=OFF (no LibTorch found)'; exit 77")
+  set_tests_properties(TrainNotBuilt PROPERTIES SKIP_RETURN_CODE 77)
+endif()
+# fuzz regressions: each libFuzzer target's entry point, built normally with a replay main, runs every input of
+# its checked-in corpus (seeds and every crash found so far) under ctest; the sanitizer suites run them too
+function(lit_add_fuzz_replay target)
+  cmake_parse_arguments(F "" "" "LIBS;INCLUDES" ${ARGN})
+  add_executable(replay_${target} fuzz/${target}.cpp fuzz/replay.cpp)
+  target_include_directories(replay_${target} PRIVATE ${PROJECT_SOURCE_DIR}/models/src ${F_INCLUDES})
+  target_link_libraries(replay_${target} PRIVATE ${F_LIBS})
+  add_test(NAME FuzzReplay.${target} COMMAND replay_${target} ${CMAKE_CURRENT_SOURCE_DIR}/fuzz/corpus/${target})
+  set_tests_properties(FuzzReplay.${target} PROPERTIES ENVIRONMENT OMP_NUM_THREADS=1)
+endfunction()
+lit_add_fuzz_replay(fuzz_checkpoint LIBS lit_engine)
+lit_add_fuzz_replay(fuzz_image LIBS lit_engine)
+if(LIT_WITH_DDS)
+  # FuzzedDataProvider.h ships with clang's runtime (libclang-rt-dev), not with GCC
+  file(GLOB fuzzer_header_dirs /usr/lib/llvm-*/lib/clang/*/include)
+  find_path(LIT_FUZZED_DATA_PROVIDER_DIR fuzzer/FuzzedDataProvider.h PATHS ${fuzzer_header_dirs})
+  if(LIT_FUZZED_DATA_PROVIDER_DIR)
+    # only that header: clang's own stddef.h and friends next to it must not reach GCC
+    file(COPY ${LIT_FUZZED_DATA_PROVIDER_DIR}/fuzzer/FuzzedDataProvider.h DESTINATION ${CMAKE_CURRENT_BINARY_DIR}/fuzzer_include/fuzzer)
+    lit_add_fuzz_replay(fuzz_request LIBS lit_server fastrtps
+      INCLUDES ${PROJECT_SOURCE_DIR}/idl/src ${CMAKE_CURRENT_BINARY_DIR}/fuzzer_include)
+  else()
+    add_test(NAME FuzzReplay.fuzz_request COMMAND sh -c "echo 'fuzz_request replay not built: no fuzzer/FuzzedDataProvider.h (install libclang-rt-dev)'; exit 77")
+    set_tests_properties(FuzzReplay.fuzz_request PROPERTIES SKIP_RETURN_CODE 77)
+  endif()
 endif()
 if(LIT_WITH_DDS)
   lit_add_test(test_batcher SOURCES test_batcher.cpp LIBS lit_server)
