@@ -16,6 +16,13 @@ void refuse_unknown(const YAML::Node& node, const std::string& where, const std:
     }
 }
 
+// the key's value, or fallback when the key is absent. yaml-cpp's as<T>(fallback) also returns the fallback
+// when the value does not convert ("domain: seven"), which would start a server on another domain than asked.
+template <class T> T value_or(const YAML::Node& node, const char* key, const T& fallback) {
+    const YAML::Node v = node[key];
+    return v ? v.as<T>() : fallback;
+}
+
 }  // namespace
 
 ServerOptions load_server_options(const std::string& path) {
@@ -23,36 +30,36 @@ ServerOptions load_server_options(const std::string& path) {
     try {
         const YAML::Node y = YAML::LoadFile(path);
         refuse_unknown(y, path, {"server_id", "dds", "models", "batching", "status_period_ms"});
-        o.server_id = y["server_id"].as<std::string>("");
+        o.server_id = value_or(y, "server_id", o.server_id);
         if (const auto d = y["dds"]) {
             refuse_unknown(d, path + ": dds", {"vendor", "domain", "fastdds_profiles", "cyclone_config", "security_enclave"});
-            o.dds.vendor = wire::parse_vendor(d["vendor"].as<std::string>("fastdds"));
-            o.dds.domain = d["domain"].as<int>(0);
-            o.dds.fastdds_profiles = d["fastdds_profiles"].as<std::string>("");
-            o.dds.cyclone_config = d["cyclone_config"].as<std::string>("");
-            o.dds.security_enclave = d["security_enclave"].as<std::string>("");
+            o.dds.vendor = wire::parse_vendor(value_or<std::string>(d, "vendor", wire::to_string(o.dds.vendor)));
+            o.dds.domain = value_or(d, "domain", o.dds.domain);
+            o.dds.fastdds_profiles = value_or(d, "fastdds_profiles", o.dds.fastdds_profiles);
+            o.dds.cyclone_config = value_or(d, "cyclone_config", o.dds.cyclone_config);
+            o.dds.security_enclave = value_or(d, "security_enclave", o.dds.security_enclave);
         }
         if (const auto m = y["models"]) {
             refuse_unknown(m, path + ": models",
                            {"repository", "default", "watch", "watch_interval_ms", "storage", "checkpoints"});
-            o.repository = m["repository"].as<std::string>("");
-            o.default_model = m["default"].as<std::string>("");
-            o.watch = m["watch"].as<bool>(false);
-            o.watch_interval = std::chrono::milliseconds(m["watch_interval_ms"].as<int>(1000));
-            const auto storage = m["storage"].as<std::string>("copy");
+            o.repository = value_or(m, "repository", o.repository);
+            o.default_model = value_or(m, "default", o.default_model);
+            o.watch = value_or(m, "watch", o.watch);
+            o.watch_interval = std::chrono::milliseconds(value_or<int64_t>(m, "watch_interval_ms", o.watch_interval.count()));
+            const auto storage = value_or<std::string>(m, "storage", o.checkpoint_storage == CheckpointStorage::mapped ? "map" : "copy");
             if (storage != "copy" && storage != "map") throw Error(path + ": models.storage must be copy or map");
             o.checkpoint_storage = storage == "map" ? CheckpointStorage::mapped : CheckpointStorage::copied;
             for (const auto& kv : m["checkpoints"]) o.models.emplace_back(kv.first.as<std::string>(), kv.second.as<std::string>());
         }
         if (const auto b = y["batching"]) {
             refuse_unknown(b, path + ": batching", {"max_batch_size", "max_queue_delay_us", "max_queue_size", "instances"});
-            o.batching.max_batch_size = b["max_batch_size"].as<int>(o.batching.max_batch_size);
+            o.batching.max_batch_size = value_or(b, "max_batch_size", o.batching.max_batch_size);
             o.batching.max_queue_delay =
-                std::chrono::microseconds(b["max_queue_delay_us"].as<int64_t>(o.batching.max_queue_delay.count()));
-            o.batching.max_queue_size = b["max_queue_size"].as<size_t>(o.batching.max_queue_size);
-            o.batching.instances = b["instances"].as<int>(o.batching.instances);
+                std::chrono::microseconds(value_or<int64_t>(b, "max_queue_delay_us", o.batching.max_queue_delay.count()));
+            o.batching.max_queue_size = value_or(b, "max_queue_size", o.batching.max_queue_size);
+            o.batching.instances = value_or(b, "instances", o.batching.instances);
         }
-        o.status_period = std::chrono::milliseconds(y["status_period_ms"].as<int>(1000));
+        o.status_period = std::chrono::milliseconds(value_or<int64_t>(y, "status_period_ms", o.status_period.count()));
     } catch (const YAML::Exception& e) {
         throw Error(path + ": " + e.what());
     } catch (const std::invalid_argument& e) {

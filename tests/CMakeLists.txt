@@ -54,6 +54,7 @@ endif()
 if(LIT_WITH_DDS)
   lit_add_test(test_batcher SOURCES test_batcher.cpp LIBS lit_server)
   lit_add_test(test_registry SOURCES test_registry.cpp LIBS lit_server)
+  lit_add_test(test_server_config SOURCES test_server_config.cpp LIBS lit_server)
   lit_add_test(test_broker SOURCES test_broker.cpp LIBS lit_client)
   # real lit-server processes on loopback; each test on its own domain so ctest -j works
   # test_faults: kills, dead clients, overload, broken checkpoints; test_security: DDS Security with a keystore

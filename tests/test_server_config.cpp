@@ -1,0 +1,136 @@
+// test_server_config: configs/server.yaml -> ServerOptions, every key read into its field, every unknown key
+// and bad value refused with the file and the key named.
+#include "service.h"
+
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+
+namespace {
+
+namespace fs = std::filesystem;
+using lit::server::load_server_options;
+
+class ServerConfig : public ::testing::Test {
+protected:
+    void SetUp() override {
+        dir_ = fs::temp_directory_path() / ("lit_server_config_" + std::to_string(::getpid()) + "_" +
+                                            ::testing::UnitTest::GetInstance()->current_test_info()->name());
+        fs::create_directories(dir_);
+    }
+    void TearDown() override { fs::remove_all(dir_); }
+    std::string write(const std::string& text) {
+        const std::string p = (dir_ / ("s" + std::to_string(n_++) + ".yaml")).string();
+        std::ofstream(p) << text;
+        return p;
+    }
+    // the error load_server_options throws for this YAML text ("" when it loads).
+    std::string error_of(const std::string& text) {
+        try {
+            load_server_options(write(text));
+        } catch (const lit::Error& e) {
+            return e.what();
+        }
+        return "";
+    }
+    fs::path dir_;
+    int n_ = 0;
+};
+
+TEST_F(ServerConfig, EveryKeyReachesItsField) {
+    // every key at a value other than its built-in default
+    const auto o = load_server_options(write(R"(
+server_id: replica-7
+dds:
+  vendor: cyclone
+  domain: 42
+  fastdds_profiles: a/fastdds.xml
+  cyclone_config: b/cyclone.xml
+  security_enclave: keystore/enclaves/lit-server
+models:
+  repository: some/repo
+  default: small
+  watch: true
+  watch_interval_ms: 250
+  storage: map
+  checkpoints: {small: x/small.safetensors, big: y/big.safetensors}
+batching:
+  max_batch_size: 5
+  max_queue_delay_us: 1234
+  max_queue_size: 77
+  instances: 3
+status_period_ms: 4321
+)"));
+    EXPECT_EQ(o.server_id, "replica-7");
+    EXPECT_EQ(o.dds.vendor, lit::wire::Vendor::cyclone);
+    EXPECT_EQ(o.dds.domain, 42);
+    EXPECT_EQ(o.dds.fastdds_profiles, "a/fastdds.xml");
+    EXPECT_EQ(o.dds.cyclone_config, "b/cyclone.xml");
+    EXPECT_EQ(o.dds.security_enclave, "keystore/enclaves/lit-server");
+    EXPECT_EQ(o.repository, "some/repo");
+    EXPECT_EQ(o.default_model, "small");
+    EXPECT_TRUE(o.watch);
+    EXPECT_EQ(o.watch_interval, std::chrono::milliseconds(250));
+    EXPECT_EQ(o.checkpoint_storage, lit::CheckpointStorage::mapped);
+    const std::vector<std::pair<std::string, std::string>> models = {{"small", "x/small.safetensors"}, {"big", "y/big.safetensors"}};
+    EXPECT_EQ(o.models, models);  // in the file's order
+    EXPECT_EQ(o.batching.max_batch_size, 5);
+    EXPECT_EQ(o.batching.max_queue_delay, std::chrono::microseconds(1234));
+    EXPECT_EQ(o.batching.max_queue_size, 77u);
+    EXPECT_EQ(o.batching.instances, 3);
+    EXPECT_EQ(o.status_period, std::chrono::milliseconds(4321));
+}
+
+TEST_F(ServerConfig, AbsentKeysKeepTheBuiltInDefaults) {
+    const auto o = load_server_options(write("server_id: x\n"));
+    const lit::server::ServerOptions d;
+    EXPECT_EQ(o.dds.vendor, d.dds.vendor);
+    EXPECT_EQ(o.dds.domain, d.dds.domain);
+    EXPECT_EQ(o.repository, d.repository);
+    EXPECT_EQ(o.watch, d.watch);
+    EXPECT_EQ(o.checkpoint_storage, d.checkpoint_storage);
+    EXPECT_EQ(o.batching.max_batch_size, d.batching.max_batch_size);
+    EXPECT_EQ(o.batching.max_queue_delay, d.batching.max_queue_delay);
+    EXPECT_EQ(o.batching.max_queue_size, d.batching.max_queue_size);
+    EXPECT_EQ(o.batching.instances, d.batching.instances);
+    EXPECT_EQ(o.status_period, d.status_period);
+}
+
+TEST_F(ServerConfig, UnknownKeysAndBadValuesAreNamed) {
+    EXPECT_NE(error_of("sever_id: x\n").find("unknown key 'sever_id'"), std::string::npos);
+    EXPECT_NE(error_of("dds: {domian: 3}\n").find("dds: unknown key 'domian'"), std::string::npos);
+    EXPECT_NE(error_of("models: {repo: x}\n").find("models: unknown key 'repo'"), std::string::npos);
+    EXPECT_NE(error_of("batching: {max_batch: 4}\n").find("batching: unknown key 'max_batch'"), std::string::npos);
+    EXPECT_NE(error_of("models: {storage: mmap}\n").find("models.storage must be copy or map"), std::string::npos);
+    EXPECT_NE(error_of("dds: {vendor: opendds}\n").find("opendds"), std::string::npos);
+    EXPECT_NE(error_of("batching: {max_batch_size: 0}\n").find("max_batch_size must be at least 1"), std::string::npos);
+    EXPECT_NE(error_of("batching: {max_queue_size: 0}\n").find("max_queue_size must be at least 1"), std::string::npos);
+    const std::string typed = error_of("dds: {domain: seven}\n");  // yaml-cpp's conversion error, with the file
+    EXPECT_NE(typed.find(".yaml"), std::string::npos) << typed;
+    EXPECT_NE(typed.find("bad conversion"), std::string::npos) << typed;
+    const std::string missing = error_of("");  // an empty file is a valid, empty config
+    EXPECT_EQ(missing, "");
+    try {
+        load_server_options((dir_ / "absent.yaml").string());
+        ADD_FAILURE() << "a missing file was accepted";
+    } catch (const lit::Error& e) {
+        EXPECT_NE(std::string(e.what()).find("absent.yaml"), std::string::npos) << e.what();
+    }
+}
+
+TEST_F(ServerConfig, TheShippedConfigsLoad) {
+    for (const char* p : {"configs/server.yaml", "configs/server_secure.yaml"}) {
+        if (!fs::exists(p)) continue;
+        SCOPED_TRACE(p);
+        const auto o = load_server_options(p);
+        EXPECT_GE(o.batching.max_batch_size, 1);
+    }
+    const auto o = load_server_options("configs/server.yaml");  // the values docs/serving.md documents
+    EXPECT_EQ(o.batching.max_batch_size, 16);
+    EXPECT_EQ(o.batching.max_queue_delay, std::chrono::microseconds(100));
+    EXPECT_EQ(o.batching.max_queue_size, 256u);
+}
+
+}  // namespace
