@@ -1,0 +1,116 @@
+// test_tools: the engine's command-line tools run as a user runs them (child processes on tiny checkpoints),
+// their printed results compared with the engine library called directly, and their errors checked.
+#include "lit/policy.h"
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <sstream>
+
+namespace {
+
+namespace fs = std::filesystem;
+
+struct ToolRun {
+    int status = -1;  // exit status
+    std::string out;  // stdout and stderr
+};
+
+ToolRun run(const std::string& command) {
+    ToolRun r;
+    FILE* p = ::popen((command + " 2>&1").c_str(), "r");
+    if (!p) return r;
+    char buf[4096];
+    for (size_t n; (n = std::fread(buf, 1, sizeof buf, p)) > 0;) r.out.append(buf, n);
+    const int st = ::pclose(p);
+    r.status = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+    return r;
+}
+
+std::vector<uint8_t> bytes_of(const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
+class EngineTools : public ::testing::Test {
+protected:
+    void SetUp() override {
+        dir_ = fs::temp_directory_path() / ("lit_tools_" + std::to_string(::getpid()) + "_" +
+                                            ::testing::UnitTest::GetInstance()->current_test_info()->name());
+        fs::create_directories(dir_);
+    }
+    void TearDown() override { fs::remove_all(dir_); }
+    std::string path(const std::string& name) const { return (dir_ / name).string(); }
+    fs::path dir_;
+};
+
+TEST_F(EngineTools, LitCkptInitWritesWhatInfoReports) {
+    const std::string ck = path("t.safetensors");
+    const ToolRun init = run(std::string(LIT_CKPT_BIN) + " init --config configs/models/tiny.yaml --set d_model=48 --set n_latents=5 --out " + ck);
+    ASSERT_EQ(init.status, 0) << init.out;
+    const auto policy = lit::Policy::load(ck);
+    EXPECT_EQ(policy->config().d_model, 48);
+    EXPECT_EQ(policy->config().n_latents, 5);
+    const ToolRun info = run(std::string(LIT_CKPT_BIN) + " info " + ck);
+    ASSERT_EQ(info.status, 0) << info.out;
+    const auto j = nlohmann::json::parse(info.out.substr(info.out.find('{')));
+    EXPECT_EQ(j["config"]["d_model"], 48);
+    EXPECT_EQ(j["config"]["n_latents"], 5);
+    EXPECT_EQ(j["file_bytes"].get<uintmax_t>(), fs::file_size(ck));
+    EXPECT_EQ(j["metadata"]["format"], "lit-serve/1");
+    // a file that is not a checkpoint is refused, saying what it looks like
+    const ToolRun png = run(std::string(LIT_CKPT_BIN) + " info examples/obs/agentview.png");
+    EXPECT_NE(png.status, 0);
+    EXPECT_NE(png.out.find("not a safetensors file (looks like PNG)"), std::string::npos) << png.out;
+    const ToolRun bad = run(std::string(LIT_CKPT_BIN) + " init --config configs/models/tiny.yaml --set d_modle=48 --out " + path("u.safetensors"));
+    EXPECT_NE(bad.status, 0);
+    EXPECT_NE(bad.out.find("d_modle"), std::string::npos) << bad.out;
+    EXPECT_FALSE(fs::exists(path("u.safetensors")));
+}
+
+TEST_F(EngineTools, LitInferPrintsTheEnginesChunk) {
+    const std::string ck = path("t.safetensors");
+    ASSERT_EQ(run(std::string(LIT_CKPT_BIN) + " init --config configs/models/tiny.yaml --out " + ck).status, 0);
+    const std::string state = "0.1,-0.2,0.3,0,0.5,-0.1,0.04,-0.04";
+    const ToolRun r = run("OMP_NUM_THREADS=1 " + std::string(LIT_INFER_BIN) + " --checkpoint " + ck +
+                      " --image agentview=examples/obs/agentview.png --image wrist=examples/obs/wrist.png"
+                      " --instruction 'pick up the red cube' --state " + state + " --seed 11");
+    ASSERT_EQ(r.status, 0) << r.out;
+    // the reference: the library on the same bytes, built here without the tool's helpers
+    const auto agent = bytes_of("examples/obs/agentview.png"), wrist = bytes_of("examples/obs/wrist.png");
+    lit::Observation o;
+    o.images = {{"agentview", lit::ImageEncoding::png, 0, 0, agent}, {"wrist", lit::ImageEncoding::png, 0, 0, wrist}};
+    o.instruction = "pick up the red cube";
+    o.state = {0.1f, -0.2f, 0.3f, 0.0f, 0.5f, -0.1f, 0.04f, -0.04f};
+    o.seed = 11;
+    const auto want = lit::Policy::load(ck)->infer(o);
+    ASSERT_TRUE(want.ok()) << want.error;
+    std::istringstream lines(r.out);
+    int rows = 0;
+    for (std::string line; std::getline(lines, line);) {
+        int h = -1;
+        if (std::sscanf(line.c_str(), "  a[%d] =", &h) != 1) continue;
+        std::istringstream nums(line.substr(line.find('=') + 1));
+        for (int a = 0; a < want.action_dim; ++a) {
+            float x = 0;
+            ASSERT_TRUE(nums >> x) << line;
+            EXPECT_NEAR(x, want.actions[size_t(h * want.action_dim + a)], 6e-5) << line;  // printed with 4 decimals
+        }
+        ++rows;
+    }
+    EXPECT_EQ(rows, want.horizon) << r.out;
+    // a bad number names the flag and the token; the exit status says it failed
+    const ToolRun bad = run(std::string(LIT_INFER_BIN) + " --checkpoint " + ck +
+                        " --image agentview=examples/obs/agentview.png --image wrist=examples/obs/wrist.png"
+                        " --instruction x --state 0,0,zero,0,0,0,0,0");
+    EXPECT_NE(bad.status, 0);
+    EXPECT_NE(bad.out.find("--state: 'zero' is not a number"), std::string::npos) << bad.out;
+}
+
+}  // namespace
