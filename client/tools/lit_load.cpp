@@ -15,6 +15,7 @@
 #include <cmath>
 #include <cstdio>
 #include <deque>
+#include <map>
 #include <numeric>
 #include <random>
 #include <thread>
@@ -29,6 +30,7 @@ struct Sample {
     double latency_ms, queue_ms, engine_ms;  // engine_ms: this request's preprocessing + its batch's forward pass
     uint32_t batch_size;
     bool answered;  // false: the client gave up with no reply from any server
+    std::string version;  // "model@version" that answered OK (empty otherwise): confirms a hot swap from outside
 };
 
 struct Step {
@@ -52,10 +54,12 @@ nlohmann::json summarize(const Step& s) {
     double queue = 0, engine = 0, batch = 0;
     std::array<uint64_t, lit::wire::n_status_codes> counts{};
     uint64_t no_reply = 0;
+    std::map<std::string, uint64_t> versions;
     for (const auto& x : s.samples) {
         ++counts[size_t(x.status)];
         no_reply += !x.answered;
         if (x.status != lit::msg::OK) continue;
+        ++versions[x.version];
         lat.push_back(x.latency_ms);
         outside.push_back(x.latency_ms - x.engine_ms);
         queue += x.queue_ms, engine += x.engine_ms, batch += x.batch_size;
@@ -76,7 +80,8 @@ nlohmann::json summarize(const Step& s) {
                         {"engine_ms", n ? engine / n : 0.0},
                         {"outside_engine_p50_ms", pct(outside, 0.50)},
                         {"mean_batch_size", n ? batch / n : 0.0},
-                        {"no_reply", no_reply}};
+                        {"no_reply", no_reply},
+                        {"versions", versions}};  // OK replies per model@version
     for (int c = 0; c < lit::wire::n_status_codes; ++c)
         j["status"][lit::wire::to_string(lit::msg::StatusCode(c))] = counts[size_t(c)];
     return j;
@@ -85,7 +90,7 @@ nlohmann::json summarize(const Step& s) {
 Sample sample_of(const InferResult& r) {
     const auto& t = r.reply.timings();
     return {r.reply.status(), r.latency_ms, t.queue_ms(), t.preprocess_ms() + t.inference_ms(), t.batch_size(),
-            !r.reply.server_id().empty()};
+            !r.reply.server_id().empty(), r.reply.status() == lit::msg::OK ? r.reply.model() + "@" + r.reply.version() : ""};
 }
 
 // closed loop: `concurrency` threads, each sending its next request when the last one is answered.
@@ -155,7 +160,7 @@ Step engine_loop(const lit::Policy& policy, const lit::Observation& obs, int bat
         const auto results = policy.infer(b);
         const double ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
         for (const auto& r : results)
-            step.samples.push_back({r.ok() ? lit::msg::OK : lit::msg::INTERNAL, ms, 0, ms, uint32_t(batch), true});
+            step.samples.push_back({r.ok() ? lit::msg::OK : lit::msg::INTERNAL, ms, 0, ms, uint32_t(batch), true, "engine"});
     }
     step.seconds = std::chrono::duration<double>(Clock::now() - start).count();
     return step;
@@ -240,6 +245,11 @@ int main(int argc, char** argv) {
                         s.samples.size(), j["p50_ms"].get<double>(), j["p90_ms"].get<double>(),
                         j["p95_ms"].get<double>(), j["p99_ms"].get<double>(), j["throughput_rps"].get<double>(),
                         j["mean_batch_size"].get<double>(), status.c_str());
+            if (j["versions"].size() > 1 || s.mode != "engine") {
+                std::string versions;
+                for (const auto& [k, v] : j["versions"].items()) versions += " " + k + "=" + std::to_string(v.get<uint64_t>());
+                std::printf("        answered by:%s\n", versions.empty() ? " (none)" : versions.c_str());
+            }
             all.push_back(j);
         }
         if (!json_out.empty()) std::ofstream(json_out) << all.dump(2) << "\n";

@@ -470,6 +470,7 @@ TEST(Tools, LitLoadLitClientAndLitAdminAgainstAServer) {
         EXPECT_GT(s["start_unix_s"].get<double>(), 1.6e9);
         EXPECT_GT(s["p99_ms"].get<double>(), 0.0);
         EXPECT_GE(s["p99_ms"].get<double>(), s["p50_ms"].get<double>());
+        EXPECT_EQ(s["versions"], nlohmann::json({{"tiny@" + repo.version, 20}}));  // who answered, per version
     }
     std::ifstream in(csv);
     std::string header, line;
