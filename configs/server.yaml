@@ -20,4 +20,9 @@ batching:                     # Triton's dynamic batcher semantics
   max_queue_delay_us: 100     # a lone request waits this long for company; under load batches form anyway
   max_queue_size: 256         # BUSY beyond this
   instances: 1                # batch worker threads; the engine already uses every core in one batch
+limits:                       # checked on arrival, before any decoding: INVALID_ARGUMENT naming the bound
+  max_instruction_bytes: 1024
+  max_image_bytes: 4194304      # per camera, encoded or raw
+  max_image_side: 1024          # width and height of a raw RGB8 image
+  max_images: 8
 status_period_ms: 1000

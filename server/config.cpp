@@ -29,7 +29,7 @@ ServerOptions load_server_options(const std::string& path) {
     ServerOptions o;
     try {
         const YAML::Node y = YAML::LoadFile(path);
-        refuse_unknown(y, path, {"server_id", "dds", "models", "batching", "status_period_ms"});
+        refuse_unknown(y, path, {"server_id", "dds", "models", "batching", "limits", "status_period_ms"});
         o.server_id = value_or(y, "server_id", o.server_id);
         if (const auto d = y["dds"]) {
             refuse_unknown(d, path + ": dds", {"vendor", "domain", "fastdds_profiles", "cyclone_config", "security_enclave"});
@@ -58,6 +58,13 @@ ServerOptions load_server_options(const std::string& path) {
                 std::chrono::microseconds(value_or<int64_t>(b, "max_queue_delay_us", o.batching.max_queue_delay.count()));
             o.batching.max_queue_size = value_or(b, "max_queue_size", o.batching.max_queue_size);
             o.batching.instances = value_or(b, "instances", o.batching.instances);
+        }
+        if (const auto l = y["limits"]) {
+            refuse_unknown(l, path + ": limits", {"max_instruction_bytes", "max_image_bytes", "max_image_side", "max_images"});
+            o.limits.max_instruction_bytes = value_or(l, "max_instruction_bytes", o.limits.max_instruction_bytes);
+            o.limits.max_image_bytes = value_or(l, "max_image_bytes", o.limits.max_image_bytes);
+            o.limits.max_image_side = value_or(l, "max_image_side", o.limits.max_image_side);
+            o.limits.max_images = value_or(l, "max_images", o.limits.max_images);
         }
         o.status_period = std::chrono::milliseconds(value_or<int64_t>(y, "status_period_ms", o.status_period.count()));
     } catch (const YAML::Exception& e) {

@@ -124,7 +124,7 @@ void Server::on_request(const msg::Request& r) {
                                arrival);
         item.deadline = arrival + std::chrono::nanoseconds(left_ns);
     }
-    if (auto problem = wire::check_request(model->info, r); !problem.empty())
+    if (auto problem = wire::check_request(model->info, r, o_.limits); !problem.empty())
         return reply_error(r, msg::INVALID_ARGUMENT, std::move(problem), arrival);
     if (!queue_->submit(item))
         reply_error(r, msg::BUSY,

@@ -33,6 +33,7 @@ struct ServerOptions {
     CheckpointStorage checkpoint_storage = CheckpointStorage::copied;
     std::chrono::milliseconds watch_interval{1000};
     BatcherOptions batching;
+    wire::RequestLimits limits;  // refused on arrival with INVALID_ARGUMENT naming the bound
     std::chrono::milliseconds status_period{1000};
 };
 

@@ -61,6 +61,11 @@ batching:
   max_queue_delay_us: 1234
   max_queue_size: 77
   instances: 3
+limits:
+  max_instruction_bytes: 64
+  max_image_bytes: 1000
+  max_image_side: 20
+  max_images: 3
 status_period_ms: 4321
 )"));
     EXPECT_EQ(o.server_id, "replica-7");
@@ -80,7 +85,53 @@ status_period_ms: 4321
     EXPECT_EQ(o.batching.max_queue_delay, std::chrono::microseconds(1234));
     EXPECT_EQ(o.batching.max_queue_size, 77u);
     EXPECT_EQ(o.batching.instances, 3);
+    EXPECT_EQ(o.limits.max_instruction_bytes, 64u);
+    EXPECT_EQ(o.limits.max_image_bytes, 1000u);
+    EXPECT_EQ(o.limits.max_image_side, 20u);
+    EXPECT_EQ(o.limits.max_images, 3u);
     EXPECT_EQ(o.status_period, std::chrono::milliseconds(4321));
+}
+
+// a request that passes every check of check_request for a two-camera model with 8-D state
+lit::msg::Request good_request() {
+    lit::msg::Request r;
+    r.instruction("pick up the red cube");
+    r.state(std::vector<float>(8, 0.0f));
+    for (const char* cam : {"agentview", "wrist"}) {
+        lit::msg::Image img;
+        img.camera(cam), img.encoding(lit::msg::RAW_RGB8), img.width(16), img.height(16);
+        img.data(std::vector<uint8_t>(16 * 16 * 3, 7));
+        r.images().push_back(img);
+    }
+    return r;
+}
+
+TEST(RequestLimits, EachBoundIsCheckedBeforeAnyWorkAndNamed) {
+    lit::msg::ModelInfo info;
+    info.state_dim(8), info.cameras({"agentview", "wrist"});
+    lit::wire::RequestLimits lim;
+    lim.max_instruction_bytes = 32, lim.max_image_bytes = 16 * 16 * 3, lim.max_image_side = 16, lim.max_images = 2;
+    EXPECT_EQ(lit::wire::check_request(info, good_request(), lim), "");  // exactly at every bound passes
+    auto r = good_request();
+    r.instruction(std::string(33, 'a'));
+    EXPECT_NE(lit::wire::check_request(info, r, lim).find("33 bytes, over the limit of 32 (limits.max_instruction_bytes)"),
+              std::string::npos);
+    r = good_request();
+    r.images().push_back(r.images()[0]);
+    EXPECT_NE(lit::wire::check_request(info, r, lim).find("3 images, over the limit of 2"), std::string::npos);
+    r = good_request();
+    r.images()[1].encoding(lit::msg::PNG), r.images()[1].data(std::vector<uint8_t>(16 * 16 * 3 + 1, 0));
+    EXPECT_NE(lit::wire::check_request(info, r, lim).find("camera 'wrist': 769 bytes of image data, over the limit of 768"),
+              std::string::npos);
+    r = good_request();
+    r.images()[0].width(17), r.images()[0].height(1), r.images()[0].data(std::vector<uint8_t>(17 * 3, 0));
+    EXPECT_NE(lit::wire::check_request(info, r, lim).find("raw image of 17x1, over the limit of 16 pixels a side"),
+              std::string::npos);
+    // the built-in defaults admit the 256x256 raw images clients send and refuse a 10 MB instruction
+    r = good_request();
+    EXPECT_EQ(lit::wire::check_request(info, r), "");
+    r.instruction(std::string(10 << 20, 'a'));
+    EXPECT_NE(lit::wire::check_request(info, r).find("limits.max_instruction_bytes"), std::string::npos);
 }
 
 TEST_F(ServerConfig, AbsentKeysKeepTheBuiltInDefaults) {

@@ -64,7 +64,23 @@ const char* to_string(msg::StatusCode s) {
     return "?";
 }
 
-std::string check_request(const msg::ModelInfo& model, const msg::Request& r) {
+std::string check_request(const msg::ModelInfo& model, const msg::Request& r, const RequestLimits& limits) {
+    if (r.instruction().size() > limits.max_instruction_bytes)
+        return "the instruction has " + std::to_string(r.instruction().size()) + " bytes, over the limit of " +
+               std::to_string(limits.max_instruction_bytes) + " (limits.max_instruction_bytes)";
+    if (r.images().size() > limits.max_images)
+        return std::to_string(r.images().size()) + " images, over the limit of " + std::to_string(limits.max_images) +
+               " (limits.max_images)";
+    for (const auto& img : r.images()) {
+        if (img.data().size() > limits.max_image_bytes)
+            return "camera '" + img.camera() + "': " + std::to_string(img.data().size()) +
+                   " bytes of image data, over the limit of " + std::to_string(limits.max_image_bytes) +
+                   " (limits.max_image_bytes)";
+        if (img.encoding() == msg::RAW_RGB8 && (img.width() > limits.max_image_side || img.height() > limits.max_image_side))
+            return "camera '" + img.camera() + "': raw image of " + std::to_string(img.width()) + "x" +
+                   std::to_string(img.height()) + ", over the limit of " + std::to_string(limits.max_image_side) +
+                   " pixels a side (limits.max_image_side)";
+    }
     if (r.state().size() != model.state_dim())
         return "state has " + std::to_string(r.state().size()) + " values, expected " + std::to_string(model.state_dim());
     for (const auto& img : r.images()) {

@@ -113,9 +113,19 @@ std::shared_ptr<Participant> make_cyclone_participant(const Options& options);
 const char* to_string(msg::StatusCode s);
 constexpr int n_status_codes = 6;
 
-// checks a request against a model's metadata without decoding anything: cameras, sizes, state length.
-// Returns the problem or empty. Clients run it before sending, the server on arrival; the engine checks the rest.
-std::string check_request(const msg::ModelInfo& model, const msg::Request& request);
+// bounds on what one request may ask of the server, checked on arrival before any work (decoding, tokenising),
+// so that one client cannot occupy the batch worker for everyone (configs/server.yaml, `limits`).
+struct RequestLimits {
+    size_t max_instruction_bytes = 1024;   // instructions are a sentence; the model reads max_lang_tokens words
+    size_t max_image_bytes = 4u << 20;     // per camera, encoded or raw
+    uint32_t max_image_side = 1024;        // declared width and height of a raw image
+    size_t max_images = 8;                 // camera images in one request
+};
+
+// checks a request against a model's metadata and the limits without decoding anything: sizes first, then
+// cameras, state length. Returns the problem (naming the bound) or empty. Clients run it before sending, the
+// server on arrival; the engine checks the rest.
+std::string check_request(const msg::ModelInfo& model, const msg::Request& request, const RequestLimits& limits = {});
 
 // nanoseconds since the epoch on the system clock, the time base of Request::deadline_ns.
 int64_t now_ns();
