@@ -29,9 +29,12 @@ double mean_abs_diff(const std::vector<uint8_t>& a, const std::vector<uint8_t>& 
     return s / a.size();
 }
 
+// the scene an instance perturbs.
+Scene nominal_scene(const Instance& inst) { return make_episode(find_task(inst.task), inst.seed).scene; }
+
 // first observation of the nominal episode and of the perturbed one (sensor noise applied as the loop does).
 std::pair<Obs, Obs> first_frames(Env& env, const Instance& inst) {
-    env.load(make_episode(find_task(inst.task), inst.seed).scene);
+    env.load(nominal_scene(inst));
     Obs nominal = env.observe();
     Episode ep = instantiate(inst);
     env.load(ep.scene);
@@ -45,8 +48,6 @@ std::vector<float> start_state(Env& env, const Scene& scene) {
     env.load(scene);
     return env.full_state();
 }
-
-Scene nominal_scene(const Instance& inst) { return make_episode(find_task(inst.task), inst.seed).scene; }
 
 TEST(SimPerturb, ManifestIsDeterministicAndComplete) {
     auto tasks = suite_tasks("goal");
@@ -73,7 +74,7 @@ TEST(SimPerturb, CameraMovesOnlyTheAgentview) {
     for (const auto& inst : instances("camera")) {
         auto [nominal, perturbed] = first_frames(env, inst);
         cam = mj_name2id(env.model(), mjOBJ_CAMERA, "agentview");
-        Scene s = make_episode(find_task(inst.task), inst.seed).scene;
+        Scene s = nominal_scene(inst);
         Vec3 pos, x, y;
         camera_pose(s.agentview, pos, x, y);
         const double* moved = env.model()->cam_pos + 3 * cam;
@@ -101,7 +102,7 @@ TEST(SimPerturb, CameraMovesOnlyTheAgentview) {
 TEST(SimPerturb, RobotInitMovesTheStartPoseByTheLevel) {
     Env env(0);
     for (const auto& inst : instances("robot_init")) {
-        env.load(make_episode(find_task(inst.task), inst.seed).scene);
+        env.load(nominal_scene(inst));
         Obs nominal = env.observe_state();
         env.load(instantiate(inst).scene);
         Obs moved = env.observe_state();

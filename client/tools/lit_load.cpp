@@ -245,7 +245,7 @@ int main(int argc, char** argv) {
                         s.samples.size(), j["p50_ms"].get<double>(), j["p90_ms"].get<double>(),
                         j["p95_ms"].get<double>(), j["p99_ms"].get<double>(), j["throughput_rps"].get<double>(),
                         j["mean_batch_size"].get<double>(), status.c_str());
-            if (j["versions"].size() > 1 || s.mode != "engine") {
+            if (s.mode != "engine") {  // in process there is no server to name
                 std::string versions;
                 for (const auto& [k, v] : j["versions"].items()) versions += " " + k + "=" + std::to_string(v.get<uint64_t>());
                 std::printf("        answered by:%s\n", versions.empty() ? " (none)" : versions.c_str());

@@ -146,10 +146,14 @@ TrainResult run_training(const TrainConfig& cfg, const TrainOptions& opt) {
         log = read_log(log_path, st.at("step").get<int64_t>());
         if (writer) write_log(log_path, log);
     } else {
-        const std::string& vocab_source = !cfg.init.empty() ? cfg.init : cfg.backbone_init;
-        vocab = vocab_source.empty() ? data.build_vocabulary() : checkpoint_vocabulary(Checkpoint::open(vocab_source));
-        norm = cfg.init.empty() ? data.compute_statistics()
-                                : normalization_from_json(metadata_json(Checkpoint::open(cfg.init), "normalization"));
+        if (!cfg.init.empty()) {  // the policy continues: its inputs keep their meaning
+            const Checkpoint init = Checkpoint::open(cfg.init);
+            vocab = checkpoint_vocabulary(init);
+            norm = normalization_from_json(metadata_json(init, "normalization"));
+        } else {
+            vocab = cfg.backbone_init.empty() ? data.build_vocabulary() : checkpoint_vocabulary(Checkpoint::open(cfg.backbone_init));
+            norm = data.compute_statistics();
+        }
         if (writer) fs::remove(log_path);
     }
     data.set_vocabulary(vocab);

@@ -44,8 +44,9 @@ struct TrainResult {
     int64_t skipped_steps = 0;  // updates skipped for a non-finite loss or gradient (logged as warnings)
 };
 
-// the model of stage k: fresh DiT-style initialisation from the run's seed, every tensor from init (stage 0), the backbone from backbone_init if
-// given, then the backbone and expert carried over from the previous stage (the paper's Stage 2 start).
+// the model of stage k: fresh DiT-style initialisation from the run's seed, every tensor from init (stage 0) or
+// the backbone from backbone_init if given, then the backbone and expert carried over from the previous stage
+// (the paper's Stage 2 start).
 TorchPolicy build_stage_model(const TrainConfig& cfg, int stage, int vocab_size, TorchPolicy* previous);
 
 // peak lr * linear warm-up, then cosine decay to min_lr_ratio * lr over the stage.
