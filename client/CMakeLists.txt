@@ -8,6 +8,6 @@ target_link_libraries(lit_client PUBLIC lit_wire nlohmann_json::nlohmann_json)
 foreach(tool lit-client lit-load lit-admin lit-echo)
   string(REPLACE "-" "_" src ${tool})
   add_executable(${tool} tools/${src}.cpp)
-  target_link_libraries(${tool} PRIVATE lit_client CLI11::CLI11)
+  target_link_libraries(${tool} PRIVATE lit_client lit_cli)
 endforeach()
 target_link_libraries(lit-load PRIVATE lit_engine)  # --engine: the engine alone, for comparison

@@ -20,9 +20,14 @@ batching:                     # Triton's dynamic batcher semantics
   max_queue_delay_us: 100     # a lone request waits this long for company; under load batches form anyway
   max_queue_size: 256         # BUSY beyond this
   instances: 1                # batch worker threads; the engine already uses every core in one batch
+  engine_threads: auto        # OpenMP threads per batch: auto = the cores other processes leave free (re-measured
+                              # every second); a count fixes it, as OMP_NUM_THREADS does
 limits:                       # checked on arrival, before any decoding: INVALID_ARGUMENT naming the bound
   max_instruction_bytes: 1024
   max_image_bytes: 4194304      # per camera, encoded or raw
   max_image_side: 1024          # width and height of a raw RGB8 image
   max_images: 8
+http:                         # /healthz, /readyz, /metrics (Prometheus), /v1/models (docs/serving.md)
+  address: 127.0.0.1          # 0.0.0.0 to be scraped from other hosts
+  port: 8090                  # 0: off; each server on a host needs its own
 status_period_ms: 1000

@@ -30,6 +30,8 @@ add_library(lit_wire
 # generated code is not ours to warn about
 set_source_files_properties(${GEN_FAST} ${GEN_CYC} PROPERTIES COMPILE_OPTIONS "-w")
 target_include_directories(lit_wire PUBLIC include ${GEN})
+# shipped configs (QoS profiles) are found from any working directory (resolve_shipped_path)
+target_compile_definitions(lit_wire PRIVATE LIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_link_libraries(lit_wire
   PUBLIC fastcdr
   PRIVATE fastrtps CycloneDDS::ddsc spdlog::spdlog)

@@ -10,6 +10,7 @@ add_library(lit_engine
   src/noise.cpp
   src/policy.cpp
   src/random_init.cpp
+  src/threads.cpp
 )
 target_include_directories(lit_engine
   PUBLIC include
@@ -24,7 +25,7 @@ else()
 endif()
 
 add_executable(lit-ckpt tools/lit_ckpt.cpp)
-target_link_libraries(lit-ckpt PRIVATE lit_engine CLI11::CLI11)
+target_link_libraries(lit-ckpt PRIVATE lit_engine lit_cli)
 
 add_executable(lit-infer tools/lit_infer.cpp)
-target_link_libraries(lit-infer PRIVATE lit_engine CLI11::CLI11)
+target_link_libraries(lit-infer PRIVATE lit_engine lit_cli)

@@ -24,7 +24,7 @@ trap cleanup EXIT
 
 serve() {  # serve <domain> <extra lit-server flags...>
   local domain=$1; shift
-  "$build/server/lit-server" --config configs/server.yaml --vendor "$vendor" --domain "$domain" --repository "$out/repo" \
+  "$build/server/lit-server" --config configs/server.yaml --http-port 0 --vendor "$vendor" --domain "$domain" --repository "$out/repo" \
     --log-level warn "$@" & pids+=($!)
 }
 serve "$base" --max-batch-size 32 --max-queue-delay-us 100

@@ -10,6 +10,8 @@ packages=(
   libtorch-dev libhdf5-dev libgloo-dev  # libgloo-dev: the headers of c10d's ProcessGroupGloo (data-parallel lit-train)
   # DDS, both vendors (with their DDS Security plugins: built into libfastrtps, libddsc0debian for Cyclone)
   libfastrtps-dev libfastcdr-dev fastddsgen fastdds-tools cyclonedds-dev cyclonedds-tools
+  # the server's HTTP endpoints (health, Prometheus metrics); prometheus itself for promtool and the scrape test
+  prometheus-cpp-dev libcpp-httplib-dev prometheus
   # simulation (libqhull-dev: mujoco's CMake target names its include dir; libgl1-mesa-dri: llvmpipe for EGL)
   libmujoco-dev libqhull-dev libegl-dev libegl-mesa0 libgl-dev libgl1-mesa-dri
   # tests and benchmarks

@@ -1,7 +1,8 @@
 # lit-server: registry, batcher, service, control; DDS only through lit_wire.
-add_library(lit_server request.cpp registry.cpp stats.cpp control.cpp service.cpp config.cpp)
+add_library(lit_server request.cpp registry.cpp stats.cpp control.cpp service.cpp config.cpp metrics.cpp http.cpp)
 target_include_directories(lit_server PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(lit_server PUBLIC lit_engine lit_wire spdlog::spdlog PRIVATE yaml-cpp)
+target_link_libraries(lit_server PUBLIC lit_engine lit_wire spdlog::spdlog prometheus-cpp::core
+  PRIVATE yaml-cpp PkgConfig::HTTPLIB)
 
 add_executable(lit-server main.cpp)
-target_link_libraries(lit-server PRIVATE lit_server CLI11::CLI11)
+target_link_libraries(lit-server PRIVATE lit_server lit_cli)

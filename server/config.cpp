@@ -29,7 +29,7 @@ ServerOptions load_server_options(const std::string& path) {
     ServerOptions o;
     try {
         const YAML::Node y = YAML::LoadFile(path);
-        refuse_unknown(y, path, {"server_id", "dds", "models", "batching", "limits", "status_period_ms"});
+        refuse_unknown(y, path, {"server_id", "dds", "models", "batching", "limits", "http", "status_period_ms"});
         o.server_id = value_or(y, "server_id", o.server_id);
         if (const auto d = y["dds"]) {
             refuse_unknown(d, path + ": dds", {"vendor", "domain", "fastdds_profiles", "cyclone_config", "security_enclave"});
@@ -52,12 +52,21 @@ ServerOptions load_server_options(const std::string& path) {
             for (const auto& kv : m["checkpoints"]) o.models.emplace_back(kv.first.as<std::string>(), kv.second.as<std::string>());
         }
         if (const auto b = y["batching"]) {
-            refuse_unknown(b, path + ": batching", {"max_batch_size", "max_queue_delay_us", "max_queue_size", "instances"});
+            refuse_unknown(b, path + ": batching", {"max_batch_size", "max_queue_delay_us", "max_queue_size", "instances", "engine_threads"});
             o.batching.max_batch_size = value_or(b, "max_batch_size", o.batching.max_batch_size);
             o.batching.max_queue_delay =
                 std::chrono::microseconds(value_or<int64_t>(b, "max_queue_delay_us", o.batching.max_queue_delay.count()));
             o.batching.max_queue_size = value_or(b, "max_queue_size", o.batching.max_queue_size);
             o.batching.instances = value_or(b, "instances", o.batching.instances);
+            if (b["engine_threads"])
+                o.engine_threads = parse_threads(value_or<std::string>(b, "engine_threads", "auto"),
+                                                 path + ": batching.engine_threads");
+        }
+        if (const auto h = y["http"]) {
+            refuse_unknown(h, path + ": http", {"address", "port"});
+            o.http_address = value_or(h, "address", o.http_address);
+            o.http_port = value_or(h, "port", o.http_port);
+            if (o.http_port < 0 || o.http_port > 65535) throw Error(path + ": http.port must be 0 (off) to 65535");
         }
         if (const auto l = y["limits"]) {
             refuse_unknown(l, path + ": limits", {"max_instruction_bytes", "max_image_bytes", "max_image_side", "max_images"});

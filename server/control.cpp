@@ -20,7 +20,26 @@ std::string checkpoint_to_load(const std::string& repository, const std::string&
         return !repository.empty() && !ec && path_inside(root, old->path) ? path_in_repository(repository, old->path)
                                                                           : old->path;
     }
-    return path_in_repository(repository, path.empty() ? name + ".safetensors" : path);
+    const std::string own = name + ".safetensors";
+    std::string real;
+    try {
+        real = path_in_repository(repository, path.empty() ? own : path);
+    } catch (const Error& e) {
+        if (repository.empty() || path.empty()) throw;
+        // say how to serve it: the repository only takes files under the model's own name
+        throw Error(std::string(e.what()) + "; copy it in under the model's name first (cp " + path + " " +
+                    repository + "/." + own + ".part && mv " + repository + "/." + own + ".part " + repository + "/" +
+                    own + "), then load " + name + " without --path");
+    }
+    // the repository serves each of its top-level .safetensors files as the model of that file's name: loading
+    // one under another name would serve it twice (files in subfolders, or of other extensions, are not scanned)
+    const fs::path root = fs::canonical(repository);
+    for (fs::path p : {fs::path(real), (fs::path(path).is_absolute() ? fs::path(path) : root / path).lexically_normal()})
+        if (p.parent_path() == root && p.extension() == ".safetensors" && p.filename() != own)
+            throw Error(path + " is served by the repository as model '" + p.stem().string() + "'; to serve it as '" +
+                        name + "', move it to " + repository + "/" + own + " (mv is atomic), or load it as '" +
+                        p.stem().string() + "'");
+    return real;
 }
 
 }  // namespace

@@ -3,16 +3,16 @@
 // Command-line flags override the YAML. SIGTERM or SIGINT: finish queued work, then exit.
 #include "service.h"
 
-#include <CLI/CLI.hpp>
+#include "lit/cli.h"
 #include <spdlog/spdlog.h>
 
 #include <csignal>
 
 int main(int argc, char** argv) {
     CLI::App app{"lit-server: serve LIT policies over DDS"};
-    std::string config, vendor, fastdds_profiles, cyclone_config, security_enclave, repository, server_id, log_level = "info";
+    std::string http_address, engine_threads, config, vendor, fastdds_profiles, cyclone_config, security_enclave, repository, server_id, log_level = "info";
     std::vector<std::string> models;
-    int domain = -1, max_batch = 0, max_queue = 0, instances = 0;
+    int domain = -1, max_batch = 0, max_queue = 0, instances = 0, http_port = -1;
     int64_t max_delay_us = -1;
     bool watch = false;
     app.add_option("--config", config, "server YAML (configs/server.yaml)");
@@ -28,9 +28,14 @@ int main(int argc, char** argv) {
     app.add_option("--max-queue-delay-us", max_delay_us);
     app.add_option("--max-queue-size", max_queue);
     app.add_option("--instances", instances, "batch worker threads");
+    app.add_option("--threads", engine_threads,
+                   "engine threads per batch: auto (the cores other processes leave free, re-measured every second) "
+                   "or a count; OMP_NUM_THREADS also fixes it");
+    app.add_option("--http-address", http_address, "address of the HTTP endpoints (health, metrics)");
+    app.add_option("--http-port", http_port, "port of the HTTP endpoints; 0 turns them off")->check(CLI::Range(0, 65535));
     app.add_flag("--watch", watch, "reload repository checkpoints that change");
     app.add_option("--log-level", log_level, "trace, debug, info, warn, error");
-    CLI11_PARSE(app, argc, argv);
+    LIT_CLI_PARSE(app, argc, argv);
     spdlog::set_level(spdlog::level::from_str(log_level));
 
     // block the stop signals before any thread starts, so only sigwait below receives them
@@ -58,6 +63,9 @@ int main(int argc, char** argv) {
         if (max_delay_us >= 0) o.batching.max_queue_delay = std::chrono::microseconds(max_delay_us);
         if (max_queue > 0) o.batching.max_queue_size = size_t(max_queue);
         if (instances > 0) o.batching.instances = instances;
+        if (!http_address.empty()) o.http_address = http_address;
+        if (http_port >= 0) o.http_port = http_port;
+        if (!engine_threads.empty()) o.engine_threads = lit::parse_threads(engine_threads, "--threads");
         o.watch |= watch;
 
         lit::server::Server server(std::move(o));

@@ -63,17 +63,34 @@ std::shared_ptr<const Model> Registry::load(const std::string& name, const std::
     m->path = path;
     // the engine checks the size and tensor-count limits before reading; hashing only after, so an oversized
     // file is not read through. Throws Error naming the problem; the old version stays.
-    m->policy = Policy::load(path, limits_, storage_);
-    m->version = content_hash(path);
+    try {
+        m->policy = Policy::load(path, limits_, storage_);
+        m->version = content_hash(path);
+    } catch (...) {
+        tell(name, Event::refused, "");
+        throw;
+    }
     m->info = info_of(*m);
-    std::lock_guard lock(mutex_);
-    models_[name] = m;
+    m->loaded_at = std::chrono::system_clock::now();
+    bool swapped;
+    {
+        std::lock_guard lock(mutex_);
+        auto& slot = models_[name];
+        swapped = slot != nullptr;
+        slot = m;
+    }
+    tell(name, swapped ? Event::swapped : Event::loaded, m->version);
     return m;
 }
 
 bool Registry::unload(const std::string& name) {
-    std::lock_guard lock(mutex_);
-    return models_.erase(name) > 0;
+    bool gone;
+    {
+        std::lock_guard lock(mutex_);
+        gone = models_.erase(name) > 0;
+    }
+    if (gone) tell(name, Event::unloaded, "");
+    return gone;
 }
 
 std::vector<std::shared_ptr<const Model>> Registry::list() const {
@@ -110,7 +127,9 @@ Registry::ScanResult Registry::scan(const std::string& dir) {
     std::error_code ec;
     for (const auto& entry : fs::directory_iterator(dir, ec)) {
         if (entry.path().extension() != ".safetensors" || !entry.is_regular_file()) continue;
-        const std::string name = entry.path().stem().string(), path = entry.path().string();
+        // absolute: path_in_repository takes a relative path from the repository, and entry paths of a relative
+        // repository (models/repo) already start with it
+        const std::string name = entry.path().stem().string(), path = fs::absolute(entry.path()).string();
         // each file state is tried once: a broken file is reported once, not every scan
         const Stamp stamp{entry.last_write_time(ec), entry.file_size(ec)};
         if (ec || seen_[path] == stamp) continue;

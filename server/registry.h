@@ -6,7 +6,9 @@
 #include "lit/policy.h"
 #include "lit/wire.h"
 
+#include <chrono>
 #include <filesystem>
+#include <functional>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -21,6 +23,7 @@ struct Model {
     std::string path;
     std::shared_ptr<const Policy> policy;
     msg::ModelInfo info;  // what clients see in the metadata
+    std::chrono::system_clock::time_point loaded_at;
 };
 
 using lit::content_hash;  // the model version clients see (lit/checkpoint.h)
@@ -50,6 +53,10 @@ public:
     std::vector<std::shared_ptr<const Model>> list() const;
     std::vector<msg::ModelInfo> infos() const;
     std::vector<std::string> names() const;
+    // told of every load, swap, refusal and unload, after the registry changed (no lock held); set before use
+    enum class Event { loaded, swapped, refused, unloaded };
+    using Observer = std::function<void(const std::string& name, Event event, const std::string& version)>;
+    void observe(Observer observer) { observer_ = std::move(observer); }
     void set_default(const std::string& name);
     std::string default_name() const;  // the configured default, else the first model by name
 
@@ -70,6 +77,10 @@ private:
     std::string default_;
     using Stamp = std::pair<std::filesystem::file_time_type, uintmax_t>;  // mtime, size
     std::map<std::string, Stamp> seen_;  // scan() only (control thread)
+    Observer observer_;
+    void tell(const std::string& name, Event e, const std::string& version) const {
+        if (observer_) observer_(name, e, version);
+    }
 };
 
 }  // namespace lit::server

@@ -4,6 +4,7 @@
 #include "control.h"
 #include "request.h"
 
+#include <nlohmann/json.hpp>
 #include <spdlog/spdlog.h>
 #include <unistd.h>
 
@@ -35,6 +36,14 @@ std::string joined(const std::vector<std::string>& v) {
 
 Server::Server(ServerOptions options) : o_(std::move(options)) {
     if (o_.server_id.empty()) o_.server_id = default_server_id();
+    registry_.observe([this](const std::string& name, Registry::Event e, const std::string& version) {
+        switch (e) {
+            case Registry::Event::loaded: return metrics_.loaded(name, version, false);
+            case Registry::Event::swapped: return metrics_.loaded(name, version, true);
+            case Registry::Event::refused: return metrics_.load_failed(name);
+            case Registry::Event::unloaded: return metrics_.unloaded(name);
+        }
+    });
     if (!o_.repository.empty())
         for (const auto& e : registry_.scan(o_.repository).errors) spdlog::error("model refused: {}", e);
     for (const auto& [name, path] : o_.models) registry_.load(name, path);  // a named checkpoint must load
@@ -43,6 +52,8 @@ Server::Server(ServerOptions options) : o_(std::move(options)) {
     if (!o_.default_model.empty() && !registry_.get(o_.default_model))
         throw Error("default model '" + o_.default_model + "' is not loaded");
     for (const auto& m : registry_.list()) spdlog::info("serving {} version {} from {}", m->name, m->version, m->path);
+    threads_ = std::make_unique<EngineThreads>(o_.engine_threads);
+    spdlog::info("{}", threads_->describe());
 
     dds_ = wire::Participant::create(o_.dds);
     replies_ = dds_->writer<msg::Reply>();
@@ -55,7 +66,7 @@ Server::Server(ServerOptions options) : o_(std::move(options)) {
             reply_error(i.job.request, msg::DEADLINE_EXCEEDED,
                         "deadline passed after " + std::to_string(ms_between(i.arrival, Clock::now())) +
                             " ms in the queue",
-                        i.arrival);
+                        i.arrival, i.model);
         });
     publish_metadata();
     control_thread_ = std::thread([this] { control_loop(); });
@@ -70,6 +81,12 @@ Server::Server(ServerOptions options) : o_(std::move(options)) {
     spdlog::info("{} ready on {} domain {}: max_batch_size {}, max_queue_delay {} us, max_queue_size {}", o_.server_id,
                  wire::to_string(o_.dds.vendor), o_.dds.domain, o_.batching.max_batch_size,
                  o_.batching.max_queue_delay.count(), o_.batching.max_queue_size);
+    if (o_.http_port > 0) {
+        http_ = std::make_unique<HttpEndpoints>(
+            o_.http_address, o_.http_port,
+            HttpHandlers{[this] { return not_ready(); }, [this] { return metrics_text(); }, [this] { return models_json(); }});
+        spdlog::info("http: /healthz /readyz /metrics /v1/models on {}:{}", o_.http_address, o_.http_port);
+    }
 }
 
 Server::~Server() { shutdown(); }
@@ -90,6 +107,7 @@ void Server::shutdown() {
         control_requests_.reset();
         replies_->flush(1000);
         control_replies_->flush(1000);
+        http_.reset();  // /readyz said "draining" until here
         const auto c = stats_.counts();
         spdlog::info("{} stopped: {} OK, {} errors", o_.server_id, c[msg::OK],
                      c[msg::INVALID_ARGUMENT] + c[msg::UNKNOWN_MODEL] + c[msg::BUSY] + c[msg::DEADLINE_EXCEEDED] +
@@ -121,38 +139,47 @@ void Server::on_request(const msg::Request& r) {
         if (left_ns <= 0)
             return reply_error(r, msg::DEADLINE_EXCEEDED,
                                "deadline passed " + std::to_string(double(-left_ns) / 1e6) + " ms before arrival",
-                               arrival);
+                               arrival, model->name);
         item.deadline = arrival + std::chrono::nanoseconds(left_ns);
     }
     if (auto problem = wire::check_request(model->info, r, o_.limits); !problem.empty())
-        return reply_error(r, msg::INVALID_ARGUMENT, std::move(problem), arrival);
+        return reply_error(r, msg::INVALID_ARGUMENT, std::move(problem), arrival, model->name);
     if (!queue_->submit(item))
         reply_error(r, msg::BUSY,
                     closed_ ? "server is shutting down"
                             : "queue full (" + std::to_string(o_.batching.max_queue_size) + " requests waiting)",
-                    arrival);
+                    arrival, model->name);
 }
 
 // batch worker: one engine pass; the version taken here answers the whole batch, even if swapped meanwhile.
 void Server::run_batch(std::vector<Queue::Item>&& batch) {
     const auto start = Clock::now();
+    in_flight_ += batch.size();
+    struct Leave {
+        std::atomic<size_t>& n;
+        size_t k;
+        ~Leave() { n -= k; }
+    } leave{in_flight_, batch.size()};
     const auto model = registry_.get(batch.front().model);
     if (!model) {
         for (auto& i : batch)
-            reply_error(i.job.request, msg::UNKNOWN_MODEL, "model '" + i.model + "' was unloaded", i.arrival);
+            reply_error(i.job.request, msg::UNKNOWN_MODEL, "model '" + i.model + "' was unloaded", i.arrival, i.model);
         return;
     }
     std::vector<Observation> obs;
     obs.reserve(batch.size());
     for (const auto& i : batch) obs.push_back(observation_of(i.job.request));
     std::vector<ActionChunk> results;
+    threads_->apply(o_.batching.instances);
     try {
         results = model->policy->infer(obs);
     } catch (const std::exception& e) {
-        for (auto& i : batch) reply_error(i.job.request, msg::INTERNAL, std::string("inference failed: ") + e.what(), i.arrival);
+        for (auto& i : batch)
+            reply_error(i.job.request, msg::INTERNAL, std::string("inference failed: ") + e.what(), i.arrival, i.model);
         return;
     }
     stats_.record_batch(batch.size());
+    metrics_.batch(model->name, batch.size());
     for (size_t k = 0; k < batch.size(); ++k) {
         const msg::Request& rq = batch[k].job.request;
         ActionChunk& res = results[k];
@@ -160,7 +187,7 @@ void Server::run_batch(std::vector<Queue::Item>&& batch) {
         r.client_id(rq.client_id());
         r.request_id(rq.request_id());
         r.status(code_of(res.status));
-        r.message(std::move(res.error));
+        r.message(res.ok() ? unknown_words_warning(model->name, res.unknown_words) : std::move(res.error));
         r.model(model->name);
         r.version(model->version);
         r.horizon(uint32_t(res.horizon));
@@ -171,17 +198,34 @@ void Server::run_batch(std::vector<Queue::Item>&& batch) {
         r.timings().preprocess_ms(res.preprocess_ms);
         r.timings().inference_ms(res.inference_ms);
         r.timings().batch_size(uint32_t(batch.size()));
+        metrics_.computed(model->name, r.timings().queue_ms() / 1e3, res.preprocess_ms / 1e3, res.inference_ms / 1e3);
         write_reply(r, batch[k].arrival);
     }
 }
 
-void Server::reply_error(const msg::Request& rq, msg::StatusCode status, std::string message, Clock::time_point arrival) {
+std::string Server::unknown_words_warning(const std::string& model, const std::vector<std::string>& words) {
+    if (words.empty()) return "";
+    std::string list;
+    for (const auto& w : words) list += (list.empty() ? "'" : ", '") + w + "'";
+    {
+        std::lock_guard lock(warned_mutex_);
+        for (const auto& w : words)
+            if (warned_words_.emplace(model, w).second)
+                spdlog::warn("model {}: instruction word '{}' is not in its vocabulary; read as <unk> (said once per word)",
+                             model, w);
+    }
+    return std::to_string(words.size()) + " instruction word" + (words.size() == 1 ? "" : "s") +
+           " not in the model's vocabulary, read as <unk>: " + list;
+}
+
+void Server::reply_error(const msg::Request& rq, msg::StatusCode status, std::string message, Clock::time_point arrival,
+                         const std::string& model) {
     msg::Reply r;
     r.client_id(rq.client_id());
     r.request_id(rq.request_id());
     r.status(status);
     r.message(std::move(message));
-    r.model(rq.model());
+    r.model(model.empty() ? rq.model() : model);
     spdlog::debug("{} {}/{}: {}", wire::to_string(status), rq.client_id(), rq.request_id(), r.message());
     write_reply(r, arrival);
 }
@@ -189,7 +233,35 @@ void Server::reply_error(const msg::Request& rq, msg::StatusCode status, std::st
 void Server::write_reply(msg::Reply& r, Clock::time_point arrival) {
     r.server_id(o_.server_id);
     replies_->write(r);
-    stats_.record_reply(r.status(), ms_between(arrival, Clock::now()));
+    const double ms = ms_between(arrival, Clock::now());
+    stats_.record_reply(r.status(), ms);
+    metrics_.reply(r.model(), r.version(), r.status(), ms / 1e3);
+}
+
+std::string Server::not_ready() const {
+    if (closed_) return "draining: new requests are answered BUSY while the queued ones finish";
+    if (registry_.list().empty()) return "no model loaded";
+    return "";
+}
+
+std::string Server::metrics_text() { return metrics_.scrape(queue_->depth(), in_flight_, size_t(replies_->matched())); }
+
+std::string Server::models_json() const {
+    nlohmann::json models = nlohmann::json::array();
+    for (const auto& m : registry_.list()) {
+        const auto& i = m->info;
+        models.push_back({{"name", m->name},
+                          {"version", m->version},
+                          {"path", m->path},
+                          {"loaded_at_unix_s", std::chrono::duration<double>(m->loaded_at.time_since_epoch()).count()},
+                          {"default", m->name == registry_.default_name()},
+                          {"cameras", i.cameras()},
+                          {"image_size", i.image_size()},
+                          {"state_dim", i.state_dim()},
+                          {"action_dim", i.action_dim()},
+                          {"horizon", i.horizon()}});
+    }
+    return nlohmann::json{{"server_id", o_.server_id}, {"models", models}}.dump(2) + "\n";
 }
 
 void Server::publish_metadata() {

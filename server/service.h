@@ -6,13 +6,18 @@
 #pragma once
 
 #include "batcher.h"
+#include "http.h"
+#include "metrics.h"
 #include "registry.h"
 #include "stats.h"
+
+#include "lit/threads.h"
 
 #include <atomic>
 #include <condition_variable>
 #include <deque>
 #include <map>
+#include <set>
 #include <memory>
 #include <string>
 #include <thread>
@@ -33,7 +38,10 @@ struct ServerOptions {
     CheckpointStorage checkpoint_storage = CheckpointStorage::copied;
     std::chrono::milliseconds watch_interval{1000};
     BatcherOptions batching;
+    int engine_threads = EngineThreads::automatic;  // OpenMP threads per batch, shared by the batch workers
     wire::RequestLimits limits;  // refused on arrival with INVALID_ARGUMENT naming the bound
+    std::string http_address = "127.0.0.1";  // /healthz, /readyz, /metrics, /v1/models (http.h)
+    int http_port = 8090;                    // 0: no HTTP endpoints
     std::chrono::milliseconds status_period{1000};
 };
 
@@ -51,6 +59,10 @@ public:
     const std::string& id() const { return o_.server_id; }
     Registry& registry() { return registry_; }
     Stats& stats() { return stats_; }
+    // the HTTP endpoints' answers, also callable directly
+    std::string not_ready() const;
+    std::string metrics_text();
+    std::string models_json() const;
 
 private:
     struct Pending {
@@ -60,8 +72,12 @@ private:
 
     void on_request(const msg::Request& r);
     void run_batch(std::vector<Queue::Item>&& batch);
-    void reply_error(const msg::Request& r, msg::StatusCode status, std::string message, Clock::time_point arrival);
+    // model: the model the request resolved to, when it did ("": the name the request gave)
+    void reply_error(const msg::Request& r, msg::StatusCode status, std::string message, Clock::time_point arrival,
+                     const std::string& model = "");
     void write_reply(msg::Reply& reply, Clock::time_point arrival);
+    // "" or the OK reply's warning about instruction words the model does not know; logs each once per model
+    std::string unknown_words_warning(const std::string& model, const std::vector<std::string>& words);
     void control_loop();
     void status_loop();
     void publish_metadata();
@@ -69,18 +85,24 @@ private:
     ServerOptions o_;
     Registry registry_{CheckpointLimits{}, o_.checkpoint_storage};
     Stats stats_;
+    Metrics metrics_;
+    std::atomic<size_t> in_flight_{0};
     std::shared_ptr<wire::Participant> dds_;
     std::unique_ptr<wire::Writer<msg::Reply>> replies_;
     std::unique_ptr<wire::Writer<msg::Metadata>> metadata_;
     std::unique_ptr<wire::Writer<msg::ServerStatus>> status_;
     std::unique_ptr<wire::Writer<msg::ControlReply>> control_replies_;
+    std::unique_ptr<EngineThreads> threads_;
     std::unique_ptr<Queue> queue_;
     std::unique_ptr<wire::RawReader> requests_, control_requests_;
+    std::unique_ptr<HttpEndpoints> http_;
 
     std::atomic<bool> closed_{false};
     std::mutex mutex_;  // control queue and stop flag of the control and status threads
     std::condition_variable cv_;
     std::deque<msg::ControlRequest> commands_;
+    std::mutex warned_mutex_;
+    std::set<std::pair<std::string, std::string>> warned_words_;  // (model, word) already logged as unknown
     bool stopping_ = false;
     std::thread control_thread_, status_thread_;
     // replies of recent control commands by (client id, request id), for resent copies; control thread only

@@ -14,7 +14,7 @@ target_link_libraries(lit_sim
   PRIVATE OpenGL::EGL opencv_core opencv_imgproc opencv_imgcodecs opencv_videoio ${HDF5_CXX_LIBRARIES} ${HDF5_LIBRARIES})
 
 add_executable(lit-sim main.cpp)
-target_link_libraries(lit-sim PRIVATE lit_sim CLI11::CLI11 opencv_core opencv_imgproc opencv_imgcodecs)
+target_link_libraries(lit-sim PRIVATE lit_sim lit_cli opencv_core opencv_imgproc opencv_imgcodecs)
 
 # lit-sim eval: the robots as clients of lit-server, when the DDS client library is built
 if(LIT_WITH_DDS)

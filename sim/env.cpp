@@ -252,4 +252,27 @@ bool Env::touches_gripper(const std::string& name) const {
     return false;
 }
 
+void Env::place_object(const std::string& name, const Vec3& pos, const Vec3& vel) {
+    const int b = mj_name2id(m_, mjOBJ_BODY, name.c_str());
+    if (b < 0 || m_->body_jntnum[b] == 0) throw std::runtime_error("no free object " + name);
+    const int j = m_->body_jntadr[b];
+    double* q = d_->qpos + m_->jnt_qposadr[j];
+    double* v = d_->qvel + m_->jnt_dofadr[j];
+    for (int i = 0; i < 3; ++i) q[i] = pos[i], v[i] = vel[i], v[3 + i] = 0;
+    q[3] = 1, q[4] = q[5] = q[6] = 0;
+    mj_forward(m_, d_);
+}
+
+void Env::place_gripper(const Vec3& grip) {
+    // the grip site sits at the palm's origin
+    const int j = m_->body_jntadr[palm_];
+    double* q = d_->qpos + m_->jnt_qposadr[j];
+    double* mp = d_->mocap_pos + 3 * mocap_;
+    double* mq = d_->mocap_quat + 4 * mocap_;
+    for (int i = 0; i < 3; ++i) q[i] = mp[i] = grip[i];
+    q[3] = mq[0] = 1, q[4] = q[5] = q[6] = mq[1] = mq[2] = mq[3] = 0;
+    for (int i = 0; i < 6; ++i) d_->qvel[m_->jnt_dofadr[j] + i] = 0;
+    mj_forward(m_, d_);
+}
+
 }  // namespace lit::sim

@@ -57,6 +57,11 @@ public:
     Pose object_pose(const std::string& name) const;
     double object_speed(const std::string& name) const;  // linear speed, m/s
     bool touches_gripper(const std::string& name) const;  // any contact with the fingers or the palm
+
+    // scripted set-ups (tests): a free object's centre moved to `pos`, upright, moving at `vel`; the gripper's
+    // grip point moved to `grip` (palm and its mocap target, yaw 0). Both update positions and contacts.
+    void place_object(const std::string& name, const Vec3& pos, const Vec3& vel = {0, 0, 0});
+    void place_gripper(const Vec3& grip);
     const mjModel_* model() const { return m_; }
 
 private:

@@ -24,6 +24,10 @@ using nlohmann::json;
 EpisodeResult run_episode(Env& env, const Episode& ep, Planner& planner, int n_exec, const StepHook& on_step) {
     env.load(ep.scene);
     planner.reset(ep);
+    GoalProgress progress(env, ep);
+    auto result = [&](bool ok, int steps) {
+        return EpisodeResult{ok, steps, progress.failure(env), progress.failed_goal(env), progress.wrong_object()};
+    };
     std::vector<Action> queue;
     size_t next = 0;
     for (int t = 0; t < ep.task->max_steps; ++t) {
@@ -36,9 +40,10 @@ EpisodeResult run_episode(Env& env, const Episode& ep, Planner& planner, int n_e
         const Action& a = queue.at(next++);
         if (on_step) on_step(obs, a);
         env.step(a);
-        if (success(env, *ep.task)) return {true, t + 1};
+        progress.update(env);
+        if (success(env, *ep.task)) return result(true, t + 1);
     }
-    return {false, ep.task->max_steps};
+    return result(false, ep.task->max_steps);
 }
 
 std::pair<double, double> wilson95(int k, int n) {
@@ -51,13 +56,15 @@ std::pair<double, double> wilson95(int k, int n) {
 json to_json(const Outcome& o) {
     return {{"id", o.id},         {"suite", o.suite}, {"task", o.task},       {"dimension", o.dimension},
             {"level", o.level},   {"seed", o.seed},   {"success", o.success}, {"steps", o.steps},
-            {"version", o.version}};
+            {"version", o.version}, {"failure", o.failure}, {"failed_goal", o.failed_goal},
+            {"wrong_object", o.wrong_object}};
 }
 
 Outcome outcome_from_json(const json& j) {
     return {j.at("suite").get<std::string>(), j.at("task").get<std::string>(), j.at("dimension").get<std::string>(),
             j.at("level").get<int>(),         j.at("success").get<bool>(),     j.at("steps").get<int>(),
-            j.at("id").get<int>(),            j.at("seed").get<uint64_t>(),    j.at("version").get<std::string>()};
+            j.at("id").get<int>(),            j.at("seed").get<uint64_t>(),    j.at("version").get<std::string>(),
+            j.value("failure", std::string()), j.value("failed_goal", -1),   j.value("wrong_object", false)};
 }
 
 EvalRecord::EvalRecord(const std::string& path, const json& settings) : path_(path) {
@@ -125,7 +132,12 @@ json summarize(const std::vector<Outcome>& outcomes) {
     };
     std::map<std::string, Tally> tasks, suites, dims;
     std::map<std::string, std::map<int, Tally>> levels;
+    std::map<std::string, std::map<std::string, int>> failures;  // suite -> stage -> count
     for (const auto& o : outcomes) {
+        if (!o.success) {
+            ++failures[o.suite][o.failure.empty() ? "unrecorded" : o.failure];
+            if (o.wrong_object) ++failures[o.suite]["wrong_object"];
+        }
         tasks[o.task].add(o.success);
         suites[o.suite].add(o.success);
         dims[o.dimension].add(o.success);
@@ -134,6 +146,7 @@ json summarize(const std::vector<Outcome>& outcomes) {
     json j = {{"episodes", outcomes.size()}};
     for (const auto& [k, v] : tasks) j["tasks"][k] = v.to_json();
     for (const auto& [k, v] : suites) j["suites"][k] = v.to_json();
+    for (const auto& [k, v] : failures) j["failures"][k] = v;
     double sum = 0;
     int n = 0;
     for (const auto& [k, v] : dims) {
@@ -175,6 +188,21 @@ std::string to_markdown(const json& s) {
     for (const auto& [k, v] : s["suites"].items()) o << "| " << k << " | " << pct(v) << " |\n";
     o << "\n| task | success |\n|---|---|\n";
     for (const auto& [k, v] : s["tasks"].items()) o << "| " << k << " | " << pct(v) << " |\n";
+    if (s.contains("failures")) {
+        // where the failed episodes stopped: the first stage their first unmet goal never passed (eval.h)
+        const char* stages[] = {"reach", "grasp", "carry", "place", "undone", "unrecorded"};
+        o << "\nFailures by the stage the first unmet goal never passed (reach: never near the object; grasp: never "
+             "lifted it; carry: never over the target; place: never set down there; undone: met, then undone), and "
+             "failures in which an object no goal names was lifted:\n\n| suite | failures |";
+        for (const char* st : stages) o << " " << st << " |";
+        o << " wrong object |\n|---|---|---|---|---|---|---|---|---|\n";
+        for (const auto& [suite, counts] : s["failures"].items()) {
+            int n = s["suites"][suite]["episodes"].get<int>() - s["suites"][suite]["successes"].get<int>();
+            o << "| " << suite << " | " << n << " |";
+            for (const char* st : stages) o << " " << counts.value(st, 0) << " |";
+            o << " " << counts.value("wrong_object", 0) << " |\n";
+        }
+    }
     return o.str();
 }
 
@@ -202,6 +230,7 @@ std::vector<Action> to_actions(const float* chunk, int horizon, int action_dim) 
 }
 
 std::vector<Action> PolicyPlanner::plan(const Obs& obs, const std::string& instruction) {
+    if (threads_) threads_->apply(sharers_);
     lit::ActionChunk c = policy_->infer(to_observation(obs, instruction, seed_ * 100003 + calls_++));
     if (!c.ok()) throw std::runtime_error("policy: " + c.error);
     return to_actions(c.actions.data(), c.horizon, c.action_dim);
@@ -278,7 +307,7 @@ std::vector<Outcome> evaluate(const std::vector<Job>& jobs, const PlannerFactory
                 }
                 EpisodeResult r = run_episode(env, j.ep, *planner, n_exec, record);
                 const Outcome o{j.ep.task->suite, j.ep.task->name, j.dimension, j.level, r.success, r.steps,
-                                j.id, j.ep.seed, planner->version()};
+                                j.id, j.ep.seed, planner->version(), r.failure, r.failed_goal, r.wrong_object};
                 std::lock_guard lock(print);
                 if (on_outcome) on_outcome(o);  // may throw (a record that cannot be written): stops everyone
                 out[i] = o;

@@ -8,6 +8,7 @@
 #include "tasks.h"
 
 #include "lit/policy.h"
+#include "lit/threads.h"
 
 #include <functional>
 #include <memory>
@@ -30,6 +31,9 @@ public:
 struct EpisodeResult {
     bool success = false;
     int steps = 0;
+    std::string failure;        // GoalProgress::failure at the end: "" on success, else reach/grasp/carry/place/undone
+    int failed_goal = -1;       // the first unmet goal
+    bool wrong_object = false;  // an object no goal names was lifted
 };
 
 // called with the observation the action was chosen from, before the action runs.
@@ -46,6 +50,9 @@ struct Outcome {
     int id = 0;           // the job's id
     uint64_t seed = 0;    // the episode's layout seed
     std::string version;  // the policy that ran it (Planner::version)
+    std::string failure;  // EpisodeResult's; records written before it existed read as ""
+    int failed_goal = -1;
+    bool wrong_object = false;
 };
 nlohmann::json to_json(const Outcome& o);
 Outcome outcome_from_json(const nlohmann::json& j);
@@ -97,9 +104,11 @@ std::vector<Action> to_actions(const float* chunk, int horizon, int action_dim);
 // asks a checkpoint in-process (lit::Policy, no DDS) for chunks.
 class PolicyPlanner : public Planner {
 public:
-    // version: what Planner::version reports, e.g. the checkpoint's content hash
-    explicit PolicyPlanner(std::shared_ptr<const lit::Policy> policy, std::string version = "")
-        : policy_(std::move(policy)), version_(std::move(version)) {}
+    // version: what Planner::version reports, e.g. the checkpoint's content hash; threads (optional), shared by
+    // `sharers` planners calling at the same time, sets the engine's team before each call
+    explicit PolicyPlanner(std::shared_ptr<const lit::Policy> policy, std::string version = "",
+                           std::shared_ptr<lit::EngineThreads> threads = nullptr, int sharers = 1)
+        : policy_(std::move(policy)), version_(std::move(version)), threads_(std::move(threads)), sharers_(sharers) {}
     std::string version() const override { return version_; }
     void reset(const Episode& ep) override { seed_ = ep.seed, calls_ = 0; }
     std::vector<Action> plan(const Obs& obs, const std::string& instruction) override;
@@ -107,6 +116,8 @@ public:
 private:
     std::shared_ptr<const lit::Policy> policy_;
     std::string version_;
+    std::shared_ptr<lit::EngineThreads> threads_;
+    int sharers_ = 1;
     uint64_t seed_ = 0, calls_ = 0;
 };
 
@@ -114,7 +125,7 @@ private:
 std::pair<double, double> wilson95(int k, int n);
 
 // success per task, per suite and per perturbation dimension, each with its 95% Wilson interval;
-// Overall = unweighted mean of the dimensions.
+// Overall = unweighted mean of the dimensions; per suite, the failures counted by stage (GoalProgress).
 nlohmann::json summarize(const std::vector<Outcome>& outcomes);
 std::string to_markdown(const nlohmann::json& summary);
 // a bar chart of success per suite and per dimension (PNG).

@@ -14,7 +14,7 @@
 #include "remote.h"
 #endif
 
-#include <CLI/CLI.hpp>
+#include "lit/cli.h"
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -80,7 +80,7 @@ void collect(const CollectArgs& a) {
 }
 
 struct EvalArgs {
-    std::string checkpoint, manifest, suite = "all", dimension, out = "sim_eval";
+    std::string checkpoint, manifest, suite = "all", dimension, out = "sim_eval", threads = "auto";
     bool expert = false;
     int episodes = -1, exec = 4, jobs = 2, size = 128, max_instances = 0, videos = 0;
     uint64_t seed = 0;
@@ -244,8 +244,14 @@ bool eval_local(const EvalArgs& a) {
                               "scripted expert", 1);
     auto policy = lit::Policy::load(a.checkpoint);
     const std::string version = lit::content_hash(a.checkpoint);
-    return run_and_report(a, [policy, version](const Env&) { return std::make_unique<PolicyPlanner>(policy, version); },
-                          "checkpoint " + version, a.exec);
+    auto threads = std::make_shared<lit::EngineThreads>(lit::parse_threads(a.threads, "--threads"));
+    std::fprintf(stderr, "%s (shared by %d robots)\n", threads->describe().c_str(), a.jobs);
+    return run_and_report(
+        a,
+        [policy, version, threads, jobs = a.jobs](const Env&) {
+            return std::make_unique<PolicyPlanner>(policy, version, threads, jobs);
+        },
+        "checkpoint " + version, a.exec);
 }
 
 #ifdef LIT_SIM_REMOTE
@@ -354,6 +360,8 @@ int main(int argc, char** argv) {
     auto* e = app.add_subcommand("eval-local", "evaluate a checkpoint in-process (lit::Policy, no DDS)");
     e->add_option("--checkpoint", ea.checkpoint, "LIT checkpoint (.safetensors)");
     e->add_flag("--expert", ea.expert, "evaluate the scripted expert instead (a reference for the episode loop)");
+    e->add_option("--threads", ea.threads, "engine threads: auto (the cores other processes leave free) or a count")
+        ->capture_default_str();
     eval_options(e);
 #ifdef LIT_SIM_REMOTE
     RemoteArgs ra;
@@ -390,7 +398,7 @@ int main(int argc, char** argv) {
     r->add_option("--repeat", r_repeat, "render this many more observations and print the time per observation");
     r->add_option("--out", r_out)->capture_default_str();
 
-    CLI11_PARSE(app, argc, argv);
+    LIT_CLI_PARSE(app, argc, argv);
     try {
         if (mg->parsed()) merge(mg_records, mg_out);
         if (tl->parsed())

@@ -180,4 +180,54 @@ bool success(const Env& env, const Task& t) {
     return true;
 }
 
+GoalProgress::GoalProgress(const Env& env, const Episode& ep) : task_(ep.task), stage_(ep.task->goals.size(), none) {
+    for (const auto& o : ep.scene.objects) {
+        rest_z_[o.name] = env.object_pose(o.name).pos[2];
+        bool moved = false;
+        for (const auto& g : task_->goals) moved |= g.object == o.name;
+        if (!moved) others_.push_back(o.name);
+    }
+}
+
+bool GoalProgress::held_up(const Env& env, const std::string& name) const {
+    return env.object_pose(name).pos[2] > rest_z_.at(name) + lift_height && env.touches_gripper(name);
+}
+
+void GoalProgress::update(const Env& env) {
+    const auto grip = env.observe_state().ee_pos;
+    for (size_t i = 0; i < stage_.size(); ++i) {
+        const Goal& g = task_->goals[i];
+        const Pose p = env.object_pose(g.object);
+        Stage now = none;
+        if (goal_met(env, *task_, g)) now = met;
+        else if (held_up(env, g.object)) {
+            const Pose q = env.object_pose(g.target);
+            now = std::hypot(p.pos[0] - q.pos[0], p.pos[1] - q.pos[1]) < task_->object(g.target).xy_tolerance()
+                      ? over_target : lifted;
+        } else if (std::hypot(grip[0] - p.pos[0], grip[1] - p.pos[1], grip[2] - p.pos[2]) < reach_radius)
+            now = reached;
+        stage_[i] = std::max(stage_[i], now);
+    }
+    for (const auto& name : others_) wrong_object_ = wrong_object_ || held_up(env, name);
+}
+
+int GoalProgress::failed_goal(const Env& env) const {
+    for (size_t i = 0; i < stage_.size(); ++i)
+        if (!goal_met(env, *task_, task_->goals[i])) return int(i);
+    return -1;
+}
+
+std::string GoalProgress::failure(const Env& env) const {
+    const int i = failed_goal(env);
+    if (i < 0) return "";
+    switch (stage_[size_t(i)]) {
+        case none: return "reach";
+        case reached: return "grasp";
+        case lifted: return "carry";
+        case over_target: return "place";
+        case met: return "undone";
+    }
+    return "";
+}
+
 }  // namespace lit::sim

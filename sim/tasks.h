@@ -9,6 +9,7 @@
 #include "scene.h"
 
 #include <cstdint>
+#include <map>
 #include <random>
 #include <string>
 #include <vector>
@@ -68,5 +69,33 @@ bool place_free(Object& obj, const std::vector<Object>& placed, double cx, doubl
 
 bool goal_met(const Env& env, const Task& t, const Goal& g);
 bool success(const Env& env, const Task& t);
+
+// how far a rollout got, for the failure report: updated after every control step, it keeps for each goal the
+// furthest stage reached so far. A failure is named by the first unmet goal and the first stage it never passed:
+//   reach  the grip point never came within reach_radius of the object
+//   grasp  it came near, but the object was never lifted in the gripper
+//   carry  lifted, but never held above the target (within the target's tolerance)
+//   place  held above the target, but never set down at rest and released there
+//   undone the goal was met once and undone later (long suite: the first object knocked off)
+// and wrong_object says whether an object no goal names was lifted at some point.
+class GoalProgress {
+public:
+    static constexpr double reach_radius = 0.04, lift_height = 0.02;  // m
+    GoalProgress(const Env& env, const Episode& ep);  // call after env.load(ep.scene)
+    void update(const Env& env);
+    // "" while every goal is met now, else "<stage>" naming what the first unmet goal never did
+    std::string failure(const Env& env) const;
+    int failed_goal(const Env& env) const;  // index of the first unmet goal; -1 when all are met
+    bool wrong_object() const { return wrong_object_; }
+
+private:
+    enum Stage { none, reached, lifted, over_target, met };
+    const Task* task_;
+    std::vector<Stage> stage_;          // per goal
+    std::vector<std::string> others_;   // objects no goal moves (targets count as others: lifting a plate is wrong)
+    std::map<std::string, double> rest_z_;  // each object's centre height after settling
+    bool wrong_object_ = false;
+    bool held_up(const Env& env, const std::string& name) const;  // above its rest height, in the gripper
+};
 
 }  // namespace lit::sim

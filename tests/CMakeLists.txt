@@ -12,6 +12,7 @@ endfunction()
 lit_add_test(test_layers SOURCES test_layers.cpp LIBS lit_engine)
 target_include_directories(test_layers PRIVATE ${PROJECT_SOURCE_DIR}/models/src)
 lit_add_test(test_checkpoint SOURCES test_checkpoint.cpp LIBS lit_engine)
+lit_add_test(test_threads SOURCES test_threads.cpp LIBS lit_engine)
 lit_add_test(test_policy SOURCES test_policy.cpp LIBS lit_engine opencv_core opencv_imgcodecs)
 # the engine's command-line tools as child processes
 lit_add_test(test_tools SOURCES test_tools.cpp LIBS lit_engine)
@@ -59,19 +60,27 @@ if(LIT_WITH_DDS)
   lit_add_test(test_batcher SOURCES test_batcher.cpp LIBS lit_server)
   lit_add_test(test_registry SOURCES test_registry.cpp LIBS lit_server)
   lit_add_test(test_server_config SOURCES test_server_config.cpp LIBS lit_server)
+  lit_add_test(test_monitoring SOURCES test_monitoring.cpp LIBS lit_server yaml-cpp)
   lit_add_test(test_broker SOURCES test_broker.cpp LIBS lit_client)
   # real lit-server processes on loopback; each test on its own domain so ctest -j works
   # test_faults: kills, dead clients, overload, broken checkpoints; test_security: DDS Security with a keystore
   # from scripts/make_keystore.sh, and `stranger`, a participant outside it
   add_executable(stranger integration/stranger.cpp)
   target_link_libraries(stranger PRIVATE lit_wire)
-  foreach(t test_server_loopback test_faults test_security)
+  foreach(t test_server_loopback test_faults test_security test_metrics)
     lit_add_test(${t} SOURCES integration/${t}.cpp LIBS lit_server lit_client fastrtps)
     target_compile_definitions(${t} PRIVATE LIT_SERVER_BIN="$<TARGET_FILE:lit-server>"
       LIT_LOAD_BIN="$<TARGET_FILE:lit-load>" LIT_CLIENT_BIN="$<TARGET_FILE:lit-client>" LIT_ADMIN_BIN="$<TARGET_FILE:lit-admin>"
       LIT_STRANGER_BIN="$<TARGET_FILE:stranger>" LIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
     add_dependencies(${t} lit-server lit-load lit-client lit-admin stranger)
   endforeach()
+  target_link_libraries(test_metrics PRIVATE PkgConfig::HTTPLIB)  # the test's own HTTP client
+  if(LIT_WITH_TORCH AND NOT LIT_SANITIZE)
+    # README.md's "first hour" block, run as written (it names build/..., the folder scripts/build.sh uses,
+    # so a sanitizer build would only run the Release binaries again)
+    add_test(NAME FirstHour COMMAND bash ${PROJECT_SOURCE_DIR}/tests/first_hour.sh 147)
+    set_tests_properties(FirstHour PROPERTIES TIMEOUT 300)
+  endif()
 endif()
 if(LIT_WITH_MUJOCO)
   # the MuJoCo benchmark: tiny images and state-only rollouts keep these fast

@@ -130,6 +130,20 @@ TEST_F(PolicyTest, SeedDeterminesTheChunk) {
     EXPECT_EQ(a.goal_pose, c.goal_pose);  // the pose decoder does not depend on the noise
 }
 
+TEST_F(PolicyTest, UnknownWordsAreReportedPerRequestAndReadAsUnk) {
+    auto policy = policy_for(tiny_config());
+    auto known = make_obs(1, "pick up the red cube"), odd = make_obs(1, "grab up the red kiwi"),
+         unk = make_obs(1, "<unk> up the red <unk>");
+    const std::vector<lit::Observation> batch = {known.obs, odd.obs};
+    const auto r = policy->infer(batch);
+    EXPECT_TRUE(r[0].unknown_words.empty());
+    EXPECT_EQ(r[1].unknown_words, (std::vector<std::string>{"grab", "kiwi"}));
+    // the unknown words were read as <unk>: the same chunk as an instruction that spells them so ("unk" is not
+    // a vocabulary word either, and "<", ">" split words off, so both read as id 0), in the same batch shape
+    const std::vector<lit::Observation> spelled = {known.obs, unk.obs};
+    EXPECT_EQ(r[1].actions, policy->infer(spelled)[1].actions);
+}
+
 TEST_F(PolicyTest, ConcurrentCallersGetTheSequentialResults) {
     auto policy = policy_for(tiny_config());
     std::vector<OwnedObs> owned;
@@ -383,6 +397,9 @@ TEST(Tokenizer, LowerCasesSplitsTruncatesAndMapsUnknown) {
     lit::Tokenizer tok(vocab);
     EXPECT_EQ(tok.encode("Pick UP the red-cube!", 10), (std::vector<int>{1, 2, 3, 4, 5}));
     EXPECT_EQ(tok.encode("pick the banana", 10), (std::vector<int>{1, 3, 0}));
+    std::vector<std::string> unknown;
+    EXPECT_EQ(tok.encode("grab the banana, the BANANA and a kiwi", 7, &unknown), (std::vector<int>{0, 3, 0, 3, 0, 0, 0}));
+    EXPECT_EQ(unknown, (std::vector<std::string>{"grab", "banana", "and", "a"}));  // distinct, of the kept words
     EXPECT_EQ(tok.encode("pick up the red cube", 2), (std::vector<int>{1, 2}));
     EXPECT_TRUE(tok.encode("  ,; ", 10).empty());
     EXPECT_THROW(lit::Tokenizer({"pick"}), lit::Error);

@@ -151,6 +151,19 @@ TEST_F(RegistryTest, ScanLoadsNewAndChangedFilesAndReportsBrokenOnesOnce) {
     EXPECT_TRUE(r.scan(dir_.string()).errors.empty());  // reported once
 }
 
+// configs/server.yaml names its repository relative to the working directory (models/repo)
+TEST_F(RegistryTest, ARelativeRepositoryIsScanned) {
+    fs::create_directories(dir_ / "repo");
+    lit::write_random_checkpoint((dir_ / "repo" / "m.safetensors").string(), tiny(), vocab, 3);
+    const fs::path here = fs::current_path();
+    fs::current_path(dir_);
+    Registry r;
+    const auto s = r.scan("repo");
+    fs::current_path(here);
+    EXPECT_TRUE(s.errors.empty()) << s.errors.front();
+    EXPECT_EQ(s.loaded, std::vector<std::string>{"m"});
+}
+
 TEST_F(RegistryTest, AMissingRepositoryIsReportedOnceUntilItAppears) {
     Registry r;
     const std::string missing = (dir_ / "not-yet").string();
@@ -217,6 +230,8 @@ TEST_F(RegistryTest, ControlLoadsOnlyFromTheRepository) {
     fs::create_directories(repo);
     const auto configured = ckpt("configured", 1), outside = ckpt("outside", 2);
     lit::write_random_checkpoint((repo / "m.safetensors").string(), tiny(), vocab, 3);
+    fs::create_directories(repo / "versions");
+    lit::write_random_checkpoint((repo / "versions" / "n-2.safetensors").string(), tiny(), vocab, 4);
     fs::create_symlink(outside, repo / "link.safetensors");
     auto load = [](Registry& r, const std::string& repository, const std::string& model, const std::string& path) {
         lit::msg::ControlRequest c;
@@ -243,8 +258,21 @@ TEST_F(RegistryTest, ControlLoadsOnlyFromTheRepository) {
         EXPECT_EQ(load(r, repository, "configured", configured).status(), lit::msg::OK);
         // a new model: only from inside the repository
         EXPECT_EQ(load(r, repository, "m", "").status(), repository.empty() ? lit::msg::INVALID_ARGUMENT : lit::msg::OK);
-        EXPECT_EQ(load(r, repository, "n", "m.safetensors").status(),
+        // another model's file is not loaded under this name (it would be served twice); a file the repository
+        // does not serve as a model (in a subfolder) may be loaded under any name
+        const auto twice = load(r, repository, "n", "m.safetensors");
+        EXPECT_EQ(twice.status(), lit::msg::INVALID_ARGUMENT);
+        if (!repository.empty()) {
+            EXPECT_NE(twice.message().find("served by the repository as model 'm'"), std::string::npos)
+                << twice.message();
+        }
+        EXPECT_EQ(load(r, repository, "n", "versions/n-2.safetensors").status(),
                   repository.empty() ? lit::msg::INVALID_ARGUMENT : lit::msg::OK);
+        // a refusal of a file outside says how to bring it in
+        if (!repository.empty()) {
+            EXPECT_NE(load(r, repository, "n", outside).message().find("copy it in under the model's name first"),
+                      std::string::npos);
+        }
     }
 }
 

@@ -61,11 +61,15 @@ batching:
   max_queue_delay_us: 1234
   max_queue_size: 77
   instances: 3
+  engine_threads: 2
 limits:
   max_instruction_bytes: 64
   max_image_bytes: 1000
   max_image_side: 20
   max_images: 3
+http:
+  address: 0.0.0.0
+  port: 9999
 status_period_ms: 4321
 )"));
     EXPECT_EQ(o.server_id, "replica-7");
@@ -85,11 +89,14 @@ status_period_ms: 4321
     EXPECT_EQ(o.batching.max_queue_delay, std::chrono::microseconds(1234));
     EXPECT_EQ(o.batching.max_queue_size, 77u);
     EXPECT_EQ(o.batching.instances, 3);
+    EXPECT_EQ(o.engine_threads, 2);
     EXPECT_EQ(o.limits.max_instruction_bytes, 64u);
     EXPECT_EQ(o.limits.max_image_bytes, 1000u);
     EXPECT_EQ(o.limits.max_image_side, 20u);
     EXPECT_EQ(o.limits.max_images, 3u);
     EXPECT_EQ(o.status_period, std::chrono::milliseconds(4321));
+    EXPECT_EQ(o.http_address, "0.0.0.0");
+    EXPECT_EQ(o.http_port, 9999);
 }
 
 // a request that passes every check of check_request for a two-camera model with 8-D state
@@ -158,6 +165,10 @@ TEST_F(ServerConfig, UnknownKeysAndBadValuesAreNamed) {
     EXPECT_NE(error_of("dds: {vendor: opendds}\n").find("opendds"), std::string::npos);
     EXPECT_NE(error_of("batching: {max_batch_size: 0}\n").find("max_batch_size must be at least 1"), std::string::npos);
     EXPECT_NE(error_of("batching: {max_queue_size: 0}\n").find("max_queue_size must be at least 1"), std::string::npos);
+    EXPECT_NE(error_of("http: {port: 70000}\n").find("http.port must be 0 (off) to 65535"), std::string::npos);
+    EXPECT_NE(error_of("http: {adress: x}\n").find("http: unknown key 'adress'"), std::string::npos);
+    EXPECT_NE(error_of("batching: {engine_threads: many}\n").find("batching.engine_threads must be auto or"),
+              std::string::npos);
     const std::string typed = error_of("dds: {domain: seven}\n");  // yaml-cpp's conversion error, with the file
     EXPECT_NE(typed.find(".yaml"), std::string::npos) << typed;
     EXPECT_NE(typed.find("bad conversion"), std::string::npos) << typed;
@@ -169,6 +180,29 @@ TEST_F(ServerConfig, UnknownKeysAndBadValuesAreNamed) {
     } catch (const lit::Error& e) {
         EXPECT_NE(std::string(e.what()).find("absent.yaml"), std::string::npos) << e.what();
     }
+}
+
+// the shipped QoS files are named relative to the repository root; tools started elsewhere still find them
+TEST_F(ServerConfig, ShippedPathsAreFoundFromAnyWorkingDirectory) {
+    const fs::path root = fs::current_path();
+    const std::string profiles = "configs/qos/fastdds_loopback.xml";
+    ASSERT_TRUE(fs::exists(profiles));
+    EXPECT_EQ(lit::wire::resolve_shipped_path(profiles), profiles);  // found here: as given
+    fs::create_directories(dir_ / "share/configs");
+    std::ofstream(dir_ / "share/configs/only_in_share.xml") << "<x/>";
+    fs::current_path(dir_);
+    const std::string found = lit::wire::resolve_shipped_path(profiles);
+    EXPECT_TRUE(fs::equivalent(found, root / profiles)) << found;  // from the source tree
+    EXPECT_EQ(lit::wire::resolve_shipped_path("configs/absent.xml"), "configs/absent.xml");
+    EXPECT_EQ(lit::wire::resolve_shipped_path("<Domain/>"), "<Domain/>");  // inline Cyclone XML is no path
+    setenv("LIT_SHARE_DIR", (dir_ / "share").c_str(), 1);
+    EXPECT_EQ(lit::wire::resolve_shipped_path("configs/only_in_share.xml"), (dir_ / "share/configs/only_in_share.xml").string());
+    unsetenv("LIT_SHARE_DIR");
+    // and a participant made from elsewhere with the shipped profiles loads them
+    lit::wire::Options o;
+    o.domain = 231, o.fastdds_profiles = profiles;
+    EXPECT_NO_THROW(lit::wire::Participant::create(o));
+    fs::current_path(root);
 }
 
 TEST_F(ServerConfig, TheShippedConfigsLoad) {

@@ -140,6 +140,37 @@ TEST(SimEval, OverallIsTheUnweightedMeanOfDimensions) {
     EXPECT_NE(to_markdown(s).find("| camera | 75.0% (3/4) [30, 95]"), std::string::npos);  // with its Wilson interval
 }
 
+TEST(SimEval, FailuresAreCountedPerSuiteByStageAndSurviveTheRecord) {
+    auto failed = [](std::string suite, std::string stage, bool wrong) {
+        Outcome o{suite, "t", "nominal", 0, false, 300};
+        o.failure = stage, o.failed_goal = 0, o.wrong_object = wrong;
+        return o;
+    };
+    Outcome ok{"goal", "t", "nominal", 0, true, 50};
+    std::vector<Outcome> o = {ok, failed("goal", "grasp", true), failed("goal", "grasp", false),
+                              failed("long", "place", false)};
+    // a record written before failures were recorded reads back as "unrecorded"
+    nlohmann::json old = to_json(failed("long", "", false));
+    old.erase("failure"), old.erase("failed_goal"), old.erase("wrong_object");
+    o.push_back(outcome_from_json(old));
+    EXPECT_EQ(o.back().failure, "");
+    EXPECT_EQ(o.back().failed_goal, -1);
+    const Outcome round = outcome_from_json(to_json(o[1]));
+    EXPECT_EQ(round.failure, "grasp");
+    EXPECT_EQ(round.failed_goal, 0);
+    EXPECT_TRUE(round.wrong_object);
+
+    auto s = summarize(o);
+    EXPECT_EQ(s["failures"]["goal"]["grasp"], 2);
+    EXPECT_EQ(s["failures"]["goal"]["wrong_object"], 1);
+    EXPECT_FALSE(s["failures"]["goal"].contains("reach"));
+    EXPECT_EQ(s["failures"]["long"]["place"], 1);
+    EXPECT_EQ(s["failures"]["long"]["unrecorded"], 1);
+    const std::string md = to_markdown(s);
+    EXPECT_NE(md.find("| goal | 2 | 0 | 2 | 0 | 0 | 0 | 0 | 1 |"), std::string::npos) << md;
+    EXPECT_NE(md.find("| long | 2 | 0 | 0 | 0 | 1 | 0 | 1 | 0 |"), std::string::npos) << md;
+}
+
 // many short episodes on several workers: scene compilation, context creation and rendering of the workers
 // interleave (the sanitizer suites run this too; the Mesa crash of docs/sim.md "Threads" came from such overlap)
 TEST(SimEval, ManyShortEpisodesOnSeveralWorkersStayConsistent) {

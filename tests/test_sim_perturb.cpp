@@ -182,6 +182,59 @@ TEST(SimPerturb, StrongerNoiseDeviatesMore) {
     }
 }
 
+// the strength of an instance, per dimension and kind, in the units its sample() draws
+double strength(const std::string& dimension, const nlohmann::json& p) {
+    auto v = [&](const char* k) { return std::abs(p[k].get<double>()); };
+    if (dimension == "camera")
+        return p["kind"] == "orbit" ? v("azimuth") + v("elevation")
+               : p["kind"] == "distance" ? v("distance_scale") - 1 : v("yaw") + v("pitch");
+    if (dimension == "robot_init") return v("norm");
+    if (dimension == "lighting") {
+        const Light nominal;
+        if (p["kind"] == "intensity") return std::abs(p["ambient"].get<double>() - nominal.ambient);
+        if (p["kind"] == "colour") {
+            double d = 0;
+            for (int i = 0; i < 3; ++i) d += std::abs(p["diffuse"][i].get<double>() - nominal.diffuse[i]);
+            return d;
+        }
+        // direction and shadow: the light's tilt from straight down, plus (shadow) the ambient light taken away
+        return std::acos(-p["dir"][2].get<double>()) + (p["kind"] == "shadow" ? nominal.ambient - v("ambient") : 0);
+    }
+    if (dimension == "background") return p["table"]["marks"].get<double>() + (p.contains("wall") ? 1 : 0);
+    if (dimension == "layout") return p["distractors"].get<int>() + v("jitter");  // 1, 1, 2, 2, 3 extra objects
+    return 0;
+}
+
+// each level is stronger than the one below: the same random draws at level L + 1 give a larger strength
+// (layout's distractor count steps every other level, so it may only stay equal there)
+TEST(SimPerturb, EachLevelIsStrongerThanTheOneBelow) {
+    for (const char* dim : {"camera", "robot_init", "lighting", "background", "layout"}) {
+        const Perturbation& pert = perturbation(dim);
+        std::set<std::string> kinds;
+        for (uint64_t seed = 0; seed < 40; ++seed) {
+            double below = -1;
+            std::string kind;
+            for (int level = 1; level <= 5; ++level) {
+                Rng rng(seed);
+                const nlohmann::json p = pert.sample(level, rng);
+                const std::string k = p.contains("kind") ? p["kind"].get<std::string>() : "";
+                if (level > 1) {
+                    ASSERT_EQ(k, kind) << dim << " seed " << seed;  // same draws, same kind
+                }
+                kind = k;
+                kinds.insert(k);
+                const double now = strength(dim, p);
+                const double step = k == "distractors" ? 0 : 1e-9;  // the distractor count steps every other level
+                EXPECT_GT(now + 1e-12, below + step) << dim << " " << k << " seed " << seed << " level " << level << ": " << p;
+                below = now;
+            }
+        }
+        if (std::string(dim) == "camera" || std::string(dim) == "lighting") {
+            EXPECT_GE(kinds.size(), 3u) << dim;  // the kinds were all exercised
+        }
+    }
+}
+
 TEST(SimPerturb, LayoutAddsDistractorsOrJittersPlacement) {
     for (const auto& inst : instances("layout")) {
         const Task& t = find_task(inst.task);

@@ -8,6 +8,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <functional>
 #include <map>
 #include <set>
 
@@ -59,6 +60,49 @@ TEST(SimTasks, DoingNothingDoesNotSucceed) {
     }
 }
 
+// goal_met's boundaries, with objects placed exactly: just inside the target's tolerance, at rest and released,
+// is met; 1 mm outside, still moving, touching a finger, or resting on another object (the wrong surface) is not
+TEST(SimTasks, GoalMetNearMisses) {
+    const Task& t = find_task("goal_red_cube_plate");
+    Env env(0);
+    env.load(make_episode(t, 3).scene);
+    const Object& cube = t.object("red_cube");
+    const Object& plate = t.object("plate");
+    const Pose q = env.object_pose("plate");
+    const double support = q.pos[2] - plate.half_height() + plate.support_top();
+    const double z = support + cube.half_height(), tol = plate.xy_tolerance();
+    env.place_gripper({q.pos[0] - 0.2, q.pos[1], 0.3});  // well away
+    auto on_plate = [&](double dx, Vec3 vel = {0, 0, 0}) {
+        env.place_object("red_cube", {q.pos[0] + dx, q.pos[1], z}, vel);
+        return goal_met(env, t, t.goals[0]);
+    };
+    EXPECT_TRUE(on_plate(0));
+    EXPECT_TRUE(on_plate(tol - 0.001));
+    EXPECT_FALSE(on_plate(tol + 0.001));
+    EXPECT_TRUE(on_plate(-(tol - 0.001)));
+    EXPECT_FALSE(on_plate(-(tol + 0.001)));
+    EXPECT_FALSE(on_plate(0, {0.06, 0, 0}));  // still moving: rest means under 0.05 m/s
+    EXPECT_TRUE(on_plate(0, {0.04, 0, 0}));
+    // still touching a finger: the open gripper beside the cube, its left finger's inner face 1 mm into the
+    // cube's side (finger at +0.045 m in y, 6 mm half-thick; cube half-side 2 cm); then 5 mm clear of it
+    ASSERT_TRUE(on_plate(0));
+    // (the finger's inner face sits at grip y + 0.039: 1 mm into the cube's +y face at cube y + 0.02)
+    env.place_gripper({q.pos[0], q.pos[1] + 0.02 - 0.039 - 0.001, z - 0.01});
+    EXPECT_TRUE(env.touches_gripper("red_cube"));
+    EXPECT_FALSE(goal_met(env, t, t.goals[0]));
+    env.place_gripper({q.pos[0], q.pos[1] + 0.02 - 0.039 + 0.005, z - 0.01});
+    EXPECT_FALSE(env.touches_gripper("red_cube"));
+    EXPECT_TRUE(goal_met(env, t, t.goals[0]));
+    // resting on the wrong surface: on the blue cube, which stands on the plate; over the plate, but not on it
+    env.place_gripper({q.pos[0] - 0.2, q.pos[1], 0.3});
+    const Object& blue = t.object("blue_cube");
+    env.place_object("blue_cube", {q.pos[0], q.pos[1], support + blue.half_height()});
+    env.place_object("red_cube", {q.pos[0], q.pos[1], support + blue.support_top() + cube.half_height()});
+    EXPECT_FALSE(goal_met(env, t, t.goals[0]));
+    const Task& stack = find_task("goal_stack_red_on_blue");  // the same objects: this goal is met
+    EXPECT_TRUE(goal_met(env, stack, stack.goals[0]));
+}
+
 class ExpertOnTask : public testing::TestWithParam<std::string> {};
 
 TEST_P(ExpertOnTask, SucceedsOnSeveralSeeds) {
@@ -71,11 +115,98 @@ TEST_P(ExpertOnTask, SucceedsOnSeveralSeeds) {
             if (t.goals.size() > 1 && goal_met(env, t, t.goals[0]) && !success(env, t)) first_goal_alone = true;
         });
         EXPECT_TRUE(r.success) << t.name << " seed " << seed;
+        EXPECT_EQ(r.failure, "") << t.name;
+        EXPECT_EQ(r.failed_goal, -1);
+        EXPECT_FALSE(r.wrong_object) << t.name;
         EXPECT_LT(r.steps, t.max_steps);
         if (t.goals.size() > 1) {
             EXPECT_TRUE(first_goal_alone) << t.name;
         }
     }
+}
+
+// runs the expert (of `expert_task`, the episode's own task unless given) until `stop` holds, then repeats `then`.
+struct ExpertUntil : Planner {
+    ExpertPlanner expert;
+    const Env& env;
+    std::function<bool(const Env&)> stop;
+    Action then;
+    const Task* expert_task = nullptr;
+    bool stopped = false;
+    ExpertUntil(const Env& e, std::function<bool(const Env&)> s, Action a, const Task* task = nullptr)
+        : expert(e, 3), env(e), stop(std::move(s)), then(a), expert_task(task) {}
+    void reset(const Episode& ep) override {
+        Episode mine = ep;
+        if (expert_task) mine.task = expert_task;
+        expert.reset(mine);
+        stopped = false;
+    }
+    std::vector<Action> plan(const Obs& obs, const std::string& instruction) override {
+        stopped = stopped || stop(env);
+        return stopped ? std::vector<Action>{then} : expert.plan(obs, instruction);
+    }
+};
+
+// the failure report names the first stage the goal never passed; each case stops the expert at another stage
+TEST(SimTasks, FailureStageIsTheFirstStageTheGoalNeverPassed) {
+    Task t = find_task("goal_red_cube_plate");
+    t.max_steps = 160;
+    const Episode ep = make_episode(t, 7);
+    Env env(0);
+    env.load(ep.scene);
+    const double rest_z = env.object_pose("red_cube").pos[2];
+    auto held_above = [&](double dz) {
+        return [&, dz](const Env& e) { return e.object_pose("red_cube").pos[2] > rest_z + dz && e.touches_gripper("red_cube"); };
+    };
+    auto over_plate = [&](const Env& e) {
+        const Pose p = e.object_pose("red_cube"), q = e.object_pose("plate");
+        return held_above(0.03)(e) && std::hypot(p.pos[0] - q.pos[0], p.pos[1] - q.pos[1]) < 0.5 * t.object("plate").xy_tolerance();
+    };
+    const Action open_still{0, 0, 0, 0, 0, 0, -1}, closed_still{0, 0, 0, 0, 0, 0, 1};
+    struct Case {
+        std::string name, failure;
+        std::function<bool(const Env&)> stop;
+        Action then;
+    } cases[] = {
+        {"never moves", "reach", [](const Env&) { return true; }, open_still},
+        {"stops when the fingers are around the cube", "grasp",
+         [&](const Env& e) {
+             const auto g = e.observe_state().ee_pos;
+             const Pose p = e.object_pose("red_cube");
+             return std::hypot(g[0] - p.pos[0], g[1] - p.pos[1], g[2] - p.pos[2]) < 0.02;
+         },
+         open_still},
+        {"drops the cube right after lifting it", "carry", held_above(0.05), open_still},
+        {"holds the cube above the plate and never lets go", "place", over_plate, closed_still},
+    };
+    for (const auto& c : cases) {
+        ExpertUntil planner(env, c.stop, c.then);
+        EpisodeResult r = run_episode(env, ep, planner, 1);
+        EXPECT_FALSE(r.success) << c.name;
+        EXPECT_EQ(r.failure, c.failure) << c.name;
+        EXPECT_EQ(r.failed_goal, 0) << c.name;
+        EXPECT_FALSE(r.wrong_object) << c.name;
+    }
+    // the expert of another goal moves the blue cube: a wrong object, and the red cube never reached
+    Task other = t;
+    other.goals = {{"blue_cube", "bowl"}};
+    ExpertUntil wrong(env, [](const Env&) { return false; }, open_still, &other);
+    EpisodeResult r = run_episode(env, ep, wrong, 1);
+    EXPECT_FALSE(r.success);
+    EXPECT_TRUE(r.wrong_object);
+    EXPECT_EQ(r.failed_goal, 0);
+}
+
+// long tasks: a failure in the second step is named by the second goal
+TEST(SimTasks, FailureOfTheSecondStepNamesTheSecondGoal) {
+    Task t = find_task("long_red_bowl_blue_plate");
+    const Episode ep = make_episode(t, 11);
+    Env env(0);
+    ExpertUntil first_only(env, [&](const Env& e) { return goal_met(e, t, t.goals[0]); }, {0, 0, 0, 0, 0, 0, -1});
+    EpisodeResult r = run_episode(env, ep, first_only, 1);
+    EXPECT_FALSE(r.success);
+    EXPECT_EQ(r.failed_goal, 1);
+    EXPECT_EQ(r.failure, "reach");
 }
 
 std::vector<std::string> task_names() {

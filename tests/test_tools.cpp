@@ -111,6 +111,34 @@ TEST_F(EngineTools, LitInferPrintsTheEnginesChunk) {
                         " --instruction x --state 0,0,zero,0,0,0,0,0");
     EXPECT_NE(bad.status, 0);
     EXPECT_NE(bad.out.find("--state: 'zero' is not a number"), std::string::npos) << bad.out;
+    // the tool says which engine threads it chose; a word the checkpoint does not know is named
+    const ToolRun odd = run(std::string(LIT_INFER_BIN) + " --checkpoint " + ck + " --threads 1" +
+                        " --image agentview=examples/obs/agentview.png --image wrist=examples/obs/wrist.png"
+                        " --instruction 'grab the red cube' --state " + state);
+    ASSERT_EQ(odd.status, 0) << odd.out;
+    EXPECT_NE(odd.out.find("engine threads: 1, fixed by the command line"), std::string::npos) << odd.out;
+    EXPECT_NE(odd.out.find("not in the vocabulary, read as <unk>: 'grab'"), std::string::npos) << odd.out;
+    EXPECT_NE(run(std::string(LIT_INFER_BIN) + " --threads none --checkpoint " + ck +
+                  " --image agentview=examples/obs/agentview.png --instruction x --state " + state)
+                  .out.find("--threads must be auto or a thread count"),
+              std::string::npos);
+}
+
+// a mistyped flag gets CLI11's error and the closest real flags
+TEST_F(EngineTools, MistypedFlagsGetASuggestion) {
+    const ToolRun r = run(std::string(LIT_INFER_BIN) + " --checkpoint x --images a=b --instruction x --state 0");
+    EXPECT_NE(r.status, 0);
+    EXPECT_NE(r.out.find("unknown flag --images; did you mean --image?"), std::string::npos) << r.out;
+    const ToolRun sub = run(std::string(LIT_CKPT_BIN) + " init --confg configs/models/tiny.yaml --out x");
+    EXPECT_NE(sub.status, 0);
+    EXPECT_NE(sub.out.find("unknown flag --confg; did you mean --config?"), std::string::npos) << sub.out;
+    const ToolRun far = run(std::string(LIT_CKPT_BIN) + " info --zzzzzzzz x");
+    EXPECT_NE(far.status, 0);
+    EXPECT_NE(far.out.find("unknown flag --zzzzzzzz"), std::string::npos) << far.out;
+    EXPECT_EQ(far.out.find("did you mean"), std::string::npos) << far.out;  // nothing close: no guess
+    // a prefix of a real flag is suggested whole
+    const ToolRun prefix = run(std::string(LIT_INFER_BIN) + " --check x");
+    EXPECT_NE(prefix.out.find("did you mean --checkpoint?"), std::string::npos) << prefix.out;
 }
 
 }  // namespace

@@ -647,3 +647,33 @@ TEST(TrainParity, EveryVariantMatchesTheEngine) {
     // 7 distinct stage models across the variants, two couplings each; the 5 that read images also with the conv stem
     EXPECT_EQ(seen.size(), 2u * 7 + 5);
 }
+
+// the loss plot marks where the second stage began (the last step of the first, not the second's first logged
+// step) and labels the step axis: pixels read back from the PNG
+TEST(TrainReport, LossPlotMarksTheStageBoundaryAndTicksTheStepAxis) {
+    std::vector<LogRow> rows;
+    for (int64_t s : {5, 10, 13}) rows.push_back({"stage1", s, s, 1.0, 1.0 / double(s), -1, 1e-3, 1, 1});
+    for (int64_t s : {10, 20}) rows.push_back({"stage2", 13 + s, s, 0.5, 0.5 / double(s), 0.1, 1e-3, 1, 1});
+    const fs::path png = fs::temp_directory_path() / ("lit_loss_" + std::to_string(::getpid()) + ".png");
+    plot_losses(rows, png.string(), "test");
+    const cv::Mat img = cv::imread(png.string());
+    fs::remove(png);
+    ASSERT_FALSE(img.empty());
+    // the plot's frame: 900 x 520, plot area x in [70, 880], y in [40, 470], max step 33
+    auto x_of = [](double step) { return int(70 + 810 * step / 33.0); };
+    auto boundary_rows = [&](int x) {
+        int n = 0;
+        for (int y = 45; y < 465; ++y) {
+            bool hit = false;
+            for (int dx = -1; dx <= 1; ++dx) hit |= img.at<cv::Vec3b>(y, x + dx) == cv::Vec3b(150, 150, 150);
+            n += hit;
+        }
+        return n;
+    };
+    EXPECT_GT(boundary_rows(x_of(13)), 300);  // a vertical line at step 13
+    EXPECT_LT(boundary_rows(x_of(23)), 20);   // and none at stage 2's first logged step
+    // tick marks every 5 steps below the frame (black), none between them
+    auto tick = [&](int x) { return img.at<cv::Vec3b>(473, x) == cv::Vec3b(0, 0, 0); };
+    for (int s : {0, 5, 10, 30}) EXPECT_TRUE(tick(x_of(s)) || tick(x_of(s) + 1)) << s;
+    EXPECT_FALSE(tick(x_of(7)));
+}

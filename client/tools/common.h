@@ -4,7 +4,7 @@
 #include "lit/client.h"
 #include "lit/observation_files.h"
 
-#include <CLI/CLI.hpp>
+#include "lit/cli.h"
 
 namespace lit::tools {
 

@@ -21,7 +21,7 @@ int main(int argc, char** argv) {
     auto* unload = app.add_subcommand("unload", "stop serving a model");
     unload->add_option("model", model)->required();
     app.require_subcommand(1);
-    CLI11_PARSE(app, argc, argv);
+    LIT_CLI_PARSE(app, argc, argv);
 
     try {
         lit::ClientOptions options;

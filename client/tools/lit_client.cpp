@@ -18,7 +18,7 @@ int main(int argc, char** argv) {
     app.add_option("--seed", seed, "noise seed");
     app.add_option("--timeout-ms", timeout_ms, "per attempt")->capture_default_str();
     app.add_option("--wait-ms", wait_ms, "how long to wait for a server")->capture_default_str();
-    CLI11_PARSE(app, argc, argv);
+    LIT_CLI_PARSE(app, argc, argv);
 
     try {
         std::vector<std::vector<uint8_t>> buffers;
@@ -43,6 +43,7 @@ int main(int argc, char** argv) {
             std::fprintf(stderr, "lit-client: %s: %s\n", lit::wire::to_string(rep.status()), rep.message().c_str());
             return 2;
         }
+        if (!rep.message().empty()) std::fprintf(stderr, "lit-client: warning: %s\n", rep.message().c_str());
         std::printf("%s version %s from %s: chunk %u x %u\n", rep.model().c_str(), rep.version().c_str(),
                     rep.server_id().c_str(), rep.horizon(), rep.action_dim());
         for (uint32_t h = 0; h < rep.horizon(); ++h) {

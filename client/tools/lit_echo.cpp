@@ -14,7 +14,7 @@ int main(int argc, char** argv) {
     uint32_t state_dim = 8;
     app.add_option("--cameras", cameras)->delimiter(',')->capture_default_str();
     app.add_option("--state-dim", state_dim)->capture_default_str();
-    CLI11_PARSE(app, argc, argv);
+    LIT_CLI_PARSE(app, argc, argv);
 
     sigset_t stop;
     sigemptyset(&stop);

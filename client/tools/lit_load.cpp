@@ -9,6 +9,8 @@
 // repeated steps (--rate 30,30,30) are fixed windows that other samples (memory) can be lined up with.
 #include "common.h"
 
+#include "lit/threads.h"
+
 #include <nlohmann/json.hpp>
 
 #include <atomic>
@@ -149,13 +151,15 @@ Step open_loop(lit::Client& client, const lit::Observation& obs, double rate, do
 }
 
 // the engine alone: batches of `batch` observations back to back, each request counted once.
-Step engine_loop(const lit::Policy& policy, const lit::Observation& obs, int batch, double seconds, size_t max_requests) {
+Step engine_loop(const lit::Policy& policy, lit::EngineThreads& threads, const lit::Observation& obs, int batch,
+                 double seconds, size_t max_requests) {
     Step step{"engine", double(batch), 0, {}, unix_now()};
     std::vector<lit::Observation> b(size_t(batch), obs);
     const auto start = Clock::now();
     const auto end = start + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(seconds));
     while (Clock::now() < end && step.samples.size() < max_requests) {
         for (auto& o : b) ++o.seed;
+        threads.apply();
         const auto t0 = Clock::now();
         const auto results = policy.infer(b);
         const double ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
@@ -174,7 +178,7 @@ int main(int argc, char** argv) {
     dds.add(app);
     std::vector<std::string> images = {"agentview=examples/obs/agentview.png", "wrist=examples/obs/wrist.png"};
     std::string instruction = "pick up the red cube and place it on the plate", state = "0,0,0,0,0,0,0,0";
-    std::string model, engine, json_out, csv_out, label;
+    std::string model, engine, json_out, csv_out, label, threads = "auto";
     std::vector<int> concurrency;
     std::vector<double> rates;
     double duration = 10, warmup = 1;
@@ -187,6 +191,8 @@ int main(int argc, char** argv) {
     app.add_option("--concurrency", concurrency, "closed-loop sweep, e.g. 1,4,16,32")->delimiter(',');
     app.add_option("--rate", rates, "open-loop Poisson rates in requests/s, e.g. 20,50")->delimiter(',');
     app.add_option("--engine", engine, "run this checkpoint in-process instead (batch size = concurrency)");
+    app.add_option("--threads", threads, "--engine only: engine threads, auto (the cores others leave free) or a count")
+        ->capture_default_str();
     app.add_option("--duration-s", duration, "per step")->capture_default_str();
     app.add_option("--warmup-s", warmup, "unmeasured load before each step")->capture_default_str();
     app.add_option("--max-requests", max_requests, "per step, a bound on top of the duration")->capture_default_str();
@@ -195,7 +201,7 @@ int main(int argc, char** argv) {
     app.add_option("--label", label, "a name for this run in the JSON/CSV output");
     app.add_option("--json", json_out, "write the results as JSON");
     app.add_option("--csv", csv_out, "write the results as CSV");
-    CLI11_PARSE(app, argc, argv);
+    LIT_CLI_PARSE(app, argc, argv);
     if (concurrency.empty() && rates.empty()) concurrency = {1, 4, 16, 32};
 
     try {
@@ -204,9 +210,11 @@ int main(int argc, char** argv) {
         std::vector<Step> steps;
         if (!engine.empty()) {
             const auto policy = lit::Policy::load(engine);
+            lit::EngineThreads engine_threads(lit::parse_threads(threads, "--threads"));
+            std::printf("%s\n", engine_threads.describe().c_str());
             for (int b : concurrency) {
-                engine_loop(*policy, obs, b, warmup, max_requests);
-                steps.push_back(engine_loop(*policy, obs, b, duration, max_requests));
+                engine_loop(*policy, engine_threads, obs, b, warmup, max_requests);
+                steps.push_back(engine_loop(*policy, engine_threads, obs, b, duration, max_requests));
             }
         } else {
             lit::ClientOptions options;

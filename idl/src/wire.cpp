@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cstdlib>
 #include <filesystem>
 #include <stdexcept>
 
@@ -48,8 +49,26 @@ EnclaveFiles enclave_files(const std::string& enclave) {
             uri("permissions_ca.cert.pem"), uri("governance.p7s"), uri("permissions.p7s")};
 }
 
+std::string resolve_shipped_path(const std::string& path) {
+    namespace fs = std::filesystem;
+    std::error_code ec;
+    if (path.empty() || path.front() == '<' || fs::path(path).is_absolute() || fs::exists(path, ec)) return path;
+    std::vector<fs::path> roots;
+    if (const char* share = std::getenv("LIT_SHARE_DIR"); share && *share) roots.emplace_back(share);
+#ifdef LIT_SOURCE_DIR
+    roots.emplace_back(LIT_SOURCE_DIR);
+#endif
+    for (const auto& root : roots)
+        if (fs::exists(root / path, ec)) return (root / path).string();
+    return path;
+}
+
 std::shared_ptr<Participant> Participant::create(const Options& options) {
-    return options.vendor == Vendor::fastdds ? make_fastdds_participant(options) : make_cyclone_participant(options);
+    Options o = options;
+    o.fastdds_profiles = resolve_shipped_path(o.fastdds_profiles);
+    o.cyclone_config = resolve_shipped_path(o.cyclone_config);
+    o.security_enclave = resolve_shipped_path(o.security_enclave);
+    return o.vendor == Vendor::fastdds ? make_fastdds_participant(o) : make_cyclone_participant(o);
 }
 
 const char* to_string(msg::StatusCode s) {

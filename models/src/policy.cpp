@@ -86,10 +86,10 @@ struct Policy::Impl {
     }
 
     // validates one observation and turns it into model units; throws Error naming the problem.
-    Prepared prepare(const Observation& obs) const {
+    Prepared prepare(const Observation& obs, std::vector<std::string>* unknown_words = nullptr) const {
         const int S = config.state_dim;
         Prepared p;
-        p.tokens = tokenizer.encode(obs.instruction, config.max_lang_tokens);
+        p.tokens = tokenizer.encode(obs.instruction, config.max_lang_tokens, unknown_words);
         if (p.tokens.empty()) throw Error("instruction is empty (no word in '" + obs.instruction + "')");
         if (int(obs.state.size()) != S)
             throw Error("state has " + std::to_string(obs.state.size()) + " values, expected " + std::to_string(S));
@@ -194,7 +194,7 @@ std::vector<ActionChunk> Policy::infer(std::span<const Observation> batch) const
     for (size_t i = 0; i < batch.size(); ++i) {
         const auto t0 = std::chrono::steady_clock::now();
         try {
-            prepared.push_back(impl_->prepare(batch[i]));
+            prepared.push_back(impl_->prepare(batch[i], &results[i].unknown_words));
             index.push_back(i);
         } catch (const Error& e) {
             results[i].status = Status::invalid_argument;

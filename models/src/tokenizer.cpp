@@ -1,6 +1,8 @@
 // tokenizer.cpp - lower-case word splitting and vocabulary lookup.
 #include "tokenizer.h"
 
+#include <algorithm>
+
 #include "lit/config.h"
 
 #include <cctype>
@@ -37,12 +39,14 @@ Tokenizer::Tokenizer(std::vector<std::string> vocabulary) : vocabulary_(std::mov
     }
 }
 
-std::vector<int> Tokenizer::encode(std::string_view text, int max_tokens) const {
+std::vector<int> Tokenizer::encode(std::string_view text, int max_tokens, std::vector<std::string>* unknown) const {
     std::vector<int> ids;
     for (const auto& w : words(text)) {
         if (int(ids.size()) == max_tokens) break;
         auto it = ids_.find(w);
         ids.push_back(it == ids_.end() ? 0 : it->second);
+        if (it == ids_.end() && unknown && std::find(unknown->begin(), unknown->end(), w) == unknown->end())
+            unknown->push_back(w);
     }
     return ids;
 }

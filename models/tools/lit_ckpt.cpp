@@ -1,7 +1,7 @@
 // lit-ckpt: write a randomly initialised checkpoint for a config, or describe a checkpoint.
 #include "lit/policy.h"
 
-#include <CLI/CLI.hpp>
+#include "lit/cli.h"
 #include <nlohmann/json.hpp>
 
 #include <fstream>
@@ -38,7 +38,7 @@ int main(int argc, char** argv) {
     std::string info_path;
     info->add_option("checkpoint", info_path)->required();
 
-    CLI11_PARSE(app, argc, argv);
+    LIT_CLI_PARSE(app, argc, argv);
     try {
         if (*init) {
             nlohmann::json j = lit::to_json(lit::config_from_yaml_file(config_path));

@@ -1,8 +1,9 @@
 // lit-infer: load a checkpoint, run one observation (image files + instruction + state), print the chunk.
 #include "lit/observation_files.h"
 #include "lit/policy.h"
+#include "lit/threads.h"
 
-#include <CLI/CLI.hpp>
+#include "lit/cli.h"
 
 #include <cstdio>
 #include <iostream>
@@ -12,15 +13,21 @@ int main(int argc, char** argv) {
     std::string checkpoint, instruction, state_csv, goal_csv;
     std::vector<std::string> images;
     uint64_t seed = 0;
+    std::string threads = "auto";
     app.add_option("--checkpoint", checkpoint, "safetensors checkpoint")->required();
     app.add_option("--image", images, "camera=path.png|jpg, once per camera")->required();
     app.add_option("--instruction", instruction, "language instruction")->required();
     app.add_option("--state", state_csv, "robot state, comma-separated")->required();
     app.add_option("--goal", goal_csv, "terminal pose g (stage1 checkpoints only), comma-separated");
     app.add_option("--seed", seed, "noise seed");
-    CLI11_PARSE(app, argc, argv);
+    app.add_option("--threads", threads, "engine threads: auto (the cores other processes leave free) or a count")
+        ->capture_default_str();
+    LIT_CLI_PARSE(app, argc, argv);
 
     try {
+        lit::EngineThreads engine_threads(lit::parse_threads(threads, "--threads"));
+        engine_threads.apply();
+        std::cerr << engine_threads.describe() << "\n";
         auto policy = lit::Policy::load(checkpoint);
         std::vector<std::vector<uint8_t>> buffers;
         lit::Observation obs = lit::tools::observation_from_files(images, instruction, state_csv, seed, buffers);
@@ -29,6 +36,11 @@ int main(int argc, char** argv) {
         if (!r.ok()) {
             std::cerr << "lit-infer: request refused: " << r.error << "\n";
             return 2;
+        }
+        if (!r.unknown_words.empty()) {
+            std::cerr << "lit-infer: warning: instruction words not in the vocabulary, read as <unk>:";
+            for (const auto& w : r.unknown_words) std::cerr << " '" << w << "'";
+            std::cerr << "\n";
         }
         std::printf("action chunk (%d x %d), preprocess %.2f ms, inference %.2f ms\n", r.horizon, r.action_dim,
                     r.preprocess_ms, r.inference_ms);

@@ -16,4 +16,4 @@ target_link_libraries(lit_train
   PRIVATE hdf5::hdf5 hdf5::hdf5_cpp opencv_core opencv_imgproc opencv_imgcodecs yaml-cpp spdlog::spdlog)
 
 add_executable(lit-train main.cpp)
-target_link_libraries(lit-train PRIVATE lit_train CLI11::CLI11 spdlog::spdlog)
+target_link_libraries(lit-train PRIVATE lit_train lit_cli spdlog::spdlog)

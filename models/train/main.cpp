@@ -6,7 +6,7 @@
 #include "synthetic.h"
 #include "trainer.h"
 
-#include <CLI/CLI.hpp>
+#include "lit/cli.h"
 #include <spdlog/spdlog.h>
 
 #include <unistd.h>
@@ -115,12 +115,13 @@ int main(int argc, char** argv) {
     lit::train::SyntheticSpec spec;
     synth_cmd->add_option("--out", synth_out, "output file")->required();
     synth_cmd->add_option("--instruction", spec.instruction, "language instruction");
-    synth_cmd->add_option("--demos", spec.demos, "demonstrations");
-    synth_cmd->add_option("--steps", spec.steps, "steps per demonstration");
-    synth_cmd->add_option("--image-size", spec.image_size, "stored image side");
+    synth_cmd->add_option("--demos", spec.demos, "demonstrations")->check(CLI::Range(1, 1000000));
+    synth_cmd->add_option("--steps", spec.steps, "steps per demonstration")->check(CLI::Range(1, 1000000));
+    // the target is drawn as a square of a few pixels: below 8 it no longer fits
+    synth_cmd->add_option("--image-size", spec.image_size, "stored image side")->check(CLI::Range(8, 1024));
     synth_cmd->add_option("--seed", spec.seed, "seed");
 
-    CLI11_PARSE(app, argc, argv);
+    LIT_CLI_PARSE(app, argc, argv);
     try {
         if (*synth_cmd) {
             lit::train::write_synthetic_libero(synth_out, spec);

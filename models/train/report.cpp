@@ -73,7 +73,7 @@ void plot_losses(const std::vector<LogRow>& rows, const std::string& path, const
         const double y = top + (Hh - top - bottom) * (lhi - std::log10(v)) / std::max(lhi - llo, 1.0);
         return cv::Point(int(x), int(y));
     };
-    const cv::Scalar grey(200, 200, 200), black(0, 0, 0);
+    const cv::Scalar grey(200, 200, 200), black(0, 0, 0), boundary(150, 150, 150);
     for (double e = llo; e <= lhi; e += 1) {
         cv::line(img, px(0, std::pow(10, e)), px(double(max_step), std::pow(10, e)), grey);
         cv::putText(img, "1e" + std::to_string(int(e)), px(0, std::pow(10, e)) + cv::Point(-55, 5),
@@ -81,8 +81,17 @@ void plot_losses(const std::vector<LogRow>& rows, const std::string& path, const
     }
     cv::rectangle(img, cv::Point(left, top), cv::Point(W - right, Hh - bottom), black);
     cv::putText(img, title, cv::Point(left, 25), cv::FONT_HERSHEY_SIMPLEX, 0.6, black);
-    cv::putText(img, "step " + std::to_string(max_step), cv::Point(W - right - 110, Hh - 15), cv::FONT_HERSHEY_SIMPLEX,
-                0.45, black);
+    // x ticks every 1, 2 or 5 x 10^k steps, at most 10 of them
+    const double raw = double(max_step) / 10, mag = std::pow(10, std::floor(std::log10(std::max(raw, 1.0))));
+    const int64_t tick = int64_t(raw <= mag ? mag : raw <= 2 * mag ? 2 * mag : raw <= 5 * mag ? 5 * mag : 10 * mag);
+    for (int64_t t = 0; t <= max_step; t += std::max<int64_t>(tick, 1)) {
+        const int x = px(double(t), std::pow(10, llo)).x;
+        cv::line(img, cv::Point(x, Hh - bottom), cv::Point(x, Hh - bottom + 5), black);
+        const std::string label = std::to_string(t);
+        cv::putText(img, label, cv::Point(x - 4 * int(label.size()), Hh - bottom + 20), cv::FONT_HERSHEY_SIMPLEX, 0.4,
+                    black);
+    }
+    cv::putText(img, "step", cv::Point(W - right - 40, Hh - 8), cv::FONT_HERSHEY_SIMPLEX, 0.45, black);
     // one pair of colours per stage: action loss solid and dark, pose loss lighter
     const cv::Scalar action_colours[] = {{180, 90, 0}, {0, 100, 220}, {60, 150, 0}};
     const cv::Scalar pose_colours[] = {{230, 180, 120}, {120, 190, 255}, {140, 220, 120}};
@@ -91,14 +100,14 @@ void plot_losses(const std::vector<LogRow>& rows, const std::string& path, const
     int legend = 0;
     for (const auto& [stage, id] : stage_ids) {
         std::vector<cv::Point> act, pose;
-        int64_t first = -1;
+        int64_t first = -1;  // the global step the stage began after: its first row's step less its stage step
         for (const auto& r : rows) {
             if (r.stage != stage) continue;
-            if (first < 0) first = r.step;
+            if (first < 0) first = r.step - r.stage_step;
             if (r.action_loss > 0) act.push_back(px(double(r.step), r.action_loss));
             if (r.pose_loss > 0) pose.push_back(px(double(r.step), r.pose_loss));
         }
-        if (id > 0) cv::line(img, px(double(first), std::pow(10, lhi)), px(double(first), std::pow(10, llo)), grey, 2);
+        if (id > 0) cv::line(img, px(double(first), std::pow(10, lhi)), px(double(first), std::pow(10, llo)), boundary, 2);
         const cv::Scalar ca = action_colours[id % 3], cp = pose_colours[id % 3];
         cv::polylines(img, act, false, ca, 2, cv::LINE_AA);
         cv::polylines(img, pose, false, cp, 2, cv::LINE_AA);

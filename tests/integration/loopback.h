@@ -12,6 +12,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <condition_variable>
 #include <cstdio>
@@ -91,6 +92,9 @@ inline void expect_same_chunk(const msg::Reply& r, const ActionChunk& want) {
 class ServerProcess {
 public:
     explicit ServerProcess(std::vector<std::string> args, const std::string& binary = LIT_SERVER_BIN) {
+        // servers run side by side under ctest -j: no HTTP port unless the test asks for one
+        if (binary == LIT_SERVER_BIN && std::find(args.begin(), args.end(), "--http-port") == args.end())
+            args.insert(args.end(), {"--http-port", "0"});
         args.insert(args.begin(), binary);
         std::vector<char*> argv;  // built before fork: the child only execs
         for (auto& a : args) argv.push_back(a.data());

@@ -58,6 +58,9 @@ TEST_P(RequestReply, RepliesEqualTheEngineAndNameTheVersion) {
         EXPECT_EQ(r.reply.model(), "tiny");
         EXPECT_EQ(r.reply.timings().batch_size(), 1u);
         EXPECT_EQ(r.attempts, 1);
+        // "place the cube on the plate": 'on' is not in the vocabulary; an OK reply says so in its message
+        const std::string warning = seed % 2 ? "" : "1 instruction word not in the model's vocabulary, read as <unk>: 'on'";
+        EXPECT_EQ(r.reply.message(), warning);
     }
     // large samples cross too: two 256x256 raw images, a 393 KB request
     const Obs big = make_obs(7, 256);
@@ -268,6 +271,9 @@ TEST(Server, ControlLoadsOnlyFromInsideTheRepository) {
         EXPECT_EQ(rc, 2) << args << ": " << out;
         EXPECT_NE(out.find("INVALID_ARGUMENT - refused, the old version keeps serving"), std::string::npos) << out;
         EXPECT_NE(out.find("outside the repository"), std::string::npos) << out;
+        if (args.find("escape") == std::string::npos) {  // the message says how to serve such a file
+            EXPECT_NE(out.find("copy it in under the model's name first"), std::string::npos) << out;
+        }
     }
     const auto [rc, out] = run_command(admin + " load ../tiny --path tiny.safetensors");
     EXPECT_EQ(rc, 2) << out;
@@ -283,12 +289,24 @@ TEST(Server, ControlLoadsOnlyFromInsideTheRepository) {
     expect_same_chunk(r.reply, repo.policy->infer(o.obs));
     EXPECT_EQ(r.reply.version(), repo.version);
 
+    // another model's file of the repository is not loaded under this name: it would be served twice
+    lit::write_random_checkpoint(repo.dir.file("other.safetensors.part"), tiny_config(), vocab, 4);
+    fs::rename(repo.dir.file("other.safetensors.part"), repo.dir.file("other.safetensors"));
+    const auto twice = client.control(msg::LOAD, "tiny", "other.safetensors", 10000ms);
+    ASSERT_EQ(twice.size(), 1u);
+    EXPECT_EQ(twice[0].status(), msg::INVALID_ARGUMENT);
+    EXPECT_NE(twice[0].message().find("served by the repository as model 'other'"), std::string::npos)
+        << twice[0].message();
+
     // a file inside, named relative to the repository, is loaded
     lit::write_random_checkpoint(repo.dir.file("v2.bin"), tiny_config(), vocab, 3);
     const auto swapped = client.control(msg::LOAD, "tiny", "v2.bin", 10000ms);
     ASSERT_EQ(swapped.size(), 1u);
     EXPECT_EQ(swapped[0].status(), msg::OK) << swapped[0].message();
-    EXPECT_EQ(swapped[0].models()[0].version(), lit::server::content_hash(repo.dir.file("v2.bin")));
+    const auto& served = swapped[0].models();  // "other" is served too now, by the repository's watch
+    const auto tiny = std::find_if(served.begin(), served.end(), [](const auto& m) { return m.name() == "tiny"; });
+    ASSERT_NE(tiny, served.end());
+    EXPECT_EQ(tiny->version(), lit::server::content_hash(repo.dir.file("v2.bin")));
 }
 
 // ---- error statuses ----

@@ -31,6 +31,11 @@ struct Options {
     std::string security_enclave;
 };
 
+// a shipped file named relative to the repository root (configs/qos/fastdds_loopback.xml), found from any working
+// directory: as given when it exists there (or is absolute), else under $LIT_SHARE_DIR, else under the source tree
+// the tools were built from; as given when none has it (the error then names it).
+std::string resolve_shipped_path(const std::string& path);
+
 // the files of an enclave as the file: URIs both vendors' builtin plugins take.
 struct EnclaveFiles {
     std::string identity_ca, certificate, private_key, permissions_ca, governance, permissions;

@@ -43,6 +43,7 @@ struct ActionChunk {
     int horizon = 0, action_dim = 0;
     std::vector<float> actions;  // (horizon, action_dim) row-major, un-normalised
     std::vector<float> goal_pose;  // predicted terminal pose g_hat (state_dim), empty without a pose decoder
+    std::vector<std::string> unknown_words;  // instruction words not in the vocabulary, read as <unk>
     double preprocess_ms = 0, inference_ms = 0;  // inference_ms is the whole batch's forward pass
     bool ok() const { return status == Status::ok; }
 };

@@ -1,0 +1,4 @@
+# lit_cli: what every command-line tool shares (cli.h: CLI11 with suggestions for mistyped flags).
+add_library(lit_cli INTERFACE)
+target_include_directories(lit_cli INTERFACE include)
+target_link_libraries(lit_cli INTERFACE CLI11::CLI11)

@@ -1,0 +1,145 @@
+// test_metrics: lit-server's HTTP endpoints against real clients and the field's own tools: the counters agree
+// exactly with what the clients saw, the text passes `promtool check metrics`, a real Prometheus scrapes it, and
+// /readyz says when nothing can be served.
+#include "loopback.h"
+
+#include <httplib.h>
+#include <nlohmann/json.hpp>
+
+#include <regex>
+
+namespace {
+
+using namespace lit;
+using namespace lit::test;
+
+// the sum of a metric's samples whose label set contains every `labels` pair (Prometheus text format)
+double sample_sum(const std::string& text, const std::string& name, const std::map<std::string, std::string>& labels = {}) {
+    double sum = 0;
+    std::istringstream in(text);
+    for (std::string line; std::getline(in, line);) {
+        if (line.empty() || line[0] == '#' || line.rfind(name, 0) != 0) continue;
+        const size_t after = name.size();
+        if (after < line.size() && line[after] != '{' && line[after] != ' ') continue;  // a longer name
+        bool all = true;
+        for (const auto& [k, v] : labels) all = all && line.find(k + "=\"" + v + "\"") != std::string::npos;
+        if (all) sum += std::stod(line.substr(line.rfind(' ') + 1));
+    }
+    return sum;
+}
+
+std::string get(int port, const std::string& path, int* status = nullptr) {
+    httplib::Client http("127.0.0.1", port);
+    http.set_read_timeout(5, 0);
+    auto r = http.Get(path.c_str());
+    if (status) *status = r ? r->status : -1;
+    return r ? r->body : "";
+}
+
+TEST(Metrics, CountersAgreeWithTheClientsAndPromtoolAcceptsThem) {
+    constexpr int domain = 171, port = 18171;
+    Repo repo;
+    ServerProcess server(server_args(Vendor::fastdds, domain, repo, {"--http-port", std::to_string(port)}));
+    lit::Client client(client_options(Vendor::fastdds, domain));
+    ASSERT_TRUE(client.wait_for_server(20s));
+    int status = 0;
+    ASSERT_TRUE(eventually([&] { return get(port, "/healthz", &status) == "ok\n"; }, 10s));
+    EXPECT_EQ(get(port, "/readyz", &status), "ready\n");
+    EXPECT_EQ(status, 200);
+
+    // 12 good requests, 3 with a bad state, 2 for a model nobody serves: what the clients saw...
+    std::map<msg::StatusCode, int> seen;
+    for (int i = 0; i < 12; ++i) ++seen[client.infer(make_obs(unsigned(i) + 1).obs).reply.status()];
+    for (int i = 0; i < 3; ++i) {
+        Obs bad = make_obs(50 + unsigned(i));
+        bad.obs.state.pop_back();
+        ++seen[client.infer(bad.obs).reply.status()];
+    }
+    ClientOptions other = client_options(Vendor::fastdds, domain);
+    other.model = "nobody";
+    lit::Client stranger(other);
+    ASSERT_TRUE(stranger.wait_for_server(20s));
+    for (int i = 0; i < 2; ++i) ++seen[stranger.infer(make_obs(9).obs).reply.status()];
+    ASSERT_EQ(seen[msg::OK], 12);
+    ASSERT_EQ(seen[msg::INVALID_ARGUMENT], 3);
+    ASSERT_EQ(seen[msg::UNKNOWN_MODEL], 2);
+
+    // ... is what the server counted, by model, version and status (replies are counted as they are written:
+    // the last one may still be on its way into the counter when the client already has it)
+    std::string text;
+    ASSERT_TRUE(eventually([&] {
+        text = get(port, "/metrics");
+        return sample_sum(text, "lit_request_duration_seconds_count") == 17;
+    }, 10s)) << text;
+    EXPECT_EQ(sample_sum(text, "lit_requests_total", {{"model", "tiny"}, {"version", repo.version}, {"status", "OK"}}), 12);
+    EXPECT_EQ(sample_sum(text, "lit_requests_total", {{"model", "tiny"}, {"status", "INVALID_ARGUMENT"}}), 3);
+    EXPECT_EQ(sample_sum(text, "lit_requests_total", {{"model", "nobody"}, {"status", "UNKNOWN_MODEL"}}), 2);
+    EXPECT_EQ(sample_sum(text, "lit_requests_total"), 17);
+    EXPECT_EQ(sample_sum(text, "lit_inference_duration_seconds_count", {{"model", "tiny"}}), 12);
+    EXPECT_EQ(sample_sum(text, "lit_batch_size_sum", {{"model", "tiny"}}), 12);  // every computed request once
+    EXPECT_EQ(sample_sum(text, "lit_model_loads_total", {{"model", "tiny"}}), 1);
+    EXPECT_EQ(sample_sum(text, "lit_model_version_info", {{"model", "tiny"}, {"version", repo.version}}), 1);
+    EXPECT_EQ(sample_sum(text, "lit_queue_depth"), 0);
+    EXPECT_GT(sample_sum(text, "process_resident_memory_bytes"), 1e6);
+    EXPECT_GE(sample_sum(text, "lit_dds_matched_requesters"), 2);  // both clients' reply readers
+
+    // the field's checker accepts the exposition
+    const std::string file = repo.dir.file("metrics.txt");
+    std::ofstream(file) << text;
+    const auto [rc, out] = run_command("promtool check metrics < " + file);
+    EXPECT_EQ(rc, 0) << out;
+
+    // the model list names what is served
+    const auto models = nlohmann::json::parse(get(port, "/v1/models"));
+    ASSERT_EQ(models["models"].size(), 1u);
+    EXPECT_EQ(models["models"][0]["name"], "tiny");
+    EXPECT_EQ(models["models"][0]["version"], repo.version);
+    EXPECT_EQ(models["models"][0]["horizon"], 4);
+
+    // a swap and a refused checkpoint are counted; with the last model unloaded, /readyz says why it is not ready
+    write_random_checkpoint(repo.dir.file("v2.bin"), tiny_config(), vocab, 2);
+    ASSERT_EQ(client.control(msg::LOAD, "tiny", "v2.bin", 10000ms).at(0).status(), msg::OK);
+    std::ofstream(repo.dir.file("broken.bin")) << "not a checkpoint";
+    EXPECT_EQ(client.control(msg::LOAD, "tiny", "broken.bin", 10000ms).at(0).status(), msg::INVALID_ARGUMENT);
+    text = get(port, "/metrics");
+    EXPECT_EQ(sample_sum(text, "lit_model_swaps_total", {{"model", "tiny"}}), 1);
+    EXPECT_EQ(sample_sum(text, "lit_model_load_failures_total", {{"model", "tiny"}}), 1);
+    EXPECT_EQ(sample_sum(text, "lit_model_version_info", {{"model", "tiny"}}), 1);  // one version serves at a time
+    EXPECT_EQ(sample_sum(text, "lit_model_version_info", {{"model", "tiny"}, {"version", repo.version}}), 0);
+    ASSERT_EQ(client.control(msg::UNLOAD, "tiny", "", 10000ms).at(0).status(), msg::OK);
+    EXPECT_EQ(get(port, "/readyz", &status), "no model loaded\n");
+    EXPECT_EQ(status, 503);
+    EXPECT_EQ(get(port, "/healthz", &status), "ok\n");  // alive all the same
+    EXPECT_EQ(server.stop(SIGTERM), 0);
+}
+
+TEST(Metrics, APrometheusServerScrapesIt) {
+    constexpr int domain = 172, port = 18172, prom_port = 19172;
+    if (std::system("command -v prometheus > /dev/null") != 0) GTEST_SKIP() << "no prometheus binary";
+    Repo repo;
+    ServerProcess server(server_args(Vendor::cyclone, domain, repo, {"--http-port", std::to_string(port)}));
+    lit::Client client(client_options(Vendor::cyclone, domain));
+    ASSERT_TRUE(client.wait_for_server(20s));
+    for (int i = 0; i < 5; ++i) ASSERT_EQ(client.infer(make_obs(unsigned(i) + 1).obs).reply.status(), msg::OK);
+    const std::string config = repo.dir.file("prometheus.yml");
+    std::ofstream(config) << "global: {scrape_interval: 1s}\nscrape_configs:\n  - job_name: lit\n    static_configs:\n"
+                             "      - targets: ['127.0.0.1:" << port << "']\n";
+    ServerProcess prometheus({"--config.file=" + config, "--storage.tsdb.path=" + repo.dir.file("tsdb"),
+                              "--web.listen-address=127.0.0.1:" + std::to_string(prom_port), "--log.level=warn"},
+                             "/usr/bin/prometheus");
+    // its HTTP API answers the query with what the clients sent
+    double ok = -1;
+    const bool scraped = eventually([&] {
+        const std::string body = get(prom_port, "/api/v1/query?query=sum(lit_requests_total%7Bstatus%3D%22OK%22%7D)");
+        const auto j = nlohmann::json::parse(body, nullptr, false);
+        if (j.is_discarded() || j.value("status", "") != "success" || j["data"]["result"].empty()) return false;
+        ok = std::stod(j["data"]["result"][0]["value"][1].get<std::string>());
+        return true;
+    }, 40s);
+    ASSERT_TRUE(scraped);
+    EXPECT_EQ(ok, 5);
+    prometheus.stop(SIGTERM);
+    EXPECT_EQ(server.stop(SIGTERM), 0);
+}
+
+}  // namespace
