@@ -1,12 +1,13 @@
 #!/usr/bin/env bash
-# Regenerates the shipped default policy from nothing: scripted demonstrations, both LIT stages (Stage 2 in two
-# legs: configs/train/default.yaml, then configs/train/default_extend.yaml from its result), and the
+# Regenerates the shipped default policy from nothing: scripted demonstrations, both LIT stages (Stage 2 in three
+# legs: configs/train/default.yaml, then configs/train/default_extend.yaml from its result, then
+# configs/train/default_extend2.yaml from that), and the
 # in-distribution evaluation, in process and through lit-server (docs/results.md, "Recipe"). Every step resumes:
 # run it again after an interruption and it goes on where it stopped (finished steps are skipped; training
 # continues from its last checkpoint with --resume; evaluations skip the episodes already in their .jsonl).
 #   STOP_AFTER=N     stop training after global step N (time-boxed sessions), then run again to continue
-#   DATA             data directory (default data/sim64x50); the runs are runs/default and runs/default_extend
-#                    (the second leg's config starts from runs/default/model.safetensors)
+#   DATA             data directory (default data/sim64x50); the runs are runs/default, runs/default_extend and
+#                    runs/default_extend2 (each later leg's config starts from the one before's model.safetensors)
 #   NPROC, THREADS   data-parallel ranks and threads per rank (default 2 x 1: both cores, docs/training.md)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -28,7 +29,7 @@ for t in $(build/sim/lit-sim tasks --suite all); do
   [ -f "$data/$t.done" ] || { echo "collecting $t failed: $data/$t.log"; exit 1; }
 done
 
-# 2. training: Stage 1 + Stage 2, then Stage 2 continued; each leg resumable and skipped once finished
+# 2. training: Stage 1 + Stage 2, then Stage 2 continued twice; each leg resumable and skipped once finished
 train_leg() {  # CONFIG RUN
   [ -f "$2/model.safetensors" ] && return 0
   local resume=() stop=() rc
@@ -44,7 +45,8 @@ train_leg() {  # CONFIG RUN
 }
 train_leg configs/train/default.yaml runs/default
 train_leg configs/train/default_extend.yaml runs/default_extend
-run=runs/default_extend
+train_leg configs/train/default_extend2.yaml runs/default_extend2
+run=runs/default_extend2
 
 # 3. evaluation on the fixed protocol of configs/eval/protocol.md: 10 held-out layouts per task (160
 # episodes), 4 of 8 actions executed per chunk; first in process, then through lit-server over DDS
