@@ -33,6 +33,7 @@ struct Sample {
     uint32_t batch_size;
     bool answered;  // false: the client gave up with no reply from any server
     std::string version;  // "model@version" that answered OK (empty otherwise): confirms a hot swap from outside
+    std::string server;   // the server id that answered, any status (empty without a reply): replicas, failover
 };
 
 struct Step {
@@ -56,10 +57,11 @@ nlohmann::json summarize(const Step& s) {
     double queue = 0, engine = 0, batch = 0;
     std::array<uint64_t, lit::wire::n_status_codes> counts{};
     uint64_t no_reply = 0;
-    std::map<std::string, uint64_t> versions;
+    std::map<std::string, uint64_t> versions, servers;
     for (const auto& x : s.samples) {
         ++counts[size_t(x.status)];
         no_reply += !x.answered;
+        if (!x.server.empty()) ++servers[x.server];
         if (x.status != lit::msg::OK) continue;
         ++versions[x.version];
         lat.push_back(x.latency_ms);
@@ -83,7 +85,8 @@ nlohmann::json summarize(const Step& s) {
                         {"outside_engine_p50_ms", pct(outside, 0.50)},
                         {"mean_batch_size", n ? batch / n : 0.0},
                         {"no_reply", no_reply},
-                        {"versions", versions}};  // OK replies per model@version
+                        {"versions", versions},   // OK replies per model@version
+                        {"servers", servers}};    // replies (any status) per server id
     for (int c = 0; c < lit::wire::n_status_codes; ++c)
         j["status"][lit::wire::to_string(lit::msg::StatusCode(c))] = counts[size_t(c)];
     return j;
@@ -92,7 +95,8 @@ nlohmann::json summarize(const Step& s) {
 Sample sample_of(const InferResult& r) {
     const auto& t = r.reply.timings();
     return {r.reply.status(), r.latency_ms, t.queue_ms(), t.preprocess_ms() + t.inference_ms(), t.batch_size(),
-            !r.reply.server_id().empty(), r.reply.status() == lit::msg::OK ? r.reply.model() + "@" + r.reply.version() : ""};
+            !r.reply.server_id().empty(), r.reply.status() == lit::msg::OK ? r.reply.model() + "@" + r.reply.version() : "",
+            r.reply.server_id()};
 }
 
 // closed loop: `concurrency` threads, each sending its next request when the last one is answered.
@@ -164,7 +168,7 @@ Step engine_loop(const lit::Policy& policy, lit::EngineThreads& threads, const l
         const auto results = policy.infer(b);
         const double ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
         for (const auto& r : results)
-            step.samples.push_back({r.ok() ? lit::msg::OK : lit::msg::INTERNAL, ms, 0, ms, uint32_t(batch), true, "engine"});
+            step.samples.push_back({r.ok() ? lit::msg::OK : lit::msg::INTERNAL, ms, 0, ms, uint32_t(batch), true, "engine", ""});
     }
     step.seconds = std::chrono::duration<double>(Clock::now() - start).count();
     return step;
@@ -254,9 +258,11 @@ int main(int argc, char** argv) {
                         j["p95_ms"].get<double>(), j["p99_ms"].get<double>(), j["throughput_rps"].get<double>(),
                         j["mean_batch_size"].get<double>(), status.c_str());
             if (s.mode != "engine") {  // in process there is no server to name
-                std::string versions;
+                std::string versions, servers;
                 for (const auto& [k, v] : j["versions"].items()) versions += " " + k + "=" + std::to_string(v.get<uint64_t>());
+                for (const auto& [k, v] : j["servers"].items()) servers += " " + k + "=" + std::to_string(v.get<uint64_t>());
                 std::printf("        answered by:%s\n", versions.empty() ? " (none)" : versions.c_str());
+                std::printf("        servers:%s\n", servers.empty() ? " (none)" : servers.c_str());
             }
             all.push_back(j);
         }
