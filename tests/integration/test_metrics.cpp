@@ -142,4 +142,40 @@ TEST(Metrics, APrometheusServerScrapesIt) {
     EXPECT_EQ(server.stop(SIGTERM), 0);
 }
 
+// SIGTERM: /readyz answers 503 "draining" while the queued requests are computed, then the server goes away.
+// The queue is made long on purpose: batches of one request of the shipped policy (a few ms each), 120 queued
+TEST(Metrics, ReadyzSaysDrainingWhileTheQueueEmpties) {
+    constexpr int domain = 173, port = 18173;
+    Repo repo;
+    ServerProcess server(server_args(Vendor::fastdds, domain, repo,
+                                     {"--http-port", std::to_string(port), "--model", "slow=models/default.safetensors",
+                                      "--max-batch-size", "1"}));
+    auto dds = lit::wire::Participant::create(loopback(Vendor::fastdds, domain));
+    lit::ClientOptions co = client_options(Vendor::fastdds, domain);
+    co.participant = dds;
+    lit::Client handshake(co);
+    ASSERT_TRUE(handshake.wait_for_server(20s));
+    int status = 0;
+    ASSERT_TRUE(eventually([&] { return get(port, "/readyz", &status) == "ready\n"; }, 10s));
+    RawPeer peer(dds);
+    ASSERT_TRUE(peer.matched());
+    const Obs o = make_obs(4);
+    for (uint64_t id = 1; id <= 120; ++id) peer.send(id, o);  // the default model: "slow" sorts before "tiny"
+    ASSERT_TRUE(eventually([&] { return sample_sum(get(port, "/metrics"), "lit_queue_depth") >= 20; }, 10s));
+    std::thread term([&] { EXPECT_EQ(server.stop(SIGTERM), 0); });
+    std::set<std::string> seen;
+    for (auto until = std::chrono::steady_clock::now() + 20s; std::chrono::steady_clock::now() < until;) {
+        const std::string body = get(port, "/readyz", &status);
+        if (status < 0) break;  // gone
+        seen.insert(std::to_string(status) + " " + body);
+    }
+    term.join();
+    EXPECT_TRUE(seen.count("503 draining: new requests are answered BUSY while the queued ones finish\n"))
+        << testing::PrintToString(seen);
+    // every queued request was answered before the server left
+    int answered = 0;
+    for (uint64_t id = 1; id <= 120; ++id) answered += peer.wait(id, 0s).has_value();
+    EXPECT_EQ(answered, 120);
+}
+
 }  // namespace
