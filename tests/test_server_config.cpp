@@ -3,10 +3,13 @@
 #include "service.h"
 
 #include <gtest/gtest.h>
+#include <spdlog/sinks/ostream_sink.h>
+#include <spdlog/spdlog.h>
 #include <unistd.h>
 
 #include <filesystem>
 #include <fstream>
+#include <sstream>
 
 namespace {
 
@@ -203,6 +206,23 @@ TEST_F(ServerConfig, ShippedPathsAreFoundFromAnyWorkingDirectory) {
     o.domain = 231, o.fastdds_profiles = profiles;
     EXPECT_NO_THROW(lit::wire::Participant::create(o));
     fs::current_path(root);
+}
+
+// Fast DDS's own messages (here its XML parser's) come out through spdlog, in our format, with no colour codes
+TEST_F(ServerConfig, FastDdsLogsGoThroughOurLogger) {
+    std::ostringstream captured;
+    auto sink = std::make_shared<spdlog::sinks::ostream_sink_mt>(captured);
+    auto previous = spdlog::default_logger();
+    spdlog::set_default_logger(std::make_shared<spdlog::logger>("test", sink));
+    const std::string bad = write("<dds><profiles><participant profile_name='x'><rtps><nonsense/>");
+    lit::wire::Options o;
+    o.domain = 232, o.fastdds_profiles = bad;
+    EXPECT_THROW(lit::wire::Participant::create(o), std::exception);
+    lit::wire::flush_vendor_logs();
+    spdlog::set_default_logger(previous);
+    const std::string text = captured.str();
+    EXPECT_NE(text.find("fastdds ["), std::string::npos) << text;
+    EXPECT_EQ(text.find("\033["), std::string::npos) << text;  // no terminal colour codes
 }
 
 TEST_F(ServerConfig, TheShippedConfigsLoad) {

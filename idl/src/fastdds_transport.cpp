@@ -5,6 +5,7 @@
 #include "lit/wire.h"
 
 #include <fastdds/dds/domain/DomainParticipant.hpp>
+#include <fastdds/dds/log/Log.hpp>
 #include <fastdds/dds/domain/DomainParticipantFactory.hpp>
 #include <fastdds/dds/publisher/DataWriter.hpp>
 #include <fastdds/dds/publisher/Publisher.hpp>
@@ -14,6 +15,7 @@
 #include <fastdds/dds/subscriber/Subscriber.hpp>
 #include <fastdds/dds/topic/Topic.hpp>
 #include <fastrtps/xmlparser/XMLProfileManager.h>
+#include <spdlog/spdlog.h>
 
 #include <map>
 #include <mutex>
@@ -36,6 +38,27 @@ const char* profile_stem(Topic t) {
         case Topic::status: return "status";
     }
     return "";
+}
+
+// Fast DDS's own log (XML parser, transports, discovery) through spdlog: our format and level, none of its
+// colour codes; warnings and errors only (its info level is compiled out of release builds anyway).
+class SpdlogConsumer : public dds::LogConsumer {
+public:
+    void Consume(const dds::Log::Entry& e) override {
+        const auto level = e.kind == dds::Log::Kind::Error     ? spdlog::level::err
+                           : e.kind == dds::Log::Kind::Warning ? spdlog::level::warn
+                                                               : spdlog::level::debug;
+        spdlog::log(level, "fastdds [{}] {}", e.context.category ? e.context.category : "", e.message);
+    }
+};
+
+void route_fastdds_log() {
+    static std::once_flag once;
+    std::call_once(once, [] {
+        dds::Log::ClearConsumers();
+        dds::Log::RegisterConsumer(std::make_unique<SpdlogConsumer>());
+        dds::Log::SetVerbosity(dds::Log::Kind::Warning);
+    });
 }
 
 // the factory parses a profiles file once per process; parsing it twice reports duplicate profiles.
@@ -114,6 +137,7 @@ private:
 class FastParticipant final : public Participant, public std::enable_shared_from_this<FastParticipant> {
 public:
     explicit FastParticipant(const Options& o) {
+        route_fastdds_log();
         auto* factory = dds::DomainParticipantFactory::get_instance();
         dds::DomainParticipantQos qos = dds::PARTICIPANT_QOS_DEFAULT;
         if (!o.fastdds_profiles.empty()) {
@@ -214,5 +238,7 @@ FastReader::~FastReader() {
 std::shared_ptr<Participant> make_fastdds_participant(const Options& options) {
     return std::make_shared<FastParticipant>(options);
 }
+
+void flush_vendor_logs() { dds::Log::Flush(); }
 
 }  // namespace lit::wire

@@ -31,6 +31,9 @@ struct Options {
     std::string security_enclave;
 };
 
+// Fast DDS logs (routed to spdlog) are written by a thread of its own: this waits until what was logged is out.
+void flush_vendor_logs();
+
 // a shipped file named relative to the repository root (configs/qos/fastdds_loopback.xml), found from any working
 // directory: as given when it exists there (or is absolute), else under $LIT_SHARE_DIR, else under the source tree
 // the tools were built from; as given when none has it (the error then names it).
