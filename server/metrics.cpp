@@ -1,10 +1,11 @@
 // metrics.cpp - the Prometheus registry of lit-server.
 #include "metrics.h"
 
+#include "lit/threads.h"
+
 #include <prometheus/text_serializer.h>
 
 #include <fstream>
-#include <sstream>
 #include <unistd.h>
 
 namespace lit::server {
@@ -24,21 +25,12 @@ const std::vector<double>& batch_buckets() {
     return b;
 }
 
-// resident set and CPU time of this process, from /proc/self
-std::pair<double, double> rss_bytes_and_cpu_seconds() {
+// resident set of this process, from /proc/self/statm
+double rss_bytes() {
     std::ifstream statm("/proc/self/statm");
     long pages = 0, resident = 0;
     statm >> pages >> resident;
-    std::ifstream stat("/proc/self/stat");
-    std::string text((std::istreambuf_iterator<char>(stat)), std::istreambuf_iterator<char>());
-    double cpu = 0;
-    if (const size_t close = text.rfind(')'); close != std::string::npos) {
-        std::istringstream in(text.substr(close + 2));
-        std::string field;
-        for (int f = 3; f <= 15 && (in >> field); ++f)
-            if (f == 14 || f == 15) cpu += std::stod(field) / double(sysconf(_SC_CLK_TCK));
-    }
-    return {double(resident) * double(sysconf(_SC_PAGESIZE)), cpu};
+    return double(resident) * double(sysconf(_SC_PAGESIZE));
 }
 
 }  // namespace
@@ -100,8 +92,8 @@ std::string Metrics::scrape(size_t queue_depth, size_t in_flight, size_t matched
     queue_depth_.Add({}).Set(double(queue_depth));
     in_flight_.Add({}).Set(double(in_flight));
     matched_.Add({}).Set(double(matched_requesters));
-    const auto [rss, cpu] = rss_bytes_and_cpu_seconds();
-    rss_.Add({}).Set(rss);
+    rss_.Add({}).Set(rss_bytes());
+    const double cpu = double(self_cpu_ticks()) / double(sysconf(_SC_CLK_TCK));
     auto& c = cpu_.Add({});
     if (cpu > c.Value()) c.Increment(cpu - c.Value());  // a counter, set to the kernel's running total
     return P::TextSerializer().Serialize(registry_->Collect());

@@ -248,13 +248,14 @@ std::string Server::metrics_text() { return metrics_.scrape(queue_->depth(), in_
 
 std::string Server::models_json() const {
     nlohmann::json models = nlohmann::json::array();
+    const std::string default_name = registry_.default_name();
     for (const auto& m : registry_.list()) {
         const auto& i = m->info;
         models.push_back({{"name", m->name},
                           {"version", m->version},
                           {"path", m->path},
                           {"loaded_at_unix_s", std::chrono::duration<double>(m->loaded_at.time_since_epoch()).count()},
-                          {"default", m->name == registry_.default_name()},
+                          {"default", m->name == default_name},
                           {"cameras", i.cameras()},
                           {"image_size", i.image_size()},
                           {"state_dim", i.state_dim()},

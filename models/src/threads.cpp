@@ -36,21 +36,22 @@ CpuSample CpuSample::now() {
         }
     }
     s.cores = std::max(cores, 1);
-    std::ifstream self("/proc/self/stat");
-    std::string text((std::istreambuf_iterator<char>(self)), std::istreambuf_iterator<char>());
+    s.self = self_cpu_ticks();
+    return s;
+}
+
+uint64_t self_cpu_ticks() {
+    std::ifstream stat("/proc/self/stat");
+    std::string text((std::istreambuf_iterator<char>(stat)), std::istreambuf_iterator<char>());
     // fields after the command name (which may hold spaces) start at state, field 3; utime and stime are 14, 15
     const size_t close = text.rfind(')');
-    if (close != std::string::npos) {
-        std::istringstream in(text.substr(close + 2));
-        std::string field;
-        uint64_t utime = 0, stime = 0;
-        for (int f = 3; f <= 15 && (in >> field); ++f) {
-            if (f == 14) utime = std::strtoull(field.c_str(), nullptr, 10);
-            if (f == 15) stime = std::strtoull(field.c_str(), nullptr, 10);
-        }
-        s.self = utime + stime;
-    }
-    return s;
+    if (close == std::string::npos) return 0;
+    std::istringstream in(text.substr(close + 2));
+    std::string field;
+    uint64_t ticks = 0;
+    for (int f = 3; f <= 15 && (in >> field); ++f)
+        if (f == 14 || f == 15) ticks += std::strtoull(field.c_str(), nullptr, 10);
+    return ticks;
 }
 
 double others_busy_cores(const CpuSample& before, const CpuSample& after) {

@@ -25,6 +25,9 @@ struct CpuSample {
     static CpuSample now();        // zeros when /proc cannot be read (then `auto` means every usable core)
 };
 
+// this process's CPU time so far, in clock ticks (/proc/self/stat utime + stime); 0 when unreadable.
+uint64_t self_cpu_ticks();
+
 // cores busy with other processes' work between two samples (this process's own time taken out).
 double others_busy_cores(const CpuSample& before, const CpuSample& after);
 // the thread count `auto` picks: the usable cores minus those others keep busy, rounded, at least 1.
