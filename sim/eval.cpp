@@ -290,19 +290,28 @@ std::vector<Outcome> evaluate(const std::vector<Job>& jobs, const PlannerFactory
             for (size_t i; !stop_flag && !failed && (i = next++) < jobs.size();) {
                 const Job& j = jobs[i];
                 cv::VideoWriter video;
+                std::ofstream trace;
                 StepHook record;
                 if (int(i) < videos && image_size > 0) {
-                    const std::string file = video_prefix + "_" + std::to_string(j.id) + "_" + j.ep.task->name + ".avi";
-                    video.open(file, cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), 20.0,
+                    const std::string stem = video_prefix + "_" + std::to_string(j.id) + "_" + j.ep.task->name;
+                    video.open(stem + ".avi", cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), 20.0,
                                cv::Size(2 * image_size, image_size));
-                    if (!video.isOpened()) throw std::runtime_error("cannot write " + file);
-                    record = [&video](const Obs& o, const Action&) {
+                    if (!video.isOpened()) throw std::runtime_error("cannot write " + stem + ".avi");
+                    trace.open(stem + ".csv");
+                    if (!trace) throw std::runtime_error("cannot write " + stem + ".csv");
+                    trace << "step,x,y,z,rx,ry,rz,finger_l,finger_r,a_x,a_y,a_z,a_rx,a_ry,a_rz,a_grip\n";
+                    record = [&video, &trace, step = 0](const Obs& o, const Action& a) mutable {
                         cv::Mat agent(o.size, o.size, CV_8UC3, const_cast<uint8_t*>(o.agentview.data()));
                         cv::Mat wrist(o.size, o.size, CV_8UC3, const_cast<uint8_t*>(o.wrist.data()));
                         cv::Mat both, bgr;
                         cv::hconcat(agent, wrist, both);
                         cv::cvtColor(both, bgr, cv::COLOR_RGB2BGR);
                         video.write(bgr);
+                        // what the robot sensed and what it was told, step by step: where a stall shows
+                        trace << step++;
+                        for (float v : o.state()) trace << ',' << v;
+                        for (float v : a) trace << ',' << v;
+                        trace << '\n';
                     };
                 }
                 EpisodeResult r = run_episode(env, j.ep, *planner, n_exec, record);

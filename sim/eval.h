@@ -69,7 +69,8 @@ struct Job {
 using PlannerFactory = std::function<std::unique_ptr<Planner>(const Env& env)>;
 
 // runs the jobs on `threads` workers, each with its own Env (EGL context); a progress bar on stderr.
-// The first `videos` jobs of the list are recorded (agentview | wrist, 20 fps MJPG) to <video_prefix>_<id>_<task>.avi.
+// The first `videos` jobs of the list are recorded (agentview | wrist, 20 fps MJPG) to <video_prefix>_<id>_<task>.avi,
+// with their step trace (state sensed, action executed) in <video_prefix>_<id>_<task>.csv.
 // on_outcome is called for each finished episode as it finishes (serialised: one call at a time), so results can
 // be written as they happen. After request_stop() workers take no new job and the episodes in progress finish;
 // the outcomes returned are those that ran, in job order. A worker's exception stops the others the same way and

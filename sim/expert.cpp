@@ -9,6 +9,11 @@ namespace {
 
 constexpr double reach_tol = 0.008, yaw_tol = 0.05;
 constexpr int phase_timeout = 80;  // a blocked phase gives way rather than stalling the episode
+// closing and opening end once the fingers stop moving, not after a fixed wait: a demonstration that waits with
+// the fingers at rest shows the same observation labelled "stay" and "go on", and a policy imitating it stays
+// put for ever (the stall in docs/results.md, 79 of 95 failures of the three-leg default)
+constexpr double finger_settled = 0.0005;  // finger travel per step (m) below which the fingers are at rest
+constexpr int min_grip_steps = 2, max_grip_steps = 12;
 
 double wrap_quarter(double yaw) {  // a cube looks the same every 90 degrees
     return yaw - M_PI / 2 * std::round(yaw / (M_PI / 2));
@@ -23,7 +28,6 @@ void ExpertPlanner::reset(const Episode& ep) {
     speed_ = rng_.uniform(0.25, 0.5);
     hover_h_ = rng_.uniform(0.06, 0.1);
     carry_h_ = rng_.uniform(0.06, 0.1);
-    close_steps_ = 6 + rng_.below(4);
     next(Phase::hover);
 }
 
@@ -31,6 +35,7 @@ void ExpertPlanner::next(Phase p) {
     phase_ = p;
     phase_steps_ = 0;
     hold_ = env_.observe_state().ee_pos;
+    last_fingers_ = env_.observe_state().gripper[0];
     if (p != Phase::hover) return;
     const Goal& g = task_->goals[goal_];
     const Object& target = task_->object(g.target);
@@ -45,6 +50,12 @@ void ExpertPlanner::next(Phase p) {
 
 std::vector<Action> ExpertPlanner::plan(const Obs& obs, const std::string&) {
     if (phase_ == Phase::done) return {Action{0, 0, 0, 0, 0, 0, -1}};
+    // the step that finds the fingers at rest already lifts (retreats): no two alike observations, one "stay"
+    const bool fingers_at_rest = (phase_steps_ >= min_grip_steps && std::abs(obs.gripper[0] - last_fingers_) < finger_settled) ||
+                                 phase_steps_ >= max_grip_steps;
+    last_fingers_ = obs.gripper[0];
+    if (phase_ == Phase::close && fingers_at_rest) next(Phase::lift);
+    if (phase_ == Phase::open && fingers_at_rest) next(Phase::retreat);
     const Goal& g = task_->goals[goal_];
     const Object& obj = task_->object(g.object);
     const Object& target = task_->object(g.target);
@@ -84,9 +95,6 @@ std::vector<Action> ExpertPlanner::plan(const Obs& obs, const std::string&) {
     case Phase::descend:
         if (dist < reach_tol * 0.75 || timeout) next(Phase::close);
         break;
-    case Phase::close:
-        if (phase_steps_ >= close_steps_) next(Phase::lift);
-        break;
     case Phase::lift:
         if (std::abs(err[2]) < reach_tol * 2 || timeout) {
             grip_to_bottom_ = obs.ee_pos[2] - (p.pos[2] - obj.half_height());
@@ -99,15 +107,14 @@ std::vector<Action> ExpertPlanner::plan(const Obs& obs, const std::string&) {
     case Phase::lower:
         if (dist < reach_tol * 0.75 || timeout) next(Phase::open);
         break;
-    case Phase::open:
-        if (phase_steps_ >= 5) next(Phase::retreat);
-        break;
     case Phase::retreat:
         if (dist < reach_tol * 2 || timeout) {
             ++goal_;
             next(goal_ < task_->goals.size() ? Phase::hover : Phase::done);
         }
         break;
+    case Phase::close:
+    case Phase::open:  // end above, when the fingers are at rest
     case Phase::done: break;
     }
     return {a};

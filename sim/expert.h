@@ -1,7 +1,8 @@
 // expert.h - the scripted expert: hover, descend, close, lift, carry, descend, open, retreat, for every goal.
 //
 // It reads object poses from the simulator (privileged state) and draws its style from a seed: speed,
-// hover and carry heights, grasp and place offsets, closing time and a little action noise.
+// hover and carry heights, grasp and place offsets and a little action noise. Closing and opening last until
+// the fingers come to rest: the demonstrations never wait in place.
 #pragma once
 
 #include "eval.h"
@@ -24,7 +25,7 @@ private:
     Phase phase_ = Phase::hover;
     int phase_steps_ = 0;
     double speed_ = 0.6, hover_h_ = 0.08, carry_h_ = 0.12, noise_ = 0.02;
-    int close_steps_ = 7;
+    float last_fingers_ = 0;  // finger position at the previous step: closing and opening end when it settles
     std::array<float, 3> hold_{};  // where the gripper was when the phase began
     double grip_to_bottom_ = 0.02;  // grip point above the held object's bottom, measured after lifting
     double grasp_dx_ = 0, grasp_dy_ = 0, place_dx_ = 0, place_dy_ = 0, yaw_goal_ = 0;

@@ -347,7 +347,7 @@ int main(int argc, char** argv) {
         e->add_option("--max-instances", ea.max_instances, "at most this many manifest instances (0: all)");
         e->add_option("--episodes", ea.episodes, "unperturbed episodes per task (default 10, 0 with --manifest)");
         e->add_option("--exec", ea.exec, "actions executed from each chunk before replanning")->capture_default_str();
-        e->add_option("--videos", ea.videos, "record the first N episodes run as PREFIX_<id>_<task>.avi");
+        e->add_option("--videos", ea.videos, "record the first N episodes run as PREFIX_<id>_<task>.avi, with a step trace in .csv");
         e->add_option("--ids", ea.ids, "run only these episode ids of the list (ids as in PREFIX.jsonl)")->delimiter(',');
         e->add_option("--shard", ea.shard, "K/N: run only episodes with id % N == K (one host of N; lit-sim merge)");
         e->add_option("--jobs", ea.jobs, "simulated robots in parallel")->capture_default_str();

@@ -125,6 +125,33 @@ TEST_P(ExpertOnTask, SucceedsOnSeveralSeeds) {
     }
 }
 
+// a demonstration that waits in place shows one observation labelled both "stay" and "go on": a policy imitating
+// it stays for ever (docs/results.md). No step may be at rest: fingers settled, hand still and told to stay.
+TEST(Expert, NeverWaitsInPlace) {
+    for (const char* name : {"goal_red_cube_bowl", "long_red_bowl_blue_plate"}) {
+        const Task& t = find_task(name);
+        Env env(0);
+        for (uint64_t seed : {0, 1, 2}) {
+            ExpertPlanner expert(env, seed);
+            std::vector<std::pair<Obs, Action>> steps;
+            EpisodeResult r = run_episode(env, make_episode(t, 200 + seed), expert, 1,
+                                          [&](const Obs& o, const Action& a) { steps.emplace_back(o, a); });
+            ASSERT_TRUE(r.success) << name << " seed " << seed;
+            int at_rest = 0;
+            for (size_t i = 1; i < steps.size(); ++i) {
+                const auto& [o, a] = steps[i];
+                const Obs& before = steps[i - 1].first;
+                bool fingers_still = std::abs(o.gripper[0] - before.gripper[0]) < 0.0005;
+                bool hand_still = std::abs(o.ee_pos[2] - before.ee_pos[2]) < 0.001;
+                bool told_to_stay = std::max({std::abs(a[0]), std::abs(a[1]), std::abs(a[2])}) < 0.005 &&
+                                    a[6] == steps[i - 1].second[6];
+                at_rest += fingers_still && hand_still && told_to_stay;
+            }
+            EXPECT_EQ(at_rest, 0) << name << " seed " << seed << ": steps waiting in place";
+        }
+    }
+}
+
 // runs the expert (of `expert_task`, the episode's own task unless given) until `stop` holds, then repeats `then`.
 struct ExpertUntil : Planner {
     ExpertPlanner expert;
