@@ -31,3 +31,16 @@ http:                         # /healthz, /readyz, /metrics (Prometheus), /v1/mo
   address: 127.0.0.1          # 0.0.0.0 to be scraped from other hosts
   port: 8090                  # 0: off; each server on a host needs its own
 status_period_ms: 1000
+websocket:                    # openpi clients: openpi_client.WebsocketClientPolicy unchanged (docs/serving.md)
+  address: 127.0.0.1          # 0.0.0.0 for robots on other hosts
+  port: 0                     # 0: off; openpi's servers use 8000. ws://host:port/ = default model, /<name> another
+  api_key: ""                 # "Authorization: Api-Key <key>" required when set; $LIT_API_KEY overrides
+  max_frame_bytes: 16777216   # a bigger frame closes its connection (1009)
+  max_in_flight: 4            # per connection; past it the server stops reading that connection
+  idle_timeout_s: 120
+  io_threads: 1
+  keys:                       # openpi observation keys -> the model's inputs (openpi's LIBERO example)
+    images: {observation/image: agentview, observation/wrist_image: wrist}
+    state: observation/state
+    instruction: prompt
+  model_keys: {}              # model name: its own keys, same layout as keys

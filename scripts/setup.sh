@@ -12,6 +12,8 @@ packages=(
   libfastrtps-dev libfastcdr-dev fastddsgen fastdds-tools cyclonedds-dev cyclonedds-tools
   # the server's HTTP endpoints (health, Prometheus metrics); prometheus itself for promtool and the scrape test
   prometheus-cpp-dev libcpp-httplib-dev prometheus
+  # the openpi WebSocket front end (Boost.Beast, msgpack-cxx) and its Python test client
+  libboost-dev libmsgpack-cxx-dev python3 python3-websockets python3-msgpack python3-numpy
   # simulation (libqhull-dev: mujoco's CMake target names its include dir; libgl1-mesa-dri: llvmpipe for EGL)
   libmujoco-dev libqhull-dev libegl-dev libegl-mesa0 libgl-dev libgl1-mesa-dri
   # tests and benchmarks

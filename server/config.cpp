@@ -23,13 +23,25 @@ template <class T> T value_or(const YAML::Node& node, const char* key, const T& 
     return v ? v.as<T>() : fallback;
 }
 
+// {images: {openpi key: camera, ...}, state: key, instruction: key}; what is not given keeps the default's
+OpenpiKeys openpi_keys(const YAML::Node& k, const std::string& where, OpenpiKeys keys) {
+    refuse_unknown(k, where, {"images", "state", "instruction"});
+    if (const auto images = k["images"]) {
+        keys.images.clear();
+        for (const auto& kv : images) keys.images.emplace_back(kv.first.as<std::string>(), kv.second.as<std::string>());
+    }
+    keys.state = value_or(k, "state", keys.state);
+    keys.instruction = value_or(k, "instruction", keys.instruction);
+    return keys;
+}
+
 }  // namespace
 
 ServerOptions load_server_options(const std::string& path) {
     ServerOptions o;
     try {
         const YAML::Node y = YAML::LoadFile(path);
-        refuse_unknown(y, path, {"server_id", "dds", "models", "batching", "limits", "http", "status_period_ms"});
+        refuse_unknown(y, path, {"server_id", "dds", "models", "batching", "limits", "http", "websocket", "status_period_ms"});
         o.server_id = value_or(y, "server_id", o.server_id);
         if (const auto d = y["dds"]) {
             refuse_unknown(d, path + ": dds", {"vendor", "domain", "fastdds_profiles", "cyclone_config", "security_enclave"});
@@ -67,6 +79,25 @@ ServerOptions load_server_options(const std::string& path) {
             o.http_address = value_or(h, "address", o.http_address);
             o.http_port = value_or(h, "port", o.http_port);
             if (o.http_port < 0 || o.http_port > 65535) throw Error(path + ": http.port must be 0 (off) to 65535");
+        }
+        if (const auto w = y["websocket"]) {
+            const std::string where = path + ": websocket";
+            refuse_unknown(w, where, {"address", "port", "api_key", "max_frame_bytes", "max_in_flight", "idle_timeout_s",
+                                      "io_threads", "keys", "model_keys"});
+            auto& ws = o.websocket;
+            ws.address = value_or(w, "address", ws.address);
+            ws.port = value_or(w, "port", ws.port);
+            if (ws.port < 0 || ws.port > 65535) throw Error(where + ".port must be 0 (off) to 65535");
+            ws.api_key = value_or(w, "api_key", ws.api_key);
+            ws.max_frame_bytes = value_or(w, "max_frame_bytes", ws.max_frame_bytes);
+            ws.max_in_flight = value_or(w, "max_in_flight", ws.max_in_flight);
+            if (ws.max_in_flight < 1) throw Error(where + ".max_in_flight must be at least 1");
+            ws.idle_timeout = std::chrono::seconds(value_or<int64_t>(w, "idle_timeout_s", ws.idle_timeout.count()));
+            ws.io_threads = value_or(w, "io_threads", ws.io_threads);
+            if (const auto k = w["keys"]) ws.keys = openpi_keys(k, where + ".keys", ws.keys);
+            for (const auto& kv : w["model_keys"])
+                ws.model_keys[kv.first.as<std::string>()] =
+                    openpi_keys(kv.second, where + ".model_keys." + kv.first.as<std::string>(), ws.keys);
         }
         if (const auto l = y["limits"]) {
             refuse_unknown(l, path + ": limits", {"max_instruction_bytes", "max_image_bytes", "max_image_side", "max_images"});

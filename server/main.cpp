@@ -7,12 +7,14 @@
 #include <spdlog/spdlog.h>
 
 #include <csignal>
+#include <cstdlib>
 
 int main(int argc, char** argv) {
     CLI::App app{"lit-server: serve LIT policies over DDS"};
     std::string http_address, engine_threads, config, vendor, fastdds_profiles, cyclone_config, security_enclave, repository, server_id, log_level = "info";
     std::vector<std::string> models;
-    int domain = -1, max_batch = 0, max_queue = 0, instances = 0, http_port = -1;
+    std::string websocket_address;
+    int domain = -1, max_batch = 0, max_queue = 0, instances = 0, http_port = -1, websocket_port = -1;
     int64_t max_delay_us = -1;
     bool watch = false;
     app.add_option("--config", config, "server YAML (configs/server.yaml)");
@@ -33,6 +35,11 @@ int main(int argc, char** argv) {
                    "or a count; OMP_NUM_THREADS also fixes it");
     app.add_option("--http-address", http_address, "address of the HTTP endpoints (health, metrics)");
     app.add_option("--http-port", http_port, "port of the HTTP endpoints; 0 turns them off")->check(CLI::Range(0, 65535));
+    app.add_option("--websocket-address", websocket_address, "address of the openpi WebSocket front end");
+    app.add_option("--websocket-port", websocket_port,
+                   "port of the openpi WebSocket front end (openpi's is 8000); 0 turns it off. The API key, if any, "
+                   "comes from websocket.api_key or $LIT_API_KEY")
+        ->check(CLI::Range(0, 65535));
     app.add_flag("--watch", watch, "reload repository checkpoints that change");
     app.add_option("--log-level", log_level, "trace, debug, info, warn, error");
     LIT_CLI_PARSE(app, argc, argv);
@@ -65,6 +72,9 @@ int main(int argc, char** argv) {
         if (instances > 0) o.batching.instances = instances;
         if (!http_address.empty()) o.http_address = http_address;
         if (http_port >= 0) o.http_port = http_port;
+        if (!websocket_address.empty()) o.websocket.address = websocket_address;
+        if (websocket_port >= 0) o.websocket.port = websocket_port;
+        if (const char* key = std::getenv("LIT_API_KEY"); key && *key) o.websocket.api_key = key;
         if (!engine_threads.empty()) o.engine_threads = lit::parse_threads(engine_threads, "--threads");
         o.watch |= watch;
 

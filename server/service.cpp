@@ -63,7 +63,7 @@ Server::Server(ServerOptions options) : o_(std::move(options)) {
     queue_ = std::make_unique<Queue>(
         o_.batching, [this](std::vector<Queue::Item>&& b) { run_batch(std::move(b)); },
         [this](Queue::Item&& i) {
-            reply_error(i.job.request, msg::DEADLINE_EXCEEDED,
+            reply_error(i.job.request, i.job.reply_to, msg::DEADLINE_EXCEEDED,
                         "deadline passed after " + std::to_string(ms_between(i.arrival, Clock::now())) +
                             " ms in the queue",
                         i.arrival, i.model);
@@ -77,7 +77,7 @@ Server::Server(ServerOptions options) : o_(std::move(options)) {
         commands_.push_back(c);
         cv_.notify_all();
     });
-    requests_ = dds_->reader<msg::Request>([this](const msg::Request& r) { on_request(r); });
+    requests_ = dds_->reader<msg::Request>([this](const msg::Request& r) { on_request(r, {}); });
     spdlog::info("{} ready on {} domain {}: max_batch_size {}, max_queue_delay {} us, max_queue_size {}", o_.server_id,
                  wire::to_string(o_.dds.vendor), o_.dds.domain, o_.batching.max_batch_size,
                  o_.batching.max_queue_delay.count(), o_.batching.max_queue_size);
@@ -86,6 +86,18 @@ Server::Server(ServerOptions options) : o_(std::move(options)) {
             o_.http_address, o_.http_port,
             HttpHandlers{[this] { return not_ready(); }, [this] { return metrics_text(); }, [this] { return models_json(); }});
         spdlog::info("http: /healthz /readyz /metrics /v1/models on {}:{}", o_.http_address, o_.http_port);
+    }
+    if (o_.websocket.port > 0) {
+        WebsocketHandlers h;
+        h.server_id = o_.server_id;
+        h.resolve = [this](const std::string& name) -> std::optional<msg::ModelInfo> {
+            const auto m = registry_.get(name);
+            return m ? std::optional(m->info) : std::nullopt;
+        };
+        h.submit = [this](msg::Request&& r, ReplySink reply_to) { on_request(std::move(r), std::move(reply_to)); };
+        websocket_ = std::make_unique<WebsocketServer>(o_.websocket, std::move(h));
+        spdlog::info("openpi WebSocket front end on ws://{}:{}/[model]{}", o_.websocket.address, o_.websocket.port,
+                     o_.websocket.api_key.empty() ? "" : " (API key required)");
     }
 }
 
@@ -107,6 +119,7 @@ void Server::shutdown() {
         control_requests_.reset();
         replies_->flush(1000);
         control_replies_->flush(1000);
+        websocket_.reset();  // after the drain: every queued reply has been handed to its connection
         http_.reset();  // /readyz said "draining" until here
         const auto c = stats_.counts();
         spdlog::info("{} stopped: {} OK, {} errors", o_.server_id, c[msg::OK],
@@ -115,11 +128,11 @@ void Server::shutdown() {
     });
 }
 
-// listener thread: cheap checks only, then queue. Never blocks.
-void Server::on_request(const msg::Request& r) {
+// listener (or WebSocket I/O) thread: cheap checks only, then queue. Never blocks.
+void Server::on_request(msg::Request r, ReplySink reply_to) {
     const auto arrival = Clock::now();
     if (addressed_elsewhere(r, o_.server_id)) return;
-    if (is_ping(r)) {
+    if (!reply_to && is_ping(r)) {  // a DDS handshake (openpi frames without inputs are refused when decoded)
         msg::Reply ping;
         ping.client_id(r.client_id());
         ping.request_id(r.request_id());
@@ -128,24 +141,25 @@ void Server::on_request(const msg::Request& r) {
         replies_->write(ping);
         return;
     }
-    if (closed_) return reply_error(r, msg::BUSY, "server is shutting down", arrival);
+    if (closed_) return reply_error(r, reply_to, msg::BUSY, "server is shutting down", arrival);
     const auto model = registry_.get(r.model());
     if (!model)
-        return reply_error(r, msg::UNKNOWN_MODEL,
+        return reply_error(r, reply_to, msg::UNKNOWN_MODEL,
                            "unknown model '" + r.model() + "' (serving: " + joined(registry_.names()) + ")", arrival);
-    Queue::Item item{model->name, arrival, Clock::time_point::max(), {r}};
+    auto deadline = Clock::time_point::max();
     if (r.deadline_ns() != 0) {
         const int64_t left_ns = r.deadline_ns() - wire::now_ns();
         if (left_ns <= 0)
-            return reply_error(r, msg::DEADLINE_EXCEEDED,
+            return reply_error(r, reply_to, msg::DEADLINE_EXCEEDED,
                                "deadline passed " + std::to_string(double(-left_ns) / 1e6) + " ms before arrival",
                                arrival, model->name);
-        item.deadline = arrival + std::chrono::nanoseconds(left_ns);
+        deadline = arrival + std::chrono::nanoseconds(left_ns);
     }
     if (auto problem = wire::check_request(model->info, r, o_.limits); !problem.empty())
-        return reply_error(r, msg::INVALID_ARGUMENT, std::move(problem), arrival, model->name);
-    if (!queue_->submit(item))
-        reply_error(r, msg::BUSY,
+        return reply_error(r, reply_to, msg::INVALID_ARGUMENT, std::move(problem), arrival, model->name);
+    Queue::Item item{model->name, arrival, deadline, {std::move(r), std::move(reply_to)}};
+    if (!queue_->submit(item))  // refused: the item is left as it was
+        reply_error(item.job.request, item.job.reply_to, msg::BUSY,
                     closed_ ? "server is shutting down"
                             : "queue full (" + std::to_string(o_.batching.max_queue_size) + " requests waiting)",
                     arrival, model->name);
@@ -163,7 +177,8 @@ void Server::run_batch(std::vector<Queue::Item>&& batch) {
     const auto model = registry_.get(batch.front().model);
     if (!model) {
         for (auto& i : batch)
-            reply_error(i.job.request, msg::UNKNOWN_MODEL, "model '" + i.model + "' was unloaded", i.arrival, i.model);
+            reply_error(i.job.request, i.job.reply_to, msg::UNKNOWN_MODEL, "model '" + i.model + "' was unloaded",
+                        i.arrival, i.model);
         return;
     }
     std::vector<Observation> obs;
@@ -175,7 +190,8 @@ void Server::run_batch(std::vector<Queue::Item>&& batch) {
         results = model->policy->infer(obs);
     } catch (const std::exception& e) {
         for (auto& i : batch)
-            reply_error(i.job.request, msg::INTERNAL, std::string("inference failed: ") + e.what(), i.arrival, i.model);
+            reply_error(i.job.request, i.job.reply_to, msg::INTERNAL, std::string("inference failed: ") + e.what(),
+                        i.arrival, i.model);
         return;
     }
     stats_.record_batch(batch.size());
@@ -199,7 +215,7 @@ void Server::run_batch(std::vector<Queue::Item>&& batch) {
         r.timings().inference_ms(res.inference_ms);
         r.timings().batch_size(uint32_t(batch.size()));
         metrics_.computed(model->name, r.timings().queue_ms() / 1e3, res.preprocess_ms / 1e3, res.inference_ms / 1e3);
-        write_reply(r, batch[k].arrival);
+        write_reply(r, batch[k].job.reply_to, batch[k].arrival);
     }
 }
 
@@ -218,8 +234,8 @@ std::string Server::unknown_words_warning(const std::string& model, const std::v
            " not in the model's vocabulary, read as <unk>: " + list;
 }
 
-void Server::reply_error(const msg::Request& rq, msg::StatusCode status, std::string message, Clock::time_point arrival,
-                         const std::string& model) {
+void Server::reply_error(const msg::Request& rq, const ReplySink& reply_to, msg::StatusCode status, std::string message,
+                         Clock::time_point arrival, const std::string& model) {
     msg::Reply r;
     r.client_id(rq.client_id());
     r.request_id(rq.request_id());
@@ -227,12 +243,13 @@ void Server::reply_error(const msg::Request& rq, msg::StatusCode status, std::st
     r.message(std::move(message));
     r.model(model.empty() ? rq.model() : model);
     spdlog::debug("{} {}/{}: {}", wire::to_string(status), rq.client_id(), rq.request_id(), r.message());
-    write_reply(r, arrival);
+    write_reply(r, reply_to, arrival);
 }
 
-void Server::write_reply(msg::Reply& r, Clock::time_point arrival) {
+void Server::write_reply(msg::Reply& r, const ReplySink& reply_to, Clock::time_point arrival) {
     r.server_id(o_.server_id);
-    replies_->write(r);
+    if (reply_to) reply_to(r);
+    else replies_->write(r);
     const double ms = ms_between(arrival, Clock::now());
     stats_.record_reply(r.status(), ms);
     metrics_.reply(r.model(), r.version(), r.status(), ms / 1e3);

@@ -1,7 +1,8 @@
-// service.h - lit-server: requests from DDS -> validation -> batcher -> engine -> one reply per request.
+// service.h - lit-server: requests from DDS (and openpi WebSocket clients) -> validation -> batcher -> engine ->
+// one reply per request, written back the way the request came.
 //
-// Threads: the vendor's listener thread validates each request and queues it (bad ones are answered at
-// once); `instances` batch workers run the engine and write each reply as soon as its batch finishes;
+// Threads: the vendor's listener thread (and the WebSocket I/O thread) validates each request and queues it (bad
+// ones are answered at once); `instances` batch workers run the engine and write each reply as soon as its batch finishes;
 // one control thread loads and swaps models (commands and repository watching); one status thread.
 #pragma once
 
@@ -10,6 +11,7 @@
 #include "metrics.h"
 #include "registry.h"
 #include "stats.h"
+#include "websocket.h"
 
 #include "lit/threads.h"
 
@@ -42,6 +44,7 @@ struct ServerOptions {
     wire::RequestLimits limits;  // refused on arrival with INVALID_ARGUMENT naming the bound
     std::string http_address = "127.0.0.1";  // /healthz, /readyz, /metrics, /v1/models (http.h)
     int http_port = 8090;                    // 0: no HTTP endpoints
+    WebsocketOptions websocket;              // openpi clients (websocket.h); port 0: off
     std::chrono::milliseconds status_period{1000};
 };
 
@@ -67,15 +70,16 @@ public:
 private:
     struct Pending {
         msg::Request request;
+        ReplySink reply_to;  // empty: the DDS reply topic
     };
     using Queue = Batcher<Pending>;
 
-    void on_request(const msg::Request& r);
+    void on_request(msg::Request r, ReplySink reply_to);
     void run_batch(std::vector<Queue::Item>&& batch);
     // model: the model the request resolved to, when it did ("": the name the request gave)
-    void reply_error(const msg::Request& r, msg::StatusCode status, std::string message, Clock::time_point arrival,
-                     const std::string& model = "");
-    void write_reply(msg::Reply& reply, Clock::time_point arrival);
+    void reply_error(const msg::Request& r, const ReplySink& reply_to, msg::StatusCode status, std::string message,
+                     Clock::time_point arrival, const std::string& model = "");
+    void write_reply(msg::Reply& reply, const ReplySink& reply_to, Clock::time_point arrival);
     // "" or the OK reply's warning about instruction words the model does not know; logs each once per model
     std::string unknown_words_warning(const std::string& model, const std::vector<std::string>& words);
     void control_loop();
@@ -96,6 +100,7 @@ private:
     std::unique_ptr<Queue> queue_;
     std::unique_ptr<wire::RawReader> requests_, control_requests_;
     std::unique_ptr<HttpEndpoints> http_;
+    std::unique_ptr<WebsocketServer> websocket_;
 
     std::atomic<bool> closed_{false};
     std::mutex mutex_;  // control queue and stop flag of the control and status threads

@@ -75,6 +75,21 @@ if(LIT_WITH_DDS)
     add_dependencies(${t} lit-server lit-load lit-client lit-admin stranger)
   endforeach()
   target_link_libraries(test_metrics PRIVATE PkgConfig::HTTPLIB)  # the test's own HTTP client
+  # openpi clients over the WebSocket front end: a Python client written from openpi's protocol, with Debian's
+  # python3-websockets, python3-msgpack and python3-numpy (the system interpreter: a pyenv one lacks them)
+  find_program(LIT_SYSTEM_PYTHON3 python3 PATHS /usr/bin NO_DEFAULT_PATH)
+  if(LIT_SYSTEM_PYTHON3)
+    execute_process(COMMAND ${LIT_SYSTEM_PYTHON3} -c "import websockets, msgpack, numpy" RESULT_VARIABLE lit_openpi_deps
+                    OUTPUT_QUIET ERROR_QUIET)
+  endif()
+  if(LIT_SYSTEM_PYTHON3 AND lit_openpi_deps EQUAL 0)
+    add_test(NAME OpenpiFrontEnd COMMAND ${LIT_SYSTEM_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/openpi/test_openpi.py
+             $<TARGET_FILE:lit-server> $<TARGET_FILE:lit-infer> $<TARGET_FILE:lit-ckpt> ${PROJECT_SOURCE_DIR} 150)
+    set_tests_properties(OpenpiFrontEnd PROPERTIES TIMEOUT 240)
+  else()
+    add_test(NAME OpenpiFrontEnd COMMAND sh -c "echo 'needs /usr/bin/python3 with python3-websockets python3-msgpack python3-numpy (scripts/setup.sh)'; exit 77")
+  endif()
+  set_tests_properties(OpenpiFrontEnd PROPERTIES SKIP_RETURN_CODE 77)
   if(LIT_WITH_TORCH AND NOT LIT_SANITIZE)
     # README.md's "first hour" block, run as written (it names build/..., the folder scripts/build.sh uses,
     # so a sanitizer build would only run the Release binaries again)

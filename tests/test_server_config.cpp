@@ -73,6 +73,17 @@ limits:
 http:
   address: 0.0.0.0
   port: 9999
+websocket:
+  address: 0.0.0.0
+  port: 8000
+  api_key: k3y
+  max_frame_bytes: 1000000
+  max_in_flight: 2
+  idle_timeout_s: 30
+  io_threads: 2
+  keys: {images: {cam_high: agentview, cam_wrist: wrist}, state: joints, instruction: task}
+  model_keys:
+    aloha: {state: qpos}
 status_period_ms: 4321
 )"));
     EXPECT_EQ(o.server_id, "replica-7");
@@ -100,6 +111,35 @@ status_period_ms: 4321
     EXPECT_EQ(o.status_period, std::chrono::milliseconds(4321));
     EXPECT_EQ(o.http_address, "0.0.0.0");
     EXPECT_EQ(o.http_port, 9999);
+    const auto& ws = o.websocket;
+    EXPECT_EQ(ws.address, "0.0.0.0");
+    EXPECT_EQ(ws.port, 8000);
+    EXPECT_EQ(ws.api_key, "k3y");
+    EXPECT_EQ(ws.max_frame_bytes, 1000000u);
+    EXPECT_EQ(ws.max_in_flight, 2);
+    EXPECT_EQ(ws.idle_timeout, std::chrono::seconds(30));
+    EXPECT_EQ(ws.io_threads, 2);
+    const std::vector<std::pair<std::string, std::string>> images = {{"cam_high", "agentview"}, {"cam_wrist", "wrist"}};
+    EXPECT_EQ(ws.keys.images, images);
+    EXPECT_EQ(ws.keys.state, "joints");
+    EXPECT_EQ(ws.keys.instruction, "task");
+    ASSERT_EQ(ws.model_keys.count("aloha"), 1u);  // a model's keys start from the shared ones
+    EXPECT_EQ(ws.model_keys.at("aloha").state, "qpos");
+    EXPECT_EQ(ws.model_keys.at("aloha").images, images);
+    EXPECT_EQ(ws.model_keys.at("aloha").instruction, "task");
+}
+
+TEST_F(ServerConfig, WebsocketIsOffByDefaultWithOpenpisLiberoKeys) {
+    const auto o = load_server_options(write("server_id: a\n"));
+    EXPECT_EQ(o.websocket.port, 0);
+    EXPECT_TRUE(o.websocket.api_key.empty());
+    EXPECT_EQ(o.websocket.keys.state, "observation/state");
+    EXPECT_EQ(o.websocket.keys.instruction, "prompt");
+    ASSERT_EQ(o.websocket.keys.images.size(), 2u);
+    EXPECT_EQ(o.websocket.keys.images[0], std::make_pair(std::string("observation/image"), std::string("agentview")));
+    EXPECT_NE(error_of("websocket: {port: 70000}\n").find("websocket.port must be 0 (off) to 65535"), std::string::npos);
+    EXPECT_NE(error_of("websocket: {max_in_flight: 0}\n").find("max_in_flight must be at least 1"), std::string::npos);
+    EXPECT_NE(error_of("websocket: {keys: {image: x}}\n").find("websocket.keys: unknown key 'image'"), std::string::npos);
 }
 
 // a request that passes every check of check_request for a two-camera model with 8-D state
