@@ -155,10 +155,8 @@ std::string Client::check(const Observation& obs) const {
     return wire::check_request(*info, encode(obs));
 }
 
-msg::Request Client::encode(const Observation& obs) const {
+msg::Request to_request(const Observation& obs) {
     msg::Request r;
-    r.client_id(o_.client_id);
-    r.model(o_.model);
     for (const auto& img : obs.images) {
         msg::Image m;
         m.camera(img.camera);
@@ -171,6 +169,13 @@ msg::Request Client::encode(const Observation& obs) const {
     r.state(obs.state);
     r.instruction(obs.instruction);
     r.seed(obs.seed);
+    return r;
+}
+
+msg::Request Client::encode(const Observation& obs) const {
+    msg::Request r = to_request(obs);
+    r.client_id(o_.client_id);
+    r.model(o_.model);
     return r;
 }
 

@@ -45,3 +45,9 @@ else()
 endif()
 set_source_files_properties(src/cyclone_transport.cpp PROPERTIES
   COMPILE_DEFINITIONS "LIT_CYCLONE_SECURITY_DIR=\"${LIT_CYCLONE_SECURITY_DIR}\"")
+
+# lit_openpi: openpi's WebSocket policy protocol as data (msgpack frames <-> Request / Reply), both directions:
+# the server's front end (server/websocket.h) and the client (lit/openpi_client.h)
+add_library(lit_openpi src/openpi.cpp)
+target_include_directories(lit_openpi PUBLIC include)
+target_link_libraries(lit_openpi PUBLIC lit_wire PRIVATE msgpackc-cxx)

@@ -24,7 +24,7 @@ template <class T> T value_or(const YAML::Node& node, const char* key, const T& 
 }
 
 // {images: {openpi key: camera, ...}, state: key, instruction: key}; what is not given keeps the default's
-OpenpiKeys openpi_keys(const YAML::Node& k, const std::string& where, OpenpiKeys keys) {
+openpi::Keys openpi_keys(const YAML::Node& k, const std::string& where, openpi::Keys keys) {
     refuse_unknown(k, where, {"images", "state", "instruction"});
     if (const auto images = k["images"]) {
         keys.images.clear();

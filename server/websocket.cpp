@@ -88,7 +88,7 @@ private:
         ws_.set_option(t);
         ws_.read_message_max(o_.max_frame_bytes);
         ws_.auto_fragment(false);
-        ws_.async_accept(req, [self = shared_from_this(), metadata = encode_metadata(*info, h_.server_id, keys_)](
+        ws_.async_accept(req, [self = shared_from_this(), metadata = openpi::encode_metadata(*info, h_.server_id, keys_)](
                                   beast::error_code ec) mutable {
             if (ec) return;
             self->open_ = true;
@@ -132,15 +132,15 @@ private:
             send(true, "INVALID_ARGUMENT: a text frame; openpi observations are binary msgpack frames");
             return read();
         }
-        OpenpiFrame f;
+        openpi::Frame f;
         try {
-            f = decode_frame(frame, keys_);
-        } catch (const OpenpiError& e) {
+            f = openpi::decode_frame(frame, keys_);
+        } catch (const openpi::FrameError& e) {
             send(true, std::string("INVALID_ARGUMENT: ") + e.what());
             return read();
         }
         if (!f.control.empty()) {  // episode boundaries: nothing to compute, the engine keeps no episode state
-            send(false, encode_ack(f.control));
+            send(false, openpi::encode_ack(f.control));
             return read();
         }
         msg::Request& r = f.request;
@@ -153,8 +153,8 @@ private:
             const double server_ms = ms_since(arrival);
             net::post(self->ws_.get_executor(), [self, reply, server_ms, arrival] {
                 --self->in_flight_;
-                if (reply.status() == msg::OK) self->send(false, encode_reply(reply, server_ms, self->prev_total_ms_));
-                else self->send(true, error_text(reply));
+                if (reply.status() == msg::OK) self->send(false, openpi::encode_reply(reply, server_ms, self->prev_total_ms_));
+                else self->send(true, openpi::error_text(reply));
                 self->prev_total_ms_ = ms_since(arrival);  // openpi's prev_total_ms: the last frame's whole cycle
                 self->read();
             });
@@ -195,7 +195,7 @@ private:
     std::optional<http::request_parser<http::string_body>> parser_;
     beast::flat_buffer buffer_;
     std::string model_;
-    OpenpiKeys keys_;
+    openpi::Keys keys_;
     std::deque<Outgoing> outbox_;
     uint64_t requests_ = 0;
     int in_flight_ = 0;

@@ -12,7 +12,7 @@
 // answered as text frames and the connection stays open.
 #pragma once
 
-#include "openpi.h"
+#include "lit/openpi.h"
 
 #include <chrono>
 #include <functional>
@@ -31,8 +31,8 @@ struct WebsocketOptions {
     int max_in_flight = 4;               // per connection
     std::chrono::seconds idle_timeout{120};
     int io_threads = 1;
-    OpenpiKeys keys;                           // every model's, unless it has its own
-    std::map<std::string, OpenpiKeys> model_keys;  // model name -> its keys
+    openpi::Keys keys;                         // every model's, unless it has its own
+    std::map<std::string, openpi::Keys> model_keys;  // model name -> its keys
 };
 
 using ReplySink = std::function<void(const msg::Reply&)>;

@@ -21,6 +21,7 @@
 #include <atomic>
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <mutex>
@@ -257,13 +258,26 @@ bool eval_local(const EvalArgs& a) {
 #ifdef LIT_SIM_REMOTE
 struct RemoteArgs {
     std::string vendor = "fastdds", fastdds_profiles = "configs/qos/fastdds_loopback.xml",
-                cyclone_config = "configs/qos/cyclone_loopback.xml", model;
+                cyclone_config = "configs/qos/cyclone_loopback.xml", model, protocol = "dds", uri = "ws://127.0.0.1:8000";
     int domain = 0, timeout_ms = 2000, wait_ms = 10000;
 };
 
 // every simulated robot is its own lit::Client (own id, own requests); they share one DDS participant.
 bool eval_remote(const EvalArgs& a, const RemoteArgs& r) {
     if (a.size == 0) throw std::runtime_error("the served policy needs images: --size 0 is for the scripted expert");
+    if (r.protocol == "openpi") {  // each robot its own WebSocket connection, as openpi's clients are
+        const char* key = std::getenv("LIT_API_KEY");
+        auto connect = [&] {
+            return std::make_unique<lit::OpenpiClient>(lit::OpenpiClientOptions{
+                .uri = r.uri, .api_key = key ? key : "", .keys = {}, .send_seed = true,
+                .timeout = std::chrono::milliseconds(std::max(r.timeout_ms, r.wait_ms))});
+        };
+        const std::string model = connect()->model().name();
+        LatencyLog latency;
+        return run_and_report(
+            a, [&](const Env&) { return std::make_unique<ClientPlanner>(connect(), &latency); },
+            "lit-server over openpi's WebSocket protocol, model " + model, a.exec, [&] { return latency.summary(); });
+    }
     lit::wire::Options dds{lit::wire::parse_vendor(r.vendor), r.domain, r.fastdds_profiles, r.cyclone_config};
     auto participant = lit::wire::Participant::create(dds);
     auto client = [&] {
@@ -374,6 +388,10 @@ int main(int argc, char** argv) {
     ev->add_option("--model", ra.model, "model name; empty: the server's default");
     ev->add_option("--timeout-ms", ra.timeout_ms, "per request attempt")->capture_default_str();
     ev->add_option("--wait-ms", ra.wait_ms, "how long to wait for a server")->capture_default_str();
+    ev->add_option("--protocol", ra.protocol, "dds, or openpi: openpi's WebSocket protocol to --uri")
+        ->check(CLI::IsMember({"dds", "openpi"}))
+        ->capture_default_str();
+    ev->add_option("--uri", ra.uri, "openpi server, ws://host:port[/model] (API key from $LIT_API_KEY)")->capture_default_str();
 #endif
 
     auto* mg = app.add_subcommand("merge", "one report from the PREFIX.jsonl records of every --shard K/N of an evaluation");

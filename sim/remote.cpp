@@ -29,8 +29,16 @@ nlohmann::json LatencyLog::summary() const {
             {"mean_batch_size", mean_batch}};
 }
 
+ClientPlanner::ClientPlanner(std::unique_ptr<lit::Client> client, LatencyLog* log)
+    : ask_([c = std::shared_ptr<lit::Client>(std::move(client))](const lit::Observation& o) { return c->infer(o); }),
+      log_(log) {}
+
+ClientPlanner::ClientPlanner(std::unique_ptr<lit::OpenpiClient> client, LatencyLog* log)
+    : ask_([c = std::shared_ptr<lit::OpenpiClient>(std::move(client))](const lit::Observation& o) { return c->infer(o); }),
+      log_(log) {}
+
 std::vector<Action> ClientPlanner::plan(const Obs& obs, const std::string& instruction) {
-    lit::InferResult r = client_->infer(to_observation(obs, instruction, seed_ * 100003 + calls_++));
+    lit::InferResult r = ask_(to_observation(obs, instruction, seed_ * 100003 + calls_++));
     if (log_ && r.ok()) log_->add(r);
     if (!r.ok())
         throw std::runtime_error(std::string("lit-server: ") + lit::wire::to_string(r.reply.status()) + ": " +

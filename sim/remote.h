@@ -1,4 +1,5 @@
-// remote.h - simulated robots as clients of lit-server: a Planner that asks over DDS (client library).
+// remote.h - simulated robots as clients of lit-server: a Planner that asks over DDS (client library) or over
+// openpi's WebSocket protocol.
 //
 //   auto dds = lit::wire::Participant::create(options);           // one participant shared by the robots
 //   ClientPlanner p(std::make_unique<lit::Client>(lit::ClientOptions{.dds = options, .participant = dds}));
@@ -6,9 +7,11 @@
 
 #include "eval.h"
 #include "lit/client.h"
+#include "lit/openpi_client.h"
 
 #include <nlohmann/json.hpp>
 
+#include <functional>
 #include <memory>
 #include <mutex>
 
@@ -26,16 +29,18 @@ private:
     std::vector<double> round_trip_ms_, server_ms_, batch_size_;
 };
 
+// asks a server for each chunk, over DDS (lit::Client) or openpi's WebSocket protocol (lit::OpenpiClient).
 class ClientPlanner : public Planner {
 public:
-    explicit ClientPlanner(std::unique_ptr<lit::Client> client, LatencyLog* log = nullptr)
-        : client_(std::move(client)), log_(log) {}
+    using Ask = std::function<lit::InferResult(const lit::Observation&)>;
+    explicit ClientPlanner(std::unique_ptr<lit::Client> client, LatencyLog* log = nullptr);
+    explicit ClientPlanner(std::unique_ptr<lit::OpenpiClient> client, LatencyLog* log = nullptr);
     void reset(const Episode& ep) override { seed_ = ep.seed, calls_ = 0; }
     std::vector<Action> plan(const Obs& obs, const std::string& instruction) override;
     std::string version() const override { return version_; }  // of the checkpoint that answered last
 
 private:
-    std::unique_ptr<lit::Client> client_;
+    Ask ask_;
     std::string version_;
     LatencyLog* log_;
     uint64_t seed_ = 0, calls_ = 0;

@@ -6,6 +6,12 @@
 #include "tasks.h"
 
 #include <gtest/gtest.h>
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <thread>
 
 namespace {
 
@@ -49,6 +55,68 @@ TEST(SimRemote, ServedPolicyDrivesTheSameEpisodesAsInProcess) {
                                         4, 2, 16, false);
     ASSERT_EQ(out.size(), 2u);
     for (const auto& o : out) EXPECT_EQ(o.steps, 8);
+}
+
+// a port nothing listens on now (the kernel's pick), for a server started next
+int free_port() {
+    const int fd = socket(AF_INET, SOCK_STREAM, 0);
+    sockaddr_in a{};
+    a.sin_family = AF_INET, a.sin_addr.s_addr = htonl(INADDR_LOOPBACK), a.sin_port = 0;
+    socklen_t n = sizeof a;
+    bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a);
+    getsockname(fd, reinterpret_cast<sockaddr*>(&a), &n);
+    close(fd);
+    return ntohs(a.sin_port);
+}
+
+// the same episode over openpi's WebSocket protocol (lit::OpenpiClient against the server's front end)
+TEST(SimRemote, OpenpiClientDrivesTheSameEpisodesAsInProcess) {
+    lit::test::TempDir dir;
+    const std::string ckpt = dir.file("tiny.safetensors");
+    lit::write_random_checkpoint(ckpt, lit::test::tiny_config(), lit::test::vocab, 4);
+    const int port = free_port();
+    lit::test::ServerProcess server({"--config", "configs/server.yaml", "--vendor", "cyclone", "--domain", "191",
+                                     "--model", "tiny=" + ckpt, "--websocket-port", std::to_string(port),
+                                     "--log-level", "warn"});
+    auto connect = [&] {
+        for (int i = 0;; ++i) {  // the server may still be loading
+            try {
+                return std::make_unique<lit::OpenpiClient>(
+                    lit::OpenpiClientOptions{.uri = "ws://127.0.0.1:" + std::to_string(port) + "/tiny"});
+            } catch (const lit::Error&) {
+                if (i == 200) throw;
+                std::this_thread::sleep_for(100ms);
+            }
+        }
+    };
+    auto c = connect();
+    EXPECT_EQ(c->model().name(), "tiny");
+    EXPECT_EQ(c->model().cameras(), (std::vector<std::string>{"agentview", "wrist"}));
+
+    Task t = find_task("goal_red_cube_plate");
+    t.max_steps = 8;
+    Episode ep = make_episode(t, 5);
+    ep.task = &t;
+    Env env(16);
+    ClientPlanner remote(std::move(c));
+    PolicyPlanner local(lit::Policy::load(ckpt));
+    std::vector<Action> served, in_process;
+    run_episode(env, ep, remote, 2, [&](const Obs&, const Action& a) { served.push_back(a); });
+    run_episode(env, ep, local, 2, [&](const Obs&, const Action& a) { in_process.push_back(a); });
+    ASSERT_EQ(served.size(), 8u);
+    for (size_t i = 0; i < served.size(); ++i)
+        for (int k = 0; k < 7; ++k) EXPECT_NEAR(served[i][k], in_process[i][k], 1e-4f) << "step " << i << " dim " << k;
+
+    // a frame the server refuses comes back as an error reply, not an exception, and the connection goes on
+    lit::OpenpiClient bad(lit::OpenpiClientOptions{.uri = "ws://127.0.0.1:" + std::to_string(port) + "/tiny"});
+    lit::Observation short_state = to_observation(env.observe(), "put the red cube on the plate", 1);
+    short_state.state.resize(3);
+    const lit::InferResult r = bad.infer(short_state);
+    EXPECT_EQ(r.reply.status(), lit::msg::INVALID_ARGUMENT);
+    EXPECT_NE(r.reply.message().find("state"), std::string::npos) << r.reply.message();
+    EXPECT_TRUE(bad.infer(to_observation(env.observe(), "put the red cube on the plate", 1)).ok());
+    EXPECT_THROW(lit::OpenpiClient(lit::OpenpiClientOptions{.uri = "ws://127.0.0.1:" + std::to_string(port) + "/none"}),
+                 lit::Error);
 }
 
 }  // namespace

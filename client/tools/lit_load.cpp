@@ -2,6 +2,7 @@
 //   lit-load --concurrency 1,4,16,32 --duration-s 10          closed loop: N requests always in flight
 //   lit-load --rate 50,100 --duration-s 10                    open loop: Poisson arrivals at R requests/s
 //   lit-load --engine ckpt.safetensors --concurrency 1,4,16   the engine alone, batch = concurrency
+//   lit-load --openpi ws://host:8000 --concurrency 1,32       openpi's WebSocket protocol, a connection per thread
 // Real payloads (image files, instruction, state); each request its own noise seed. Reports p50/p90/p95/p99,
 // throughput and counts by status per step, as a table and optionally JSON and CSV. No retries: what the
 // server answers is what is counted; no_reply counts requests no reply came for at all (client timeouts).
@@ -9,14 +10,20 @@
 // repeated steps (--rate 30,30,30) are fixed windows that other samples (memory) can be lined up with.
 #include "common.h"
 
+#include "lit/openpi_client.h"
 #include "lit/threads.h"
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include <nlohmann/json.hpp>
 
 #include <atomic>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <deque>
+#include <functional>
 #include <map>
 #include <numeric>
 #include <random>
@@ -99,8 +106,27 @@ Sample sample_of(const InferResult& r) {
             r.reply.server_id()};
 }
 
+// openpi observations carry raw uint8 (H, W, 3) arrays: the image files decoded once, before the clock
+lit::Observation as_raw_rgb(const lit::Observation& obs, std::vector<std::vector<uint8_t>>& buffers) {
+    lit::Observation raw = obs;
+    raw.images.clear();
+    for (const auto& img : obs.images) {
+        cv::Mat bgr = cv::imdecode(cv::Mat(1, int(img.bytes.size()), CV_8U, const_cast<uint8_t*>(img.bytes.data())),
+                                   cv::IMREAD_COLOR), rgb;
+        if (bgr.empty()) throw lit::Error("camera '" + img.camera + "': cannot decode its image file");
+        cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
+        buffers.emplace_back(rgb.data, rgb.data + rgb.total() * 3);
+        raw.images.push_back({img.camera, lit::ImageEncoding::raw_rgb8, rgb.cols, rgb.rows, buffers.back()});
+    }
+    return raw;
+}
+
+// how one closed-loop thread asks: the shared DDS client, or its own openpi connection (as each openpi robot has)
+using Ask = std::function<InferResult(const lit::Observation&)>;
+
 // closed loop: `concurrency` threads, each sending its next request when the last one is answered.
-Step closed_loop(lit::Client& client, const lit::Observation& obs, int concurrency, double seconds, size_t max_requests) {
+Step closed_loop(const std::function<Ask()>& asker, const lit::Observation& obs, int concurrency, double seconds,
+                 size_t max_requests) {
     Step step{"closed", double(concurrency), 0, {}, unix_now()};
     std::mutex mutex;
     std::atomic<size_t> sent{0};
@@ -109,11 +135,11 @@ Step closed_loop(lit::Client& client, const lit::Observation& obs, int concurren
     const auto end = start + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(seconds));
     std::vector<std::thread> threads;
     for (int t = 0; t < concurrency; ++t)
-        threads.emplace_back([&] {
+        threads.emplace_back([&, ask = asker()] {
             lit::Observation o = obs;
             while (Clock::now() < end && sent++ < max_requests) {
                 o.seed = seed++;
-                const Sample s = sample_of(client.infer(o));
+                const Sample s = sample_of(ask(o));
                 std::lock_guard lock(mutex);
                 step.samples.push_back(s);
             }
@@ -182,7 +208,7 @@ int main(int argc, char** argv) {
     dds.add(app);
     std::vector<std::string> images = {"agentview=examples/obs/agentview.png", "wrist=examples/obs/wrist.png"};
     std::string instruction = "pick up the red cube and place it on the plate", state = "0,0,0,0,0,0,0,0";
-    std::string model, engine, json_out, csv_out, label, threads = "auto";
+    std::string model, engine, openpi, json_out, csv_out, label, threads = "auto";
     std::vector<int> concurrency;
     std::vector<double> rates;
     double duration = 10, warmup = 1;
@@ -194,6 +220,9 @@ int main(int argc, char** argv) {
     app.add_option("--model", model, "model name; empty: the server's default");
     app.add_option("--concurrency", concurrency, "closed-loop sweep, e.g. 1,4,16,32")->delimiter(',');
     app.add_option("--rate", rates, "open-loop Poisson rates in requests/s, e.g. 20,50")->delimiter(',');
+    app.add_option("--openpi", openpi,
+                   "ask over openpi's WebSocket protocol instead, ws://host:port[/model]: one connection per closed-loop "
+                   "thread (API key from $LIT_API_KEY)");
     app.add_option("--engine", engine, "run this checkpoint in-process instead (batch size = concurrency)");
     app.add_option("--threads", threads, "--engine only: engine threads, auto (the cores others leave free) or a count")
         ->capture_default_str();
@@ -220,6 +249,22 @@ int main(int argc, char** argv) {
                 engine_loop(*policy, engine_threads, obs, b, warmup, max_requests);
                 steps.push_back(engine_loop(*policy, engine_threads, obs, b, duration, max_requests));
             }
+        } else if (!openpi.empty()) {
+            if (!rates.empty()) throw lit::Error("--openpi: closed loop only (--concurrency); openpi clients wait for each reply");
+            const char* key = std::getenv("LIT_API_KEY");
+            const lit::OpenpiClientOptions options{.uri = openpi, .api_key = key ? key : "", .keys = {}, .send_seed = true,
+                                                   .timeout = std::chrono::milliseconds(std::max(timeout_ms, wait_ms))};
+            std::vector<std::vector<uint8_t>> raw_buffers;
+            raw_buffers.reserve(obs.images.size());
+            const lit::Observation raw = as_raw_rgb(obs, raw_buffers);
+            const auto asker = [&]() -> Ask {
+                auto c = std::make_shared<lit::OpenpiClient>(options);  // connected (and its metadata read) before the clock
+                return [c](const lit::Observation& o) { return c->infer(o); };
+            };
+            for (int c : concurrency) {
+                closed_loop(asker, raw, c, warmup, max_requests);
+                steps.push_back(closed_loop(asker, raw, c, duration, max_requests));
+            }
         } else {
             lit::ClientOptions options;
             options.dds = dds.get();
@@ -235,9 +280,10 @@ int main(int argc, char** argv) {
                 std::fprintf(stderr, "lit-load: the observation does not fit the model: %s\n", problem.c_str());
                 return 2;
             }
+            const auto asker = [&]() -> Ask { return [&client](const lit::Observation& o) { return client.infer(o); }; };
             for (int c : concurrency) {
-                closed_loop(client, obs, c, warmup, max_requests);
-                steps.push_back(closed_loop(client, obs, c, duration, max_requests));
+                closed_loop(asker, obs, c, warmup, max_requests);
+                steps.push_back(closed_loop(asker, obs, c, duration, max_requests));
             }
             for (double r : rates) {
                 open_loop(client, obs, r, warmup, max_requests);

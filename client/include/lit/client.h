@@ -37,6 +37,9 @@ struct ClientOptions {
     std::chrono::milliseconds backoff{20};  // before the second attempt; doubles, at most 1 s
 };
 
+// an observation as a request's images, state, instruction and seed (the bytes are copied); no ids, no model.
+msg::Request to_request(const Observation& obs);
+
 struct InferResult {
     msg::Reply reply;  // the last attempt's reply; status DEADLINE_EXCEEDED when no reply came at all
     int attempts = 0;

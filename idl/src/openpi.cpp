@@ -1,11 +1,12 @@
 // openpi.cpp - msgpack frames of openpi's protocol <-> Request / Reply (openpi.h).
-#include "openpi.h"
+#include "lit/openpi.h"
 
 #include <msgpack.hpp>
 
+#include <algorithm>
 #include <cstring>
 
-namespace lit::server {
+namespace lit::openpi {
 
 namespace {
 
@@ -41,7 +42,7 @@ struct Array {
 };
 
 Array array_of(const msgpack::object& o, const std::string& key) {
-    const auto bad = [&](const std::string& why) { return OpenpiError(key + ": " + why); };
+    const auto bad = [&](const std::string& why) { return FrameError(key + ": " + why); };
     if (o.type != msgpack::type::MAP || !find(o, "__ndarray__"))
         throw bad("expected a numpy array (msgpack_numpy's {__ndarray__, data, dtype, shape})");
     const msgpack::object *data = find(o, "data"), *dtype = find(o, "dtype"), *shape = find(o, "shape");
@@ -85,9 +86,9 @@ float element(const Array& a, size_t i) {
 }
 
 msg::Image image_of(const Array& a, const std::string& key, const std::string& camera) {
-    if (a.kind != 'u' || a.itemsize != 1) throw OpenpiError(key + ": images must be uint8 arrays");
+    if (a.kind != 'u' || a.itemsize != 1) throw FrameError(key + ": images must be uint8 arrays");
     if (a.shape.size() != 3 || (a.shape[2] != 3 && a.shape[0] != 3))
-        throw OpenpiError(key + ": images must have shape (H, W, 3) or (3, H, W)");
+        throw FrameError(key + ": images must have shape (H, W, 3) or (3, H, W)");
     msg::Image img;
     img.camera(camera);
     img.encoding(msg::RAW_RGB8);
@@ -135,9 +136,8 @@ void pack_f32(Packer& pk, const std::vector<float>& v, const std::vector<size_t>
 
 std::string bytes_of(const msgpack::sbuffer& b) { return {b.data(), b.size()}; }
 
-}  // namespace
-
-OpenpiFrame decode_frame(std::string_view frame, const OpenpiKeys& keys) {
+// a frame's msgpack map; its strings and bins point into `frame`, which must outlive the handle
+msgpack::object_handle unpack_map(std::string_view frame, const char* what) {
     msgpack::object_handle handle;
     try {
         // bounds against hostile frames: no deep nesting, no huge counts (each element costs memory up front)
@@ -146,15 +146,62 @@ OpenpiFrame decode_frame(std::string_view frame, const OpenpiKeys& keys) {
         handle = msgpack::unpack(frame.data(), frame.size(), [](msgpack::type::object_type, size_t, void*) { return true; },
                                  nullptr, limits);
     } catch (const std::exception& e) {
-        throw OpenpiError(std::string("not a msgpack frame (") + e.what() + ")");
+        throw FrameError(std::string("not a msgpack frame (") + e.what() + ")");
     }
-    const msgpack::object& obs = handle.get();
-    if (obs.type != msgpack::type::MAP) throw OpenpiError("an observation frame must be a msgpack map");
+    if (handle.get().type != msgpack::type::MAP) throw FrameError(std::string(what) + " must be a msgpack map");
+    return handle;
+}
 
-    OpenpiFrame out;
+std::string text_at(const msgpack::object& map, const char* key) {
+    std::string_view v;
+    const auto* o = find(map, key);
+    return o && text_of(*o, v) ? std::string(v) : std::string();
+}
+
+double number_at(const msgpack::object& map, const char* key) {
+    const auto* o = find(map, key);
+    if (!o) return 0;
+    switch (o->type) {
+        case msgpack::type::FLOAT32:
+        case msgpack::type::FLOAT64: return o->via.f64;
+        case msgpack::type::POSITIVE_INTEGER: return double(o->via.u64);
+        case msgpack::type::NEGATIVE_INTEGER: return double(o->via.i64);
+        default: return 0;
+    }
+}
+
+std::vector<float> floats_of(const Array& a) {
+    std::vector<float> v(a.count());
+    for (size_t i = 0; i < v.size(); ++i) v[i] = element(a, i);
+    return v;
+}
+
+void pack_u8_image(Packer& pk, const msg::Image& img) {
+    pk.pack_map(4);
+    pack_bin_key(pk, "__ndarray__");
+    pk.pack_true();
+    pack_bin_key(pk, "data");
+    pk.pack_bin(uint32_t(img.data().size()));
+    pk.pack_bin_body(reinterpret_cast<const char*>(img.data().data()), uint32_t(img.data().size()));
+    pack_bin_key(pk, "dtype");
+    pack_text(pk, "|u1");
+    pack_bin_key(pk, "shape");
+    pk.pack_array(3);
+    pk.pack(img.height());
+    pk.pack(img.width());
+    pk.pack(3);
+}
+
+}  // namespace
+
+Frame decode_frame(std::string_view frame, const Keys& keys) {
+    const msgpack::object_handle handle = unpack_map(frame, "an observation frame");
+    const msgpack::object& obs = handle.get();
+
+    Frame out;
     if (const auto* ctrl = find(obs, "__ctrl__")) {
         std::string_view name;
-        if (!text_of(*ctrl, name) || name.empty()) throw OpenpiError("__ctrl__: expected the control's name");
+        if (!text_of(*ctrl, name) || name.empty()) throw FrameError("__ctrl__: expected the control's name");
         out.control = std::string(name);
         return out;
     }
@@ -163,25 +210,23 @@ OpenpiFrame decode_frame(std::string_view frame, const OpenpiKeys& keys) {
         if (const auto* v = find(obs, key)) r.images().push_back(image_of(array_of(*v, key), key, camera));
     if (const auto* v = find(obs, keys.state)) {
         const Array a = array_of(*v, keys.state);
-        if (a.kind == 'b') throw OpenpiError(keys.state + ": a state must be numbers, not booleans");
-        std::vector<float> state(a.count());
-        for (size_t i = 0; i < state.size(); ++i) state[i] = element(a, i);
-        r.state(std::move(state));
+        if (a.kind == 'b') throw FrameError(keys.state + ": a state must be numbers, not booleans");
+        r.state(floats_of(a));
     }
     if (const auto* v = find(obs, keys.instruction)) {
         std::string_view text;
-        if (!text_of(*v, text)) throw OpenpiError(keys.instruction + ": expected a string");
+        if (!text_of(*v, text)) throw FrameError(keys.instruction + ": expected a string");
         r.instruction(std::string(text));
     }
     if (const auto* v = find(obs, "seed")) {
-        if (v->type != msgpack::type::POSITIVE_INTEGER) throw OpenpiError("seed: expected a non-negative integer");
+        if (v->type != msgpack::type::POSITIVE_INTEGER) throw FrameError("seed: expected a non-negative integer");
         r.seed(v->via.u64);
         out.has_seed = true;
     }
     if (r.images().empty() && r.state().empty() && r.instruction().empty()) {
         std::string expected;
         for (const auto& [key, camera] : keys.images) expected += key + ", ";
-        throw OpenpiError("the observation holds none of the keys this server maps: " + expected + keys.state + ", " +
+        throw FrameError("the observation holds none of the keys this server maps: " + expected + keys.state + ", " +
                           keys.instruction);
     }
     return out;
@@ -191,7 +236,7 @@ std::string encode_reply(const msg::Reply& r, double server_ms, double prev_tota
     msgpack::sbuffer buf;
     Packer pk(&buf);
     const bool pose = !r.goal_pose().empty(), warning = !r.message().empty();
-    pk.pack_map(5 + pose + warning);
+    pk.pack_map(6 + pose + warning);
     pack_text(pk, "actions");
     pack_f32(pk, r.actions(), {r.horizon(), r.action_dim()});
     if (pose) {
@@ -202,6 +247,8 @@ std::string encode_reply(const msg::Reply& r, double server_ms, double prev_tota
     pack_text(pk, r.model());
     pack_text(pk, "version");
     pack_text(pk, r.version());
+    pack_text(pk, "server_id");
+    pack_text(pk, r.server_id());
     if (warning) {
         pack_text(pk, "warning");
         pack_text(pk, r.message());
@@ -229,7 +276,7 @@ std::string encode_reply(const msg::Reply& r, double server_ms, double prev_tota
 
 std::string error_text(const msg::Reply& r) { return std::string(wire::to_string(r.status())) + ": " + r.message(); }
 
-std::string encode_metadata(const msg::ModelInfo& m, const std::string& server_id, const OpenpiKeys& keys) {
+std::string encode_metadata(const msg::ModelInfo& m, const std::string& server_id, const Keys& keys) {
     msgpack::sbuffer buf;
     Packer pk(&buf);
     pk.pack_map(10);
@@ -274,4 +321,71 @@ std::string encode_ack(const std::string& control) {
     return bytes_of(buf);
 }
 
-}  // namespace lit::server
+std::string encode_observation(const msg::Request& r, const Keys& keys, bool with_seed) {
+    msgpack::sbuffer buf;
+    Packer pk(&buf);
+    pk.pack_map(uint32_t(r.images().size() + 2 + with_seed));
+    for (const auto& img : r.images()) {
+        const auto key = std::find_if(keys.images.begin(), keys.images.end(), [&](const auto& k) { return k.second == img.camera(); });
+        if (key == keys.images.end()) throw FrameError("camera '" + img.camera() + "' has no openpi key");
+        if (img.encoding() != msg::RAW_RGB8) throw FrameError("camera '" + img.camera() + "': openpi sends raw RGB8 arrays");
+        pack_text(pk, key->first);
+        pack_u8_image(pk, img);
+    }
+    pack_text(pk, keys.state);
+    pack_f32(pk, r.state(), {r.state().size()});
+    pack_text(pk, keys.instruction);
+    pack_text(pk, r.instruction());
+    if (with_seed) {
+        pack_text(pk, "seed");
+        pk.pack(uint64_t(r.seed()));
+    }
+    return bytes_of(buf);
+}
+
+msg::Reply decode_reply(std::string_view frame) {
+    const msgpack::object_handle handle = unpack_map(frame, "a reply frame");
+    const msgpack::object& m = handle.get();
+    const auto* actions = find(m, "actions");
+    if (!actions) throw FrameError("a reply without 'actions'");
+    const Array a = array_of(*actions, "actions");
+    if (a.shape.size() != 2 || a.kind != 'f') throw FrameError("actions: expected a float (horizon, action_dim) array");
+    msg::Reply r;
+    r.status(msg::OK);
+    r.horizon(uint32_t(a.shape[0]));
+    r.action_dim(uint32_t(a.shape[1]));
+    r.actions(floats_of(a));
+    if (const auto* g = find(m, "goal_pose")) r.goal_pose(floats_of(array_of(*g, "goal_pose")));
+    r.model(text_at(m, "model"));
+    r.version(text_at(m, "version"));
+    r.server_id(text_at(m, "server_id"));
+    r.message(text_at(m, "warning"));
+    if (const auto* t = find(m, "server_timing"); t && t->type == msgpack::type::MAP) {
+        r.timings().queue_ms(number_at(*t, "queue_ms"));
+        r.timings().preprocess_ms(number_at(*t, "preprocess_ms"));
+        r.timings().batch_size(uint32_t(number_at(*t, "batch_size")));
+    }
+    if (const auto* t = find(m, "policy_timing"); t && t->type == msgpack::type::MAP)
+        r.timings().inference_ms(number_at(*t, "infer_ms"));
+    return r;
+}
+
+msg::ModelInfo decode_metadata(std::string_view frame) {
+    const msgpack::object_handle handle = unpack_map(frame, "a metadata frame");
+    const msgpack::object& m = handle.get();
+    msg::ModelInfo info;
+    info.name(text_at(m, "model"));
+    info.version(text_at(m, "version"));
+    if (const auto* c = find(m, "cameras"); c && c->type == msgpack::type::ARRAY)
+        for (uint32_t i = 0; i < c->via.array.size; ++i) {
+            std::string_view name;
+            if (text_of(c->via.array.ptr[i], name)) info.cameras().emplace_back(name);
+        }
+    info.image_size(uint32_t(number_at(m, "image_size")));
+    info.state_dim(uint32_t(number_at(m, "state_dim")));
+    info.action_dim(uint32_t(number_at(m, "action_dim")));
+    info.horizon(uint32_t(number_at(m, "action_horizon")));
+    return info;
+}
+
+}  // namespace lit::openpi
