@@ -4,6 +4,7 @@
 
 #include <H5Cpp.h>
 
+#include <cmath>
 #include <cstring>
 #include <stdexcept>
 
@@ -116,18 +117,61 @@ void DatasetWriter::close() {
     f_.reset();
 }
 
-int collect_demos(Env& env, const Task& task, int demos, uint64_t seed, DatasetWriter& writer) {
+namespace {
+
+// the movable object nearest the grip point in the table plane: the one a closing gripper is about to take
+const Object* object_under_gripper(const Env& env, const Task& task) {
+    const auto grip = env.observe_state().ee_pos;
+    const Object* best = nullptr;
+    double best_d = 1e9;
+    for (const auto& o : task.objects) {
+        if (!o.movable()) continue;
+        const Pose p = env.object_pose(o.name);
+        const double d = std::hypot(p.pos[0] - grip[0], p.pos[1] - grip[1]);
+        if (d < best_d) best = &o, best_d = d;
+    }
+    return best;
+}
+
+// moves it 3-4 cm sideways, onto free table (8 cm from every other object's centre), if such a spot is found
+void slip(Env& env, const Task& task, const Object& obj, Rng& rng) {
+    const Pose p = env.object_pose(obj.name);
+    for (int attempt = 0; attempt < 8; ++attempt) {
+        const double angle = rng.uniform(0, 2 * M_PI), r = rng.uniform(0.03, 0.04);
+        const Vec3 to = {p.pos[0] + r * std::cos(angle), p.pos[1] + r * std::sin(angle), obj.half_height()};
+        bool free = std::abs(to[0]) < 0.25 && std::abs(to[1]) < 0.25;
+        for (const auto& other : task.objects) {
+            if (other.name == obj.name) continue;
+            const Pose q = env.object_pose(other.name);
+            free = free && std::hypot(q.pos[0] - to[0], q.pos[1] - to[1]) > 0.08;
+        }
+        if (!free) continue;
+        env.place_object(obj.name, to);
+        return;
+    }
+}
+
+}  // namespace
+
+int collect_demos(Env& env, const Task& task, int demos, uint64_t seed, DatasetWriter& writer, double slip_prob) {
     ExpertPlanner expert(env, seed);
+    Rng slips(seed ^ 0x5eed51195ull);
     Demo d;
+    float last_grip = -1;
     auto record = [&](const Obs& o, const Action& a) {
         d.obs.push_back(o);
         d.actions.push_back(a);
         d.states.push_back(env.full_state());
         d.robot_states.push_back(env.robot_state());
+        // the gripper starts closing: now and then the object slips away, so the expert misses and tries again
+        if (a[6] > 0 && last_grip < 0 && slips.uniform() < slip_prob)
+            if (const Object* obj = object_under_gripper(env, task)) slip(env, task, *obj, slips);
+        last_grip = a[6];
     };
     int attempt = 0;
     for (int kept = 0; kept < demos && attempt < 3 * demos; ++attempt) {
         d.clear();
+        last_grip = -1;
         if (!run_episode(env, make_episode(task, seed * 1000003ull + uint64_t(attempt)), expert, 1, record).success) continue;
         writer.add(d);
         ++kept;

@@ -46,6 +46,9 @@ private:
 
 // runs the scripted expert on fresh layouts until `demos` succeed (at most 3x as many attempts) and writes
 // them; returns the number of attempts. Demonstration i of attempt k uses layout seed seed * 1000003 + k.
-int collect_demos(Env& env, const Task& task, int demos, uint64_t seed, DatasetWriter& writer);
+// With probability slip_prob, the object under the gripper slips 3-4 cm away as the gripper starts closing:
+// the expert closes on nothing, opens, retreats and grasps again, so the data shows how to recover from a
+// missed grasp (the expert itself never misses; a policy does). The labels stay the expert's own actions.
+int collect_demos(Env& env, const Task& task, int demos, uint64_t seed, DatasetWriter& writer, double slip_prob = 0);
 
 }  // namespace lit::sim

@@ -14,6 +14,9 @@ constexpr int phase_timeout = 80;  // a blocked phase gives way rather than stal
 // put for ever (the stall in docs/results.md, 79 of 95 failures of the three-leg default)
 constexpr double finger_settled = 0.0005;  // finger travel per step (m) below which the fingers are at rest
 constexpr int min_grip_steps = 2, max_grip_steps = 12;
+// fingers at rest this closed hold nothing (a cube or cylinder stops them near 0.02-0.025): open, rise, try again
+constexpr double empty_grip = 0.037;
+constexpr int max_regrasps = 3;  // per goal
 
 double wrap_quarter(double yaw) {  // a cube looks the same every 90 degrees
     return yaw - M_PI / 2 * std::round(yaw / (M_PI / 2));
@@ -25,6 +28,8 @@ void ExpertPlanner::reset(const Episode& ep) {
     rng_ = Rng(seed_ * 0x9E3779B97F4A7C15ull + ep.seed);
     task_ = ep.task;
     goal_ = 0;
+    regrasp_ = false;
+    regrasps_ = 0;
     speed_ = rng_.uniform(0.25, 0.5);
     hover_h_ = rng_.uniform(0.06, 0.1);
     carry_h_ = rng_.uniform(0.06, 0.1);
@@ -54,7 +59,11 @@ std::vector<Action> ExpertPlanner::plan(const Obs& obs, const std::string&) {
     const bool fingers_at_rest = (phase_steps_ >= min_grip_steps && std::abs(obs.gripper[0] - last_fingers_) < finger_settled) ||
                                  phase_steps_ >= max_grip_steps;
     last_fingers_ = obs.gripper[0];
-    if (phase_ == Phase::close && fingers_at_rest) next(Phase::lift);
+    if (phase_ == Phase::close && fingers_at_rest) {
+        regrasp_ = obs.gripper[0] > empty_grip && regrasps_ < max_regrasps;  // closed on nothing: the grasp missed
+        regrasps_ += regrasp_;
+        next(regrasp_ ? Phase::open : Phase::lift);
+    }
     if (phase_ == Phase::open && fingers_at_rest) next(Phase::retreat);
     const Goal& g = task_->goals[goal_];
     const Object& obj = task_->object(g.object);
@@ -80,6 +89,9 @@ std::vector<Action> ExpertPlanner::plan(const Obs& obs, const std::string&) {
     bool cruising = phase_ == Phase::hover || phase_ == Phase::carry;
     // slower near contact: descending onto an object and setting one down
     double v = phase_ == Phase::descend || phase_ == Phase::lower ? std::min(speed_, 0.2) : speed_;
+    // a lift starts gently (a quarter of the speed, then a half, three quarters): the grip firms up meanwhile, so a
+    // policy that lifts a step or two early does not pull the object out of fingers still closing
+    if (phase_ == Phase::lift) v *= std::min(1.0, (phase_steps_ + 1) / 4.0);
     for (int i = 0; i < 3; ++i)
         a[i] = float(std::clamp(0.8 * err[i] / max_delta_pos, -v, v) + (cruising ? noise_ * rng_.normal() : 0));
     a[5] = float(std::clamp(0.8 * yaw_err / max_delta_rot, -speed_, speed_));
@@ -109,7 +121,13 @@ std::vector<Action> ExpertPlanner::plan(const Obs& obs, const std::string&) {
         break;
     case Phase::retreat:
         if (dist < reach_tol * 2 || timeout) {
+            if (regrasp_) {  // the same goal again, from above wherever the object is now
+                regrasp_ = false;
+                next(Phase::hover);
+                break;
+            }
             ++goal_;
+            regrasps_ = 0;
             next(goal_ < task_->goals.size() ? Phase::hover : Phase::done);
         }
         break;

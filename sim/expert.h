@@ -2,7 +2,8 @@
 //
 // It reads object poses from the simulator (privileged state) and draws its style from a seed: speed,
 // hover and carry heights, grasp and place offsets and a little action noise. Closing and opening last until
-// the fingers come to rest: the demonstrations never wait in place.
+// the fingers come to rest: the demonstrations never wait in place. A grasp that closes on nothing is opened,
+// retreated from and tried again (collection makes such misses: collect_demos' slips).
 #pragma once
 
 #include "eval.h"
@@ -25,6 +26,8 @@ private:
     Phase phase_ = Phase::hover;
     int phase_steps_ = 0;
     double speed_ = 0.6, hover_h_ = 0.08, carry_h_ = 0.12, noise_ = 0.02;
+    bool regrasp_ = false;  // the last grasp closed on nothing: retreat, then the same goal again
+    int regrasps_ = 0;      // of the current goal
     float last_fingers_ = 0;  // finger position at the previous step: closing and opening end when it settles
     std::array<float, 3> hold_{};  // where the gripper was when the phase began
     double grip_to_bottom_ = 0.02;  // grip point above the held object's bottom, measured after lifting

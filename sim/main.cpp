@@ -49,6 +49,7 @@ struct CollectArgs {
     std::string suite = "all", task, out = "data/sim";
     int demos = 50, size = 128, jobs = 2;
     uint64_t seed = 0;
+    double slip_prob = 0.25;
 };
 
 void collect(const CollectArgs& a) {
@@ -66,7 +67,7 @@ void collect(const CollectArgs& a) {
                              {"env_kwargs", {{"camera_heights", a.size}, {"camera_widths", a.size}, {"control_freq", control_hz},
                                              {"camera_names", {"agentview", "robot0_eye_in_hand"}}, {"seed", a.seed}}}};
             DatasetWriter w((fs::path(a.out) / (t.name + "_demo.hdf5")).string(), t, env_args);
-            int attempts = collect_demos(env, t, a.demos, a.seed, w);
+            int attempts = collect_demos(env, t, a.demos, a.seed, w, a.slip_prob);
             steps += w.steps();
             std::lock_guard lock(print);
             std::printf("%-34s %d demos kept of %d attempts\n", t.name.c_str(), w.demos(), attempts);
@@ -342,6 +343,10 @@ int main(int argc, char** argv) {
     c->add_option("--out", ca.out, "output directory")->capture_default_str();
     c->add_option("--size", ca.size, "image side in pixels")->capture_default_str()->check(CLI::Range(8, 1024));
     c->add_option("--seed", ca.seed, "layout and expert seed")->capture_default_str();
+    c->add_option("--slip-prob", ca.slip_prob,
+                  "chance per grasp that the object slips away as the gripper closes (the expert then regrasps)")
+        ->capture_default_str()
+        ->check(CLI::Range(0.0, 1.0));
     c->add_option("--jobs", ca.jobs, "tasks collected in parallel")->capture_default_str();
 
     std::string m_suite = "all", m_out = "configs/sim_perturb.json";

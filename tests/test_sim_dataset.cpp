@@ -115,4 +115,36 @@ TEST(SimDataset, FailedAttemptsAreNotKeptAndAttemptsAreBounded) {
     fs::remove_all(dir);
 }
 
+// every grasp slips: each kept demonstration closes on nothing, opens again and only then lifts the object
+TEST(SimDataset, SlipsTeachRegrasping) {
+    fs::path dir = fs::temp_directory_path() / ("lit_sim_ds_slip_" + std::to_string(::getpid()));
+    fs::create_directories(dir);
+    const std::string path = (dir / "slip_demo.hdf5").string();
+    const Task& task = find_task("goal_red_cube_bowl");
+    {
+        Env env(16);
+        DatasetWriter w(path, task, {{"env_name", "lit-sim"}});
+        collect_demos(env, task, 2, 0, w, 1.0);
+        ASSERT_EQ(w.demos(), 2);  // the expert recovers (the object slipped once a grasp; a later grasp held)
+    }
+    H5::H5File f(path, H5F_ACC_RDONLY);
+    for (int i = 0; i < 2; ++i) {
+        H5::Group demo = f.openGroup("data/demo_" + std::to_string(i));
+        const hsize_t T = dims(demo.openDataSet("actions"))[0];
+        std::vector<float> act(T * 7), fingers(T * 2);
+        demo.openDataSet("actions").read(act.data(), H5::PredType::NATIVE_FLOAT);
+        demo.openGroup("obs").openDataSet("gripper_states").read(fingers.data(), H5::PredType::NATIVE_FLOAT);
+        int closings = 0, empty_closes = 0;
+        for (hsize_t t = 1; t < T; ++t) {
+            closings += act[t * 7 + 6] > 0 && act[(t - 1) * 7 + 6] < 0;
+            // fingers fully closed (nothing between them) and then told to open: a regrasp
+            empty_closes += fingers[t * 2] > 0.037f && act[(t - 1) * 7 + 6] > 0 && act[t * 7 + 6] < 0;
+        }
+        EXPECT_GE(closings, 2) << "demo " << i;
+        EXPECT_GE(empty_closes, 1) << "demo " << i;
+    }
+    f.close();
+    fs::remove_all(dir);
+}
+
 }  // namespace
