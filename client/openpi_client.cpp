@@ -9,6 +9,7 @@
 #include <boost/beast/websocket.hpp>
 
 #include <regex>
+#include <thread>
 
 namespace lit {
 
@@ -44,8 +45,16 @@ OpenpiClient::OpenpiClient(OpenpiClientOptions options) : impl_(std::make_unique
     try {
         auto& ws = impl_->ws;
         tcp::resolver resolver(impl_->ioc);
-        beast::get_lowest_layer(ws).expires_after(impl_->o.timeout);
-        beast::get_lowest_layer(ws).connect(resolver.resolve(host, port));
+        const auto results = resolver.resolve(host, port);
+        for (const auto give_up = std::chrono::steady_clock::now() + impl_->o.wait;;) {
+            beast::error_code ec;
+            beast::get_lowest_layer(ws).expires_after(impl_->o.timeout);
+            beast::get_lowest_layer(ws).connect(results, ec);
+            if (!ec) break;
+            if (ec != net::error::connection_refused || std::chrono::steady_clock::now() >= give_up)
+                throw beast::system_error(ec);
+            std::this_thread::sleep_for(std::chrono::milliseconds(100));
+        }
         beast::get_lowest_layer(ws).socket().set_option(tcp::no_delay(true));
         ws.set_option(websocket::stream_base::decorator([key = impl_->o.api_key](websocket::request_type& req) {
             if (!key.empty()) req.set(beast::http::field::authorization, "Api-Key " + key);

@@ -271,7 +271,7 @@ bool eval_remote(const EvalArgs& a, const RemoteArgs& r) {
         auto connect = [&] {
             return std::make_unique<lit::OpenpiClient>(lit::OpenpiClientOptions{
                 .uri = r.uri, .api_key = key ? key : "", .keys = {}, .send_seed = true,
-                .timeout = std::chrono::milliseconds(std::max(r.timeout_ms, r.wait_ms))});
+                .timeout = std::chrono::milliseconds(r.timeout_ms), .wait = std::chrono::milliseconds(r.wait_ms)});
         };
         const std::string model = connect()->model().name();
         LatencyLog latency;

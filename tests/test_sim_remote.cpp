@@ -6,12 +6,7 @@
 #include "tasks.h"
 
 #include <gtest/gtest.h>
-#include <arpa/inet.h>
-#include <netinet/in.h>
-#include <sys/socket.h>
-#include <unistd.h>
 
-#include <thread>
 
 namespace {
 
@@ -57,39 +52,19 @@ TEST(SimRemote, ServedPolicyDrivesTheSameEpisodesAsInProcess) {
     for (const auto& o : out) EXPECT_EQ(o.steps, 8);
 }
 
-// a port nothing listens on now (the kernel's pick), for a server started next
-int free_port() {
-    const int fd = socket(AF_INET, SOCK_STREAM, 0);
-    sockaddr_in a{};
-    a.sin_family = AF_INET, a.sin_addr.s_addr = htonl(INADDR_LOOPBACK), a.sin_port = 0;
-    socklen_t n = sizeof a;
-    bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a);
-    getsockname(fd, reinterpret_cast<sockaddr*>(&a), &n);
-    close(fd);
-    return ntohs(a.sin_port);
-}
-
 // the same episode over openpi's WebSocket protocol (lit::OpenpiClient against the server's front end)
 TEST(SimRemote, OpenpiClientDrivesTheSameEpisodesAsInProcess) {
     lit::test::TempDir dir;
     const std::string ckpt = dir.file("tiny.safetensors");
     lit::write_random_checkpoint(ckpt, lit::test::tiny_config(), lit::test::vocab, 4);
-    const int port = free_port();
+    const int port = lit::test::free_port();
     lit::test::ServerProcess server({"--config", "configs/server.yaml", "--vendor", "cyclone", "--domain", "191",
                                      "--model", "tiny=" + ckpt, "--websocket-port", std::to_string(port),
                                      "--log-level", "warn"});
-    auto connect = [&] {
-        for (int i = 0;; ++i) {  // the server may still be loading
-            try {
-                return std::make_unique<lit::OpenpiClient>(
-                    lit::OpenpiClientOptions{.uri = "ws://127.0.0.1:" + std::to_string(port) + "/tiny"});
-            } catch (const lit::Error&) {
-                if (i == 200) throw;
-                std::this_thread::sleep_for(100ms);
-            }
-        }
-    };
-    auto c = connect();
+    lit::OpenpiClientOptions o;
+    o.uri = "ws://127.0.0.1:" + std::to_string(port) + "/tiny";
+    o.wait = 20000ms;  // the server may still be loading
+    auto c = std::make_unique<lit::OpenpiClient>(o);
     EXPECT_EQ(c->model().name(), "tiny");
     EXPECT_EQ(c->model().cameras(), (std::vector<std::string>{"agentview", "wrist"}));
 
@@ -108,15 +83,16 @@ TEST(SimRemote, OpenpiClientDrivesTheSameEpisodesAsInProcess) {
         for (int k = 0; k < 7; ++k) EXPECT_NEAR(served[i][k], in_process[i][k], 1e-4f) << "step " << i << " dim " << k;
 
     // a frame the server refuses comes back as an error reply, not an exception, and the connection goes on
-    lit::OpenpiClient bad(lit::OpenpiClientOptions{.uri = "ws://127.0.0.1:" + std::to_string(port) + "/tiny"});
+    o.wait = 0ms;
+    lit::OpenpiClient bad(o);
     lit::Observation short_state = to_observation(env.observe(), "put the red cube on the plate", 1);
     short_state.state.resize(3);
     const lit::InferResult r = bad.infer(short_state);
     EXPECT_EQ(r.reply.status(), lit::msg::INVALID_ARGUMENT);
     EXPECT_NE(r.reply.message().find("state"), std::string::npos) << r.reply.message();
     EXPECT_TRUE(bad.infer(to_observation(env.observe(), "put the red cube on the plate", 1)).ok());
-    EXPECT_THROW(lit::OpenpiClient(lit::OpenpiClientOptions{.uri = "ws://127.0.0.1:" + std::to_string(port) + "/none"}),
-                 lit::Error);
+    o.uri = "ws://127.0.0.1:" + std::to_string(port) + "/none";
+    EXPECT_THROW(lit::OpenpiClient{o}, lit::Error);  // no such model: the upgrade is refused (404)
 }
 
 }  // namespace

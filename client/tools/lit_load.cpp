@@ -253,7 +253,9 @@ int main(int argc, char** argv) {
             if (!rates.empty()) throw lit::Error("--openpi: closed loop only (--concurrency); openpi clients wait for each reply");
             const char* key = std::getenv("LIT_API_KEY");
             const lit::OpenpiClientOptions options{.uri = openpi, .api_key = key ? key : "", .keys = {}, .send_seed = true,
-                                                   .timeout = std::chrono::milliseconds(std::max(timeout_ms, wait_ms))};
+                                                   .timeout = std::chrono::milliseconds(timeout_ms),
+                                                   .wait = std::chrono::milliseconds(wait_ms)};
+            lit::OpenpiClient(options).model();  // waits up to --wait-ms for the server, as over DDS
             std::vector<std::vector<uint8_t>> raw_buffers;
             raw_buffers.reserve(obs.images.size());
             const lit::Observation raw = as_raw_rgb(obs, raw_buffers);

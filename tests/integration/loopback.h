@@ -6,8 +6,11 @@
 #include "lit/policy.h"
 #include "registry.h"
 
+#include <arpa/inet.h>
 #include <gtest/gtest.h>
+#include <netinet/in.h>
 #include <signal.h>
+#include <sys/socket.h>
 #include <sys/prctl.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -196,6 +199,18 @@ inline ClientOptions client_options(Vendor v, int domain, std::chrono::milliseco
 }
 
 // polls pred every 10 ms until it holds or timeout passes; says whether it held.
+// a TCP port nothing listens on now (the kernel's pick), for a server started next (WebSocket front end)
+inline int free_port() {
+    const int fd = socket(AF_INET, SOCK_STREAM, 0);
+    sockaddr_in a{};
+    a.sin_family = AF_INET, a.sin_addr.s_addr = htonl(INADDR_LOOPBACK), a.sin_port = 0;
+    socklen_t n = sizeof a;
+    bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a);
+    getsockname(fd, reinterpret_cast<sockaddr*>(&a), &n);
+    close(fd);
+    return ntohs(a.sin_port);
+}
+
 inline bool eventually(const std::function<bool()>& pred, std::chrono::milliseconds timeout = 30000ms) {
     const auto until = std::chrono::steady_clock::now() + timeout;
     while (!pred()) {

@@ -512,6 +512,30 @@ TEST(Tools, LitLoadLitClientAndLitAdminAgainstAServer) {
     EXPECT_EQ(std::system((admin + " unload tiny > /dev/null").c_str()), 0);
 }
 
+// lit-load over openpi's WebSocket protocol: one connection per closed-loop thread, every reply counted
+TEST(Tools, LitLoadOverOpenpi) {
+    constexpr int domain = 135;
+    Repo repo;
+    const int port = free_port();
+    ServerProcess server(server_args(Vendor::fastdds, domain, repo, {"--websocket-port", std::to_string(port)}));
+    const std::string json = repo.dir.file("load.json");
+    const std::string load = std::string(LIT_LOAD_BIN) + " --openpi ws://127.0.0.1:" + std::to_string(port) +
+                             " --concurrency 1,4 --duration-s 60 --warmup-s 0 --max-requests 20 --wait-ms 30000 --json " +
+                             json + " > /dev/null";
+    ASSERT_EQ(std::system(load.c_str()), 0);
+    const auto steps = nlohmann::json::parse(std::ifstream(json));
+    ASSERT_EQ(steps.size(), 2u);
+    for (const auto& s : steps) {
+        EXPECT_EQ(s["requests"], 20);
+        EXPECT_EQ(s["status"]["OK"], 20);
+        EXPECT_EQ(s["versions"], nlohmann::json({{"tiny@" + repo.version, 20}}));
+        EXPECT_EQ(s["servers"].size(), 1u);  // replies name the server that answered
+    }
+    // open loop is DDS only: openpi clients wait for each reply
+    EXPECT_NE(WEXITSTATUS(std::system((std::string(LIT_LOAD_BIN) + " --openpi ws://127.0.0.1:" + std::to_string(port) +
+                                       " --rate 10 > /dev/null 2>&1").c_str())), 0);
+}
+
 // ---- failure and recovery ----
 
 TEST(Server, ClientsRecoverWhenTheServerIsKilledAndRestarted) {

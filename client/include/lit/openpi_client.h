@@ -22,6 +22,7 @@ struct OpenpiClientOptions {
     openpi::Keys keys;                         // which openpi key carries each camera, the state, the instruction
     bool send_seed = true;                     // lit-serve's "seed" extension: the observation's seed travels
     std::chrono::milliseconds timeout{10000};  // connect, and each request
+    std::chrono::milliseconds wait{0};         // keep trying a server that refuses connections (still starting)
 };
 
 class OpenpiClient {
