@@ -1,22 +1,25 @@
 #!/usr/bin/env bash
-# Regenerates the shipped default policy from nothing: scripted demonstrations, both LIT stages (Stage 2 in three
-# legs: configs/train/default.yaml, then configs/train/default_extend.yaml from its result, then
-# configs/train/default_extend2.yaml from that), and the
+# Regenerates the shipped default policy from nothing: scripted demonstrations, both LIT stages (Stage 1 +
+# Stage 2, then Stage 2 continued in five more legs: configs/train/default.yaml, default_extend.yaml,
+# default_extend2.yaml ... default_extend5.yaml, each starting from the one before's model.safetensors), and the
 # in-distribution evaluation, in process and through lit-server (docs/results.md, "Recipe"). Every step resumes:
 # run it again after an interruption and it goes on where it stopped (finished steps are skipped; training
 # continues from its last checkpoint with --resume; evaluations skip the episodes already in their .jsonl).
+# All legs train on the current expert's demonstrations (fingers at rest, regrasps after slips). The shipped
+# checkpoint's own legs 1-4 saw the older expert's (docs/results.md says which leg saw which).
 #   STOP_AFTER=N     stop training after global step N (time-boxed sessions), then run again to continue
-#   DATA             data directory (default data/sim64x50); the runs are runs/default, runs/default_extend and
-#                    runs/default_extend2 (each later leg's config starts from the one before's model.safetensors)
+#   DATA             data directory (default data/sim64x50_regrasp); the runs are runs/default, runs/default_extend,
+#                    ... runs/default_extend5
 #   NPROC, THREADS   data-parallel ranks and threads per rank (default 2 x 1: both cores, docs/training.md)
 set -euo pipefail
 cd "$(dirname "$0")/.."
-data=${DATA:-data/sim64x50}
+data=${DATA:-data/sim64x50_regrasp}
 threads=${THREADS:-1}
 nproc=${NPROC:-2}
 [ -x build/models/train/lit-train ] && [ -x build/sim/lit-sim ] || bash scripts/build.sh
 
-# 1. demonstrations: 50 per task (LIBERO's count), 64x64 cameras; layout seeds 0 * 1000003 + attempt. One process
+# 1. demonstrations: 50 per task (LIBERO's count), 64x64 cameras; layout seeds 0 * 1000003 + attempt; a quarter
+# of the grasps slip (collect's default --slip-prob 0.25) so the expert shows regrasping. One process
 # per task, two at a time (separate processes share nothing of Mesa); a task's file counts once it is marked done
 mkdir -p "$data"
 collect_task() {
@@ -29,7 +32,7 @@ for t in $(build/sim/lit-sim tasks --suite all); do
   [ -f "$data/$t.done" ] || { echo "collecting $t failed: $data/$t.log"; exit 1; }
 done
 
-# 2. training: Stage 1 + Stage 2, then Stage 2 continued twice; each leg resumable and skipped once finished
+# 2. training: Stage 1 + Stage 2, then Stage 2 continued five times; each leg resumable and skipped once finished
 train_leg() {  # CONFIG RUN
   [ -f "$2/model.safetensors" ] && return 0
   local resume=() stop=() rc
@@ -46,7 +49,10 @@ train_leg() {  # CONFIG RUN
 train_leg configs/train/default.yaml runs/default
 train_leg configs/train/default_extend.yaml runs/default_extend
 train_leg configs/train/default_extend2.yaml runs/default_extend2
-run=runs/default_extend2
+train_leg configs/train/default_extend3.yaml runs/default_extend3
+train_leg configs/train/default_extend4.yaml runs/default_extend4
+train_leg configs/train/default_extend5.yaml runs/default_extend5
+run=runs/default_extend5
 
 # 3. evaluation on the fixed protocol of configs/eval/protocol.md: 10 held-out layouts per task (160
 # episodes), 4 of 8 actions executed per chunk; first in process, then through lit-server over DDS

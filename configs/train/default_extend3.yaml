@@ -1,4 +1,4 @@
-# Fourth leg (a candidate, not yet evaluated; docs/results.md): Stage 2 continued from the third leg's finished
+# Fourth leg of the default policy's recipe (docs/results.md; evaluated alone as the 43.8% candidate): Stage 2 continued from the third leg's finished
 # policy (configs/train/default_extend2.yaml, runs/default_extend2/model.safetensors, the shipped default) with a
 # fresh warm-up and cosine schedule, the same settings otherwise. One lever against the third leg: steps.
 # LIT is unchanged: the latent interface stays the expert's only visual pathway.

@@ -1,4 +1,4 @@
-# Fifth leg of the shipped default policy's recipe (docs/results.md): Stage 2 continued from the fourth leg's
+# Fifth leg of the default policy's recipe (docs/results.md): Stage 2 continued from the fourth leg's
 # policy (configs/train/default_extend3.yaml, runs/default_extend3/model.safetensors) on demonstrations whose
 # expert never waits in place: closing and opening end when the fingers come to rest (sim/expert.cpp). The
 # earlier demonstrations held 1-6 steps at rest, fingers closed, labelled "stay", and the policy stalled there.
