@@ -147,7 +147,7 @@ TEST(Server, BatchesFormAcrossClients) {
 // ---- hot swap ----
 
 TEST(Server, HotSwapUnderLoadDropsNothing) {
-    constexpr int domain = 126, n_threads = 6, max_requests = 400;
+    constexpr int domain = 126, n_threads = 6;
     Repo repo;
     const std::string v3_path = repo.dir.file("outside.bin");
     lit::write_random_checkpoint(v3_path, tiny_config(), vocab, 3);
@@ -174,8 +174,9 @@ TEST(Server, HotSwapUnderLoadDropsNothing) {
                 return;
             }
             ++started;
-            for (int i = 0; i < max_requests && !group.stop; ++i) {
-                const unsigned seed = unsigned(t * 1000 + i);
+            // no request budget: a fast machine would spend it before the swaps (CI did); they send until stopped
+            for (int i = 0; !group.stop; ++i) {
+                const unsigned seed = unsigned(t * 1000000 + i);
                 const Obs o = make_obs(seed);
                 auto r = c.infer(o.obs);
                 seen[size_t(t)].push_back({r.reply.version(), seed, r.reply, r.attempts});
@@ -184,11 +185,12 @@ TEST(Server, HotSwapUnderLoadDropsNothing) {
         });
     auto wait_total = [&](int n) {
         for (int i = 0; i < 2000 && total < n; ++i) std::this_thread::sleep_for(10ms);
+        return total >= n;
     };
     // every client is sending before the first swap
     for (int i = 0; i < 3000 && started + lost < n_threads; ++i) std::this_thread::sleep_for(10ms);
     ASSERT_EQ(lost, 0);
-    wait_total(total + 30);
+    ASSERT_TRUE(wait_total(total + 30));
     // swap 1: the watched repository file changes (written atomically)
     lit::write_random_checkpoint(repo.path, tiny_config(), vocab, 2);
     const std::string v2 = lit::server::content_hash(repo.path);
@@ -202,12 +204,12 @@ TEST(Server, HotSwapUnderLoadDropsNothing) {
         return false;
     };
     ASSERT_TRUE(wait_version(v2));
-    wait_total(total + 30);
+    ASSERT_TRUE(wait_total(total + 30));
     // swap 2: a control command
     const auto replies = admin.control(msg::LOAD, "tiny", v3_path, 10000ms);
     ASSERT_EQ(replies.size(), 1u);
     EXPECT_EQ(replies[0].status(), msg::OK) << replies[0].message();
-    wait_total(total + 30);
+    ASSERT_TRUE(wait_total(total + 30));
     group.join();
 
     std::set<std::string> versions;
