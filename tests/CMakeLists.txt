@@ -20,7 +20,7 @@ target_compile_definitions(test_tools PRIVATE LIT_CKPT_BIN="$<TARGET_FILE:lit-ck
 add_dependencies(test_tools lit-ckpt lit-infer)
 target_include_directories(test_policy PRIVATE ${PROJECT_SOURCE_DIR}/models/src)
 if(LIT_WITH_TORCH)
-  lit_add_test(test_train SOURCES test_train.cpp LIBS lit_train opencv_core opencv_imgcodecs)
+  lit_add_test(test_train SOURCES test_train.cpp LIBS lit_train opencv_core opencv_imgcodecs hdf5::hdf5 hdf5::hdf5_cpp)
   target_include_directories(test_train PRIVATE ${PROJECT_SOURCE_DIR}/models/src)
   # the data-parallel test runs the real lit-train with --nproc
   target_compile_definitions(test_train PRIVATE LIT_TRAIN_BIN="$<TARGET_FILE:lit-train>")
@@ -71,8 +71,8 @@ if(LIT_WITH_DDS)
     lit_add_test(${t} SOURCES integration/${t}.cpp LIBS lit_server lit_client fastrtps)
     target_compile_definitions(${t} PRIVATE LIT_SERVER_BIN="$<TARGET_FILE:lit-server>"
       LIT_LOAD_BIN="$<TARGET_FILE:lit-load>" LIT_CLIENT_BIN="$<TARGET_FILE:lit-client>" LIT_ADMIN_BIN="$<TARGET_FILE:lit-admin>"
-      LIT_STRANGER_BIN="$<TARGET_FILE:stranger>" LIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-    add_dependencies(${t} lit-server lit-load lit-client lit-admin stranger)
+      LIT_ECHO_BIN="$<TARGET_FILE:lit-echo>" LIT_STRANGER_BIN="$<TARGET_FILE:stranger>" LIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+    add_dependencies(${t} lit-server lit-load lit-client lit-admin lit-echo stranger)
   endforeach()
   target_link_libraries(test_metrics PRIVATE PkgConfig::HTTPLIB)  # the test's own HTTP client
   # openpi clients over the WebSocket front end: a Python client written from openpi's protocol, with Debian's
@@ -104,9 +104,13 @@ if(LIT_WITH_MUJOCO)
   endforeach()
   target_link_libraries(test_sim_dataset PRIVATE ${HDF5_CXX_LIBRARIES} ${HDF5_LIBRARIES})
   target_link_libraries(test_sim_eval PRIVATE opencv_core opencv_imgcodecs opencv_videoio)
-  # the resume test kills and reruns the real lit-sim
-  target_compile_definitions(test_sim_eval PRIVATE LIT_SIM_BIN="$<TARGET_FILE:lit-sim>")
-  add_dependencies(test_sim_eval lit-sim)
+  # the resume test kills and reruns the real lit-sim; test_sim_tools runs each of its subcommands once
+  lit_add_test(test_sim_tools SOURCES test_sim_tools.cpp LIBS lit_sim opencv_core opencv_imgcodecs opencv_imgproc)
+  target_link_libraries(test_sim_tools PRIVATE ${HDF5_CXX_LIBRARIES} ${HDF5_LIBRARIES})
+  foreach(t test_sim_eval test_sim_tools)
+    target_compile_definitions(${t} PRIVATE LIT_SIM_BIN="$<TARGET_FILE:lit-sim>")
+    add_dependencies(${t} lit-sim)
+  endforeach()
   if(LIT_WITH_DDS)
     # the same episodes through a real lit-server on loopback
     lit_add_test(test_sim_remote SOURCES test_sim_remote.cpp LIBS lit_sim_remote lit_server)

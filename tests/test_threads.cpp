@@ -62,13 +62,15 @@ TEST(Threads, FixedCountIsSharedAmongWorkers) {
     EXPECT_THROW(EngineThreads(-1), lit::Error);
 }
 
-TEST(Threads, OmpNumThreadsInTheEnvironmentWins) {
+TEST(Threads, OmpNumThreadsInTheEnvironmentWinsOverAutoNotOverACount) {
     setenv("OMP_NUM_THREADS", "2", 1);
-    EngineThreads t(EngineThreads::automatic);
+    EngineThreads t(EngineThreads::automatic), counted(3);
     unsetenv("OMP_NUM_THREADS");
     EXPECT_FALSE(t.is_auto());
     EXPECT_EQ(t.threads(), 2);
     EXPECT_NE(t.describe().find("OMP_NUM_THREADS"), std::string::npos);
+    EXPECT_EQ(counted.threads(), 3);
+    EXPECT_NE(counted.describe().find("the command line"), std::string::npos);
 }
 
 // a process that spins on one core until killed

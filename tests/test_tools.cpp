@@ -1,10 +1,10 @@
 // test_tools: the engine's command-line tools run as a user runs them (child processes on tiny checkpoints),
 // their printed results compared with the engine library called directly, and their errors checked.
 #include "lit/policy.h"
+#include "tool_run.h"
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <cstdio>
@@ -16,22 +16,6 @@
 namespace {
 
 namespace fs = std::filesystem;
-
-struct ToolRun {
-    int status = -1;  // exit status
-    std::string out;  // stdout and stderr
-};
-
-ToolRun run(const std::string& command) {
-    ToolRun r;
-    FILE* p = ::popen((command + " 2>&1").c_str(), "r");
-    if (!p) return r;
-    char buf[4096];
-    for (size_t n; (n = std::fread(buf, 1, sizeof buf, p)) > 0;) r.out.append(buf, n);
-    const int st = ::pclose(p);
-    r.status = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-    return r;
-}
 
 std::vector<uint8_t> bytes_of(const std::string& path) {
     std::ifstream in(path, std::ios::binary);
@@ -52,12 +36,12 @@ protected:
 
 TEST_F(EngineTools, LitCkptInitWritesWhatInfoReports) {
     const std::string ck = path("t.safetensors");
-    const ToolRun init = run(std::string(LIT_CKPT_BIN) + " init --config configs/models/tiny.yaml --set d_model=48 --set n_latents=5 --out " + ck);
+    const ToolRun init = run_tool(std::string(LIT_CKPT_BIN) + " init --config configs/models/tiny.yaml --set d_model=48 --set n_latents=5 --out " + ck);
     ASSERT_EQ(init.status, 0) << init.out;
     const auto policy = lit::Policy::load(ck);
     EXPECT_EQ(policy->config().d_model, 48);
     EXPECT_EQ(policy->config().n_latents, 5);
-    const ToolRun info = run(std::string(LIT_CKPT_BIN) + " info " + ck);
+    const ToolRun info = run_tool(std::string(LIT_CKPT_BIN) + " info " + ck);
     ASSERT_EQ(info.status, 0) << info.out;
     const auto j = nlohmann::json::parse(info.out.substr(info.out.find('{')));
     EXPECT_EQ(j["config"]["d_model"], 48);
@@ -65,10 +49,10 @@ TEST_F(EngineTools, LitCkptInitWritesWhatInfoReports) {
     EXPECT_EQ(j["file_bytes"].get<uintmax_t>(), fs::file_size(ck));
     EXPECT_EQ(j["metadata"]["format"], "lit-serve/1");
     // a file that is not a checkpoint is refused, saying what it looks like
-    const ToolRun png = run(std::string(LIT_CKPT_BIN) + " info examples/obs/agentview.png");
+    const ToolRun png = run_tool(std::string(LIT_CKPT_BIN) + " info examples/obs/agentview.png");
     EXPECT_NE(png.status, 0);
     EXPECT_NE(png.out.find("not a safetensors file (looks like PNG)"), std::string::npos) << png.out;
-    const ToolRun bad = run(std::string(LIT_CKPT_BIN) + " init --config configs/models/tiny.yaml --set d_modle=48 --out " + path("u.safetensors"));
+    const ToolRun bad = run_tool(std::string(LIT_CKPT_BIN) + " init --config configs/models/tiny.yaml --set d_modle=48 --out " + path("u.safetensors"));
     EXPECT_NE(bad.status, 0);
     EXPECT_NE(bad.out.find("d_modle"), std::string::npos) << bad.out;
     EXPECT_FALSE(fs::exists(path("u.safetensors")));
@@ -76,9 +60,9 @@ TEST_F(EngineTools, LitCkptInitWritesWhatInfoReports) {
 
 TEST_F(EngineTools, LitInferPrintsTheEnginesChunk) {
     const std::string ck = path("t.safetensors");
-    ASSERT_EQ(run(std::string(LIT_CKPT_BIN) + " init --config configs/models/tiny.yaml --out " + ck).status, 0);
+    ASSERT_EQ(run_tool(std::string(LIT_CKPT_BIN) + " init --config configs/models/tiny.yaml --out " + ck).status, 0);
     const std::string state = "0.1,-0.2,0.3,0,0.5,-0.1,0.04,-0.04";
-    const ToolRun r = run("OMP_NUM_THREADS=1 " + std::string(LIT_INFER_BIN) + " --checkpoint " + ck +
+    const ToolRun r = run_tool("OMP_NUM_THREADS=1 " + std::string(LIT_INFER_BIN) + " --checkpoint " + ck +
                       " --image agentview=examples/obs/agentview.png --image wrist=examples/obs/wrist.png"
                       " --instruction 'pick up the red cube' --state " + state + " --seed 11");
     ASSERT_EQ(r.status, 0) << r.out;
@@ -106,19 +90,19 @@ TEST_F(EngineTools, LitInferPrintsTheEnginesChunk) {
     }
     EXPECT_EQ(rows, want.horizon) << r.out;
     // a bad number names the flag and the token; the exit status says it failed
-    const ToolRun bad = run(std::string(LIT_INFER_BIN) + " --checkpoint " + ck +
+    const ToolRun bad = run_tool(std::string(LIT_INFER_BIN) + " --checkpoint " + ck +
                         " --image agentview=examples/obs/agentview.png --image wrist=examples/obs/wrist.png"
                         " --instruction x --state 0,0,zero,0,0,0,0,0");
     EXPECT_NE(bad.status, 0);
     EXPECT_NE(bad.out.find("--state: 'zero' is not a number"), std::string::npos) << bad.out;
     // the tool says which engine threads it chose; a word the checkpoint does not know is named
-    const ToolRun odd = run(std::string(LIT_INFER_BIN) + " --checkpoint " + ck + " --threads 1" +
+    const ToolRun odd = run_tool(std::string(LIT_INFER_BIN) + " --checkpoint " + ck + " --threads 1" +
                         " --image agentview=examples/obs/agentview.png --image wrist=examples/obs/wrist.png"
                         " --instruction 'grab the red cube' --state " + state);
     ASSERT_EQ(odd.status, 0) << odd.out;
     EXPECT_NE(odd.out.find("engine threads: 1, fixed by the command line"), std::string::npos) << odd.out;
     EXPECT_NE(odd.out.find("not in the vocabulary, read as <unk>: 'grab'"), std::string::npos) << odd.out;
-    EXPECT_NE(run(std::string(LIT_INFER_BIN) + " --threads none --checkpoint " + ck +
+    EXPECT_NE(run_tool(std::string(LIT_INFER_BIN) + " --threads none --checkpoint " + ck +
                   " --image agentview=examples/obs/agentview.png --instruction x --state " + state)
                   .out.find("--threads must be auto or a thread count"),
               std::string::npos);
@@ -126,18 +110,18 @@ TEST_F(EngineTools, LitInferPrintsTheEnginesChunk) {
 
 // a mistyped flag gets CLI11's error and the closest real flags
 TEST_F(EngineTools, MistypedFlagsGetASuggestion) {
-    const ToolRun r = run(std::string(LIT_INFER_BIN) + " --checkpoint x --images a=b --instruction x --state 0");
+    const ToolRun r = run_tool(std::string(LIT_INFER_BIN) + " --checkpoint x --images a=b --instruction x --state 0");
     EXPECT_NE(r.status, 0);
     EXPECT_NE(r.out.find("unknown flag --images; did you mean --image?"), std::string::npos) << r.out;
-    const ToolRun sub = run(std::string(LIT_CKPT_BIN) + " init --confg configs/models/tiny.yaml --out x");
+    const ToolRun sub = run_tool(std::string(LIT_CKPT_BIN) + " init --confg configs/models/tiny.yaml --out x");
     EXPECT_NE(sub.status, 0);
     EXPECT_NE(sub.out.find("unknown flag --confg; did you mean --config?"), std::string::npos) << sub.out;
-    const ToolRun far = run(std::string(LIT_CKPT_BIN) + " info --zzzzzzzz x");
+    const ToolRun far = run_tool(std::string(LIT_CKPT_BIN) + " info --zzzzzzzz x");
     EXPECT_NE(far.status, 0);
     EXPECT_NE(far.out.find("unknown flag --zzzzzzzz"), std::string::npos) << far.out;
     EXPECT_EQ(far.out.find("did you mean"), std::string::npos) << far.out;  // nothing close: no guess
     // a prefix of a real flag is suggested whole
-    const ToolRun prefix = run(std::string(LIT_INFER_BIN) + " --check x");
+    const ToolRun prefix = run_tool(std::string(LIT_INFER_BIN) + " --check x");
     EXPECT_NE(prefix.out.find("did you mean --checkpoint?"), std::string::npos) << prefix.out;
 }
 

@@ -34,7 +34,7 @@ int main(int argc, char** argv) {
         metadata->write(m);
         auto requests = p->reader<lit::msg::Request>([&](const lit::msg::Request& r) {
             lit::msg::Reply rep;
-            rep.client_id(r.client_id()), rep.request_id(r.request_id()), rep.server_id(id), rep.model("echo");
+            rep.client_id(r.client_id()), rep.request_id(r.request_id()), rep.server_id(id), rep.model("echo"), rep.version(info.version());
             rep.status(lit::msg::OK);
             replies->write(rep);
         });

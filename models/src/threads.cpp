@@ -84,14 +84,15 @@ int parse_threads(const std::string& text, const std::string& what) {
 EngineThreads::EngineThreads(int requested, std::chrono::milliseconds recheck, std::chrono::milliseconds first_look)
     : recheck_(recheck) {
     if (requested < 0) throw Error("engine threads must be 0 (auto) or at least 1, not " + std::to_string(requested));
-    if (const char* env = std::getenv("OMP_NUM_THREADS"); env && std::atoi(env) > 0) {
-        threads_ = std::atoi(env);
-        fixed_by_ = "OMP_NUM_THREADS";
-        return;
-    }
+    // an explicit count beats the environment, as a flag beats a default
     if (requested != automatic) {
         threads_ = requested;
         fixed_by_ = "the command line or config";
+        return;
+    }
+    if (const char* env = std::getenv("OMP_NUM_THREADS"); env && std::atoi(env) > 0) {
+        threads_ = std::atoi(env);
+        fixed_by_ = "OMP_NUM_THREADS";
         return;
     }
     auto_ = true;

@@ -5,6 +5,7 @@
 #include "lit/client.h"
 #include "lit/policy.h"
 #include "registry.h"
+#include "../tool_run.h"
 
 #include <arpa/inet.h>
 #include <gtest/gtest.h>
@@ -228,17 +229,6 @@ inline long rss_kib(pid_t pid) {
     while (in >> key)
         if (key == "VmRSS:" && in >> kib) return kib;
     return 0;
-}
-
-// runs a shell command; its exit status and what it wrote to stdout and stderr.
-inline std::pair<int, std::string> run_command(const std::string& command) {
-    std::string out;
-    FILE* p = popen((command + " 2>&1").c_str(), "r");
-    if (!p) return {-1, out};
-    char buf[4096];
-    for (size_t n; (n = fread(buf, 1, sizeof buf, p)) > 0;) out.append(buf, n);
-    const int status = pclose(p);
-    return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
 }
 
 // raw requests on the request topic, with hand-made ids and deadlines, and the replies addressed to id.

@@ -86,7 +86,7 @@ TEST(Metrics, CountersAgreeWithTheClientsAndPromtoolAcceptsThem) {
     // the field's checker accepts the exposition
     const std::string file = repo.dir.file("metrics.txt");
     std::ofstream(file) << text;
-    const auto [rc, out] = run_command("promtool check metrics < " + file);
+    const auto [rc, out] = run_tool("promtool check metrics < " + file);
     EXPECT_EQ(rc, 0) << out;
 
     // the model list names what is served

@@ -269,7 +269,7 @@ TEST(Server, ControlLoadsOnlyFromInsideTheRepository) {
     const std::string admin = std::string(LIT_ADMIN_BIN) + " --vendor cyclone --domain " + std::to_string(domain);
     for (const std::string& args : {"load tiny --path ../" + fs::path(outside).filename().string(), "load tiny --path " + outside,
                                     std::string("load tiny --path escape.safetensors")}) {
-        const auto [rc, out] = run_command(admin + " " + args);
+        const auto [rc, out] = run_tool(admin + " " + args);
         EXPECT_EQ(rc, 2) << args << ": " << out;
         EXPECT_NE(out.find("INVALID_ARGUMENT - refused, the old version keeps serving"), std::string::npos) << out;
         EXPECT_NE(out.find("outside the repository"), std::string::npos) << out;
@@ -277,7 +277,7 @@ TEST(Server, ControlLoadsOnlyFromInsideTheRepository) {
             EXPECT_NE(out.find("copy it in under the model's name first"), std::string::npos) << out;
         }
     }
-    const auto [rc, out] = run_command(admin + " load ../tiny --path tiny.safetensors");
+    const auto [rc, out] = run_tool(admin + " load ../tiny --path tiny.safetensors");
     EXPECT_EQ(rc, 2) << out;
     EXPECT_NE(out.find("model name"), std::string::npos) << out;
 
@@ -536,6 +536,29 @@ TEST(Tools, LitLoadOverOpenpi) {
     // open loop is DDS only: openpi clients wait for each reply
     EXPECT_NE(WEXITSTATUS(std::system((std::string(LIT_LOAD_BIN) + " --openpi ws://127.0.0.1:" + std::to_string(port) +
                                        " --rate 10 > /dev/null 2>&1").c_str())), 0);
+}
+
+// lit-echo answers at once with an empty OK reply: lit-load on the other vendor sees every request answered by it
+TEST(Tools, LitEchoAnswersEveryRequestWithoutAModel) {
+    constexpr int domain = 136;
+    ServerProcess echo({"--vendor", "cyclone", "--domain", std::to_string(domain)}, LIT_ECHO_BIN);
+    TempDir dir;
+    const std::string json = dir.file("load.json");
+    const std::string load = std::string(LIT_LOAD_BIN) + " --vendor fastdds --domain " + std::to_string(domain) +
+                             " --concurrency 1,4 --duration-s 60 --warmup-s 0 --max-requests 20 --json " + json +
+                             " > /dev/null";
+    ASSERT_EQ(std::system(load.c_str()), 0);
+    const auto steps = nlohmann::json::parse(std::ifstream(json));
+    ASSERT_EQ(steps.size(), 2u);
+    for (const auto& s : steps) {
+        EXPECT_EQ(s["requests"], 20);
+        EXPECT_EQ(s["status"]["OK"], 20);
+        EXPECT_EQ(s["no_reply"], 0);
+        EXPECT_EQ(s["versions"], nlohmann::json({{"echo@none", 20}}));
+        ASSERT_EQ(s["servers"].size(), 1u);
+        EXPECT_EQ(s["servers"].begin().key().rfind("echo-", 0), 0u) << s["servers"].dump();
+    }
+    EXPECT_EQ(echo.stop(SIGTERM), 0);  // a clean exit on SIGTERM, as lit-server's
 }
 
 // ---- failure and recovery ----

@@ -41,7 +41,8 @@ int parse_threads(const std::string& text, const std::string& what);
 class EngineThreads {
 public:
     static constexpr int automatic = 0;
-    // requested: automatic or a fixed count >= 1. OMP_NUM_THREADS in the environment fixes the count too.
+    // requested: automatic or a fixed count >= 1, which wins; with automatic, OMP_NUM_THREADS in the environment
+    // fixes the count instead.
     // automatic measures the machine for `first_look` now, then again whenever apply() finds `recheck` passed.
     explicit EngineThreads(int requested, std::chrono::milliseconds recheck = std::chrono::seconds(1),
                            std::chrono::milliseconds first_look = std::chrono::milliseconds(100));

@@ -1,0 +1,163 @@
+// test_sim_tools: lit-sim's subcommands run as a user runs them (a child process on tiny inputs), what they print
+// and write compared with the simulator library called directly, and their errors checked.
+#include "dataset.h"
+#include "env.h"
+#include "perturb.h"
+#include "tasks.h"
+#include "tool_run.h"
+
+#include <H5Cpp.h>
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <unistd.h>
+
+#include <algorithm>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+namespace {
+
+using namespace lit::sim;
+namespace fs = std::filesystem;
+
+const std::string sim = LIT_SIM_BIN;
+
+class SimTools : public ::testing::Test {
+protected:
+    void SetUp() override {
+        dir_ = fs::temp_directory_path() / ("lit_sim_tools_" + std::to_string(::getpid()) + "_" +
+                                            ::testing::UnitTest::GetInstance()->current_test_info()->name());
+        fs::create_directories(dir_);
+    }
+    void TearDown() override { fs::remove_all(dir_); }
+    std::string path(const std::string& name) const { return (dir_ / name).string(); }
+    fs::path dir_;
+};
+
+std::vector<std::string> lines(const std::string& text) {
+    std::vector<std::string> out;
+    std::istringstream in(text);
+    for (std::string l; std::getline(in, l);) out.push_back(l);
+    return out;
+}
+
+// (actions, agentview frames) of one demonstration, as stored
+std::pair<std::vector<float>, std::vector<uint8_t>> read_demo(const std::string& file, int demo) {
+    H5::H5File f(file, H5F_ACC_RDONLY);
+    H5::Group g = f.openGroup("data/demo_" + std::to_string(demo));
+    auto read = [](H5::DataSet ds, auto& out, const H5::PredType& type) {
+        H5::DataSpace s = ds.getSpace();
+        out.resize(s.getSimpleExtentNpoints());
+        ds.read(out.data(), type);
+    };
+    std::vector<float> actions;
+    std::vector<uint8_t> frames;
+    read(g.openDataSet("actions"), actions, H5::PredType::NATIVE_FLOAT);
+    read(g.openDataSet("obs/agentview_rgb"), frames, H5::PredType::NATIVE_UINT8);
+    return {actions, frames};
+}
+
+TEST_F(SimTools, TasksListsEachSuiteAndNamesAnUnknownOne) {
+    for (const std::string suite : {"goal", "long", "all"}) {
+        const ToolRun r = run_tool(sim + " tasks --suite " + suite);
+        ASSERT_EQ(r.status, 0) << r.out;
+        std::vector<std::string> expected;
+        for (const Task* t : suite_tasks(suite)) expected.push_back(t->name);
+        EXPECT_EQ(lines(r.out), expected) << suite;
+    }
+    EXPECT_EQ(lines(run_tool(sim + " tasks --suite all").out).size(), 16u);  // 4 suites x 4 tasks (docs/sim.md)
+    const ToolRun bad = run_tool(sim + " tasks --suite gaol");
+    EXPECT_EQ(bad.status, 1) << bad.out;
+    EXPECT_NE(bad.out.find("unknown suite gaol"), std::string::npos) << bad.out;
+}
+
+TEST_F(SimTools, CollectWritesWhatTheLibraryCollects) {
+    const std::string task = "goal_red_cube_plate";
+    const ToolRun r = run_tool(sim + " collect --task " + task + " --demos 1 --size 16 --seed 3 --jobs 1 --out " + path("cli"));
+    ASSERT_EQ(r.status, 0) << r.out;
+    // the library with the same seed and the CLI's default slip probability (0.25) makes the same demonstration
+    const std::string ref = path("ref.hdf5");
+    int attempts = 0;
+    {
+        Env env(16);
+        DatasetWriter w(ref, find_task(task), {{"env_name", "lit-sim"}});
+        attempts = collect_demos(env, find_task(task), 1, 3, w, 0.25);
+    }
+    EXPECT_NE(r.out.find("1 demos kept of " + std::to_string(attempts) + " attempts"), std::string::npos) << r.out;
+    const std::string file = path("cli/" + task + "_demo.hdf5");
+    ASSERT_TRUE(fs::exists(file)) << r.out;
+    const auto [actions, frames] = read_demo(file, 0);
+    const auto [ref_actions, ref_frames] = read_demo(ref, 0);
+    EXPECT_EQ(actions, ref_actions);
+    EXPECT_EQ(frames.size(), actions.size() / 7 * 16 * 16 * 3);
+    EXPECT_EQ(frames, ref_frames);
+    // the seed is recorded with the file, as LIBERO records its env_args
+    H5::H5File f(file, H5F_ACC_RDONLY);
+    H5::Attribute a = f.openGroup("data").openAttribute("env_args");
+    std::string env_args;
+    a.read(a.getStrType(), env_args);
+    EXPECT_EQ(nlohmann::json::parse(env_args)["env_kwargs"]["seed"], 3);
+
+    const ToolRun small = run_tool(sim + " collect --task " + task + " --size 4 --out " + path("small"));
+    EXPECT_NE(small.status, 0);
+    EXPECT_NE(small.out.find("--size"), std::string::npos) << small.out;
+    const ToolRun unknown = run_tool(sim + " collect --task goal_blue_cube_moon --out " + path("unknown"));
+    EXPECT_EQ(unknown.status, 1);
+    EXPECT_NE(unknown.out.find("unknown task goal_blue_cube_moon"), std::string::npos) << unknown.out;
+}
+
+TEST_F(SimTools, RenderWritesTheFirstFramesAndPrintsTheInstruction) {
+    const std::string task = "spatial_left_cube_plate";
+    const Episode ep = make_episode(find_task(task), 5);
+    const ToolRun r = run_tool(sim + " render --task " + task + " --seed 5 --size 32 --out " + path("frames"));
+    ASSERT_EQ(r.status, 0) << r.out;
+    EXPECT_EQ(lines(r.out), std::vector<std::string>{ep.instruction});
+    Env env(32);
+    env.load(ep.scene);
+    const Obs o = env.observe();
+    for (auto [name, expected] : {std::pair{"agentview", &o.agentview}, std::pair{"wrist", &o.wrist}}) {
+        cv::Mat bgr = cv::imread(path(std::string("frames/") + name + ".png"), cv::IMREAD_COLOR), rgb;
+        ASSERT_FALSE(bgr.empty()) << name;
+        EXPECT_EQ(bgr.rows, 32);
+        EXPECT_EQ(bgr.cols, 32);
+        cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
+        EXPECT_EQ(std::vector<uint8_t>(rgb.data, rgb.data + rgb.total() * 3), *expected) << name;
+    }
+    const ToolRun missing = run_tool(sim + " render --task " + task + " --manifest " + path("none.json") + " --instance x --out " +
+                                     path("f2"));
+    EXPECT_EQ(missing.status, 1) << missing.out;
+}
+
+TEST_F(SimTools, ManifestWritesTheLibrarysInstancesAndRenderFindsOne) {
+    const std::string file = path("m/manifest.json");
+    const ToolRun r = run_tool(sim + " manifest --suite goal --per-level 1 --seed 9 --out " + file);
+    ASSERT_EQ(r.status, 0) << r.out;
+    const std::vector<Instance> expected = make_manifest(suite_tasks("goal"), 1, 9);
+    EXPECT_EQ(expected.size(), 7u * 5u * 4u);  // 7 dimensions x 5 levels x 4 tasks
+    EXPECT_EQ(lines(r.out), std::vector<std::string>{std::to_string(expected.size()) + " instances written to " + file});
+    std::ifstream in(file);
+    const std::vector<Instance> got = manifest_from_json(nlohmann::json::parse(in));
+    ASSERT_EQ(got.size(), expected.size());
+    for (size_t i = 0; i < got.size(); ++i) {
+        EXPECT_EQ(got[i].id, expected[i].id);
+        EXPECT_EQ(got[i].task, expected[i].task);
+        EXPECT_EQ(got[i].dimension, expected[i].dimension);
+        EXPECT_EQ(got[i].level, expected[i].level);
+        EXPECT_EQ(got[i].seed, expected[i].seed);
+        EXPECT_EQ(got[i].params, expected[i].params) << got[i].id;
+    }
+    // an instance renders with its perturbation: its instruction is the instance's, not the task's own
+    const Instance& lang = *std::find_if(got.begin(), got.end(), [](const Instance& i) { return i.dimension == "language" && i.level == 5; });
+    const ToolRun frames = run_tool(sim + " render --manifest " + file + " --instance " + lang.id + " --size 16 --out " + path("f"));
+    ASSERT_EQ(frames.status, 0) << frames.out;
+    EXPECT_EQ(lines(frames.out), std::vector<std::string>{instantiate(lang).instruction});
+    EXPECT_NE(instantiate(lang).instruction, find_task(lang.task).instruction);
+    const ToolRun none = run_tool(sim + " render --manifest " + file + " --instance nope --out " + path("g"));
+    EXPECT_EQ(none.status, 1);
+    EXPECT_NE(none.out.find("no instance nope in " + file), std::string::npos) << none.out;
+}
+
+}  // namespace
