@@ -9,7 +9,9 @@
 #include "noise.h"
 #include "tokenizer.h"
 
+#include <H5Cpp.h>
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 
 #include <cmath>
@@ -369,6 +371,93 @@ TEST(TrainRun, FewStepsLowerTheLoss) {
     EXPECT_LT(after, 0.8 * before) << "before " << before << " after " << after;
     EXPECT_EQ(r.log.size(), 60u);
     EXPECT_TRUE(fs::exists(r.final_checkpoint));
+}
+
+// the reaching set with two targets (synthetic.h): per split, one file per target, each with its instruction.
+// blank: no image shows where the targets are; same_instruction: no instruction says which one to reach.
+std::vector<std::string> two_target_files(const TempDir& dir, const std::string& split, int demos, uint64_t seed,
+                                          bool blank, bool same_instruction) {
+    std::vector<std::string> files;
+    for (int reach = 0; reach < 2; ++reach) {
+        SyntheticSpec s;
+        s.two_targets = true, s.reach = reach, s.blank_images = blank;
+        s.demos = demos, s.steps = 6, s.image_size = 16, s.seed = seed + uint64_t(reach);
+        s.instruction = same_instruction ? "reach the square" : reach == 0 ? "reach the red square" : "reach the green square";
+        files.push_back(dir / (split + std::to_string(reach) + (blank ? "_blank" : "") + (same_instruction ? "_same" : "") + ".hdf5"));
+        write_synthetic_libero(files.back(), s);
+    }
+    return files;
+}
+
+// mean |first action - the demonstration's| over x and y (the coordinates the images show) at each held-out
+// demo's first step, from the engine's chunks: what a robot served this checkpoint would do
+double heldout_reach_error(const std::string& checkpoint, const std::vector<std::string>& files) {
+    const auto policy = Policy::load(checkpoint);
+    double err = 0;
+    int n = 0;
+    for (const std::string& file : files) {
+        H5::H5File f(file, H5F_ACC_RDONLY);
+        std::string info;
+        H5::Attribute a = f.openGroup("data").openAttribute("problem_info");
+        a.read(a.getStrType(), info);
+        const std::string instruction = nlohmann::json::parse(info)["language_instruction"];
+        for (int i = 0;; ++i) {
+            const std::string demo = "data/demo_" + std::to_string(i);
+            if (!f.nameExists(demo)) break;
+            auto first_row = [&](const std::string& key, auto& out) {  // row t = 0 of a (T, ...) dataset
+                H5::DataSet ds = f.openDataSet(demo + "/" + key);
+                H5::DataSpace space = ds.getSpace();
+                std::vector<hsize_t> dims(space.getSimpleExtentNdims());
+                space.getSimpleExtentDims(dims.data());
+                std::vector<hsize_t> count = dims, start(dims.size(), 0);
+                count[0] = 1;
+                space.selectHyperslab(H5S_SELECT_SET, count.data(), start.data());
+                out.resize(space.getSelectNpoints());
+                H5::DataSpace mem(int(count.size()), count.data());
+                ds.read(out.data(), std::is_same_v<typename std::decay_t<decltype(out)>::value_type, float>
+                                        ? H5::PredType::NATIVE_FLOAT : H5::PredType::NATIVE_UINT8, mem, space);
+            };
+            std::vector<uint8_t> agent, wrist;
+            std::vector<float> pos, ori, grip, action;
+            first_row("obs/agentview_rgb", agent), first_row("obs/eye_in_hand_rgb", wrist);
+            first_row("obs/ee_pos", pos), first_row("obs/ee_ori", ori), first_row("obs/gripper_states", grip);
+            first_row("actions", action);
+            Observation o;
+            o.instruction = instruction;
+            o.state = pos, o.state.insert(o.state.end(), ori.begin(), ori.end()), o.state.insert(o.state.end(), grip.begin(), grip.end());
+            o.images = {{"agentview", ImageEncoding::raw_rgb8, 16, 16, agent}, {"wrist", ImageEncoding::raw_rgb8, 16, 16, wrist}};
+            o.seed = 500 + uint64_t(n);
+            const ActionChunk c = policy->infer(o);
+            EXPECT_TRUE(c.ok()) << c.error;
+            if (!c.ok()) return 1e9;
+            for (int k = 0; k < 2; ++k) err += std::abs(c.actions[k] - action[k]);
+            n += 2;
+        }
+    }
+    return err / n;
+}
+
+TEST(TrainRun, PoliciesUseTheImageForWhereAndTheInstructionForWhich) {
+    // two tasks on the same scenes (a red and a green square at random places): the instruction says which to
+    // reach, only the images say where. lit (both stages) and the baseline must beat two controls trained and
+    // tested without one of the two, by a clear margin, on scenes none of them trained on
+    TempDir dir;
+    const int train_demos = 160, test_demos = 24;
+    auto train = [&](const std::string& variant, bool blank, bool same_instruction) {
+        TrainConfig cfg = tiny_variant(variant, 1500);  // 600 steps learn neither (all four ~1.1-1.2)
+        cfg.model.patch_size = 4, cfg.model.d_model = 48;  // 16 patches per camera: a square's place shows in which
+        cfg.lr = 3e-3, cfg.warmup_steps = 20, cfg.batch_size = 32;
+        const auto files = two_target_files(dir, "train", train_demos, 100, blank, same_instruction);
+        const TrainResult r = run_training(cfg, quiet(files, dir / (variant + std::to_string(blank) + std::to_string(same_instruction))));
+        return heldout_reach_error(r.final_checkpoint, two_target_files(dir, "test", test_demos, 900, blank, same_instruction));
+    };
+    const double lit = train("lit", false, false), baseline = train("baseline", false, false);
+    const double image_blind = train("baseline", true, false), instruction_blind = train("baseline", false, true);
+    std::printf("held-out |a - a*| (x, y): lit %.3f, baseline %.3f, image-blind %.3f, instruction-blind %.3f\n", lit,
+                baseline, image_blind, instruction_blind);
+    const double control = std::min(image_blind, instruction_blind);
+    EXPECT_LT(lit, 0.6 * control);
+    EXPECT_LT(baseline, 0.6 * control);
 }
 
 TEST(TrainRun, Stage1FreezesTheBackboneAndNeedsNoImages) {

@@ -42,8 +42,10 @@ void write_synthetic_libero(const std::string& path, const SyntheticSpec& spec) 
         H5::Group obs = demo.createGroup("obs");
         const int T = i == spec.empty_demo ? 0 : spec.steps;
         gaussian_noise(spec.seed * 1009 + uint64_t(i), rnd.data(), rnd.size());
-        double pos[3], target[3];
-        for (int k = 0; k < 3; ++k) pos[k] = 0.2 * rnd[k], target[k] = 0.3 * rnd[3 + k];
+        double pos[3], targets[2][3];
+        for (int k = 0; k < 3; ++k) pos[k] = 0.2 * rnd[k], targets[0][k] = 0.3 * rnd[3 + k], targets[1][k] = 0.3 * rnd[6 + k];
+        if (spec.two_targets) targets[0][2] = targets[1][2] = 0;  // where a target is shows in x and y only
+        const double* target = targets[spec.two_targets ? spec.reach : 0];
         auto widen = [&](const std::string& key, hsize_t n) { return spec.widen == key ? n + 1 : n; };
         const hsize_t wpos = widen("obs/ee_pos", 3), wori = widen("obs/ee_ori", 3), wgrip = widen("obs/gripper_states", 2);
         const hsize_t wact = widen("actions", 7), wch = widen("obs/agentview_rgb", 3);
@@ -65,10 +67,19 @@ void write_synthetic_libero(const std::string& path, const SyntheticSpec& spec) 
                         px[0] = r, px[1] = g, px[2] = 30;
                     }
             };
-            square(agent, wch, target[0], target[1], 230, 40);
-            square(wrist, 3, target[0] - pos[0], target[1] - pos[1], 40, 230);
+            if (spec.two_targets) {
+                for (int j = 0; j < 2; ++j) {
+                    const uint8_t r = j == 0 ? 230 : 40, g = j == 0 ? 40 : 230;
+                    square(agent, wch, targets[j][0], targets[j][1], r, g);
+                    square(wrist, 3, targets[j][0] - pos[0], targets[j][1] - pos[1], r, g);
+                }
+            } else {
+                square(agent, wch, target[0], target[1], 230, 40);
+                square(wrist, 3, target[0] - pos[0], target[1] - pos[1], 40, 230);
+            }
             for (int k = 0; k < 3; ++k) pos[k] += 0.15 * (target[k] - pos[k]);
         }
+        if (spec.blank_images) std::fill(agent.begin(), agent.end(), 20), std::fill(wrist.begin(), wrist.end(), 40);
         const auto F64 = H5::PredType::IEEE_F64LE, D = H5::PredType::NATIVE_DOUBLE;
         const hsize_t uT = hsize_t(T), us = hsize_t(s);
         if (!omitted("actions")) write(demo, "actions", {uT, wact}, actions, F64, D);
