@@ -1,6 +1,7 @@
 // lit-client: send one observation (image files + instruction + state) to a lit-server, print the chunk.
 #include "common.h"
 
+#include <chrono>
 #include <cstdio>
 
 int main(int argc, char** argv) {
@@ -21,6 +22,8 @@ int main(int argc, char** argv) {
     LIT_CLI_PARSE(app, argc, argv);
 
     try {
+        using Clock = std::chrono::steady_clock;
+        const auto since = [start = Clock::now()] { return std::chrono::duration<double, std::milli>(Clock::now() - start).count(); };
         std::vector<std::vector<uint8_t>> buffers;
         const lit::Observation obs = lit::tools::observation_from_files(images, instruction, state, seed, buffers);
         lit::ClientOptions options;
@@ -28,6 +31,7 @@ int main(int argc, char** argv) {
         options.model = model;
         options.timeout = std::chrono::milliseconds(timeout_ms);
         lit::Client client(options);
+        const double joined_ms = since();
         if (!client.wait_for_server(std::chrono::milliseconds(wait_ms))) {
             std::fprintf(stderr, "lit-client: no server on %s domain %d within %d ms\n", dds.vendor.c_str(),
                          dds.options.domain, wait_ms);
@@ -37,7 +41,9 @@ int main(int argc, char** argv) {
             std::fprintf(stderr, "lit-client: observation refused before sending: %s\n", problem.c_str());
             return 2;
         }
+        const double found_ms = since();
         const lit::InferResult r = client.infer(obs);
+        const double answered_ms = since();
         const auto& rep = r.reply;
         if (!r.ok()) {
             std::fprintf(stderr, "lit-client: %s: %s\n", lit::wire::to_string(rep.status()), rep.message().c_str());
@@ -59,6 +65,9 @@ int main(int argc, char** argv) {
         const auto& t = rep.timings();
         std::printf("round trip %.2f ms (attempts %d): queue %.2f, preprocess %.2f, inference %.2f ms, batch %u\n",
                     r.latency_ms, r.attempts, t.queue_ms(), t.preprocess_ms(), t.inference_ms(), t.batch_size());
+        // discovery cost as a robot starting up sees it (docs/serving.md, "Discovery")
+        std::printf("first answer %.0f ms after start: participant %.0f ms, server found (answered a ping) %.0f ms\n",
+                    answered_ms, joined_ms, found_ms);
     } catch (const std::exception& e) {
         std::fprintf(stderr, "lit-client: %s\n", e.what());
         return 1;

@@ -87,6 +87,10 @@
         <reliability><kind>RELIABLE</kind></reliability>
         <durability><kind>VOLATILE</kind></durability>
       </qos>
+      <!-- a late joiner gets the durable sample (and a lost reply its repair) within 100 ms: Fast DDS sends
+           historical data when a reader's ACKNACK answers a heartbeat, and Cyclone's first one comes before
+           Fast DDS has matched it, so the default 3 s period made Cyclone clients wait up to 3 s -->
+      <times><heartbeatPeriod><sec>0</sec><nanosec>100000000</nanosec></heartbeatPeriod></times>
       <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
     </data_writer>
     <data_reader profile_name="control_reply_reader">
@@ -103,6 +107,10 @@
         <reliability><kind>RELIABLE</kind></reliability>
         <durability><kind>TRANSIENT_LOCAL</kind></durability>
       </qos>
+      <!-- a late joiner gets the durable sample (and a lost reply its repair) within 100 ms: Fast DDS sends
+           historical data when a reader's ACKNACK answers a heartbeat, and Cyclone's first one comes before
+           Fast DDS has matched it, so the default 3 s period made Cyclone clients wait up to 3 s -->
+      <times><heartbeatPeriod><sec>0</sec><nanosec>100000000</nanosec></heartbeatPeriod></times>
       <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
     </data_writer>
     <data_reader profile_name="metadata_reader">
