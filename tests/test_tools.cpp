@@ -1,5 +1,6 @@
 // test_tools: the engine's command-line tools run as a user runs them (child processes on tiny checkpoints),
 // their printed results compared with the engine library called directly, and their errors checked.
+#include "lit/checkpoint.h"
 #include "lit/policy.h"
 #include "tool_run.h"
 
@@ -7,6 +8,7 @@
 #include <nlohmann/json.hpp>
 #include <unistd.h>
 
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -56,6 +58,42 @@ TEST_F(EngineTools, LitCkptInitWritesWhatInfoReports) {
     EXPECT_NE(bad.status, 0);
     EXPECT_NE(bad.out.find("d_modle"), std::string::npos) << bad.out;
     EXPECT_FALSE(fs::exists(path("u.safetensors")));
+}
+
+TEST_F(EngineTools, LitCkptAverageWritesTheMeanOfEveryTensor) {
+    const std::string ckpt = LIT_CKPT_BIN, a = path("a.safetensors"), b = path("b.safetensors"), c = path("c.safetensors");
+    for (auto [file, seed] : {std::pair{a, 1}, std::pair{b, 2}, std::pair{c, 3}})
+        ASSERT_EQ(run_tool(ckpt + " init --config configs/models/tiny.yaml --seed " + std::to_string(seed) + " --out " + file).status, 0);
+    const ToolRun r = run_tool(ckpt + " average " + a + " " + b + " " + c + " --out " + path("mean.safetensors"));
+    ASSERT_EQ(r.status, 0) << r.out;
+    const auto mean = lit::Policy::load(path("mean.safetensors"));
+    const auto pa = lit::Policy::load(a), pb = lit::Policy::load(b), pc = lit::Policy::load(c);
+    ASSERT_EQ(mean->checkpoint().tensors().size(), pa->checkpoint().tensors().size());
+    size_t differing = 0;  // tensors where the three inputs differ (random init draws them per seed)
+    for (const auto& [name, t] : pa->checkpoint().tensors()) {
+        const lit::TensorView &m = mean->checkpoint().tensor(name), &tb = pb->checkpoint().tensor(name),
+                              &tc = pc->checkpoint().tensor(name);
+        ASSERT_EQ(m.shape, t.shape) << name;
+        for (size_t k = 0; k < t.numel; ++k) {
+            const double expected = (double(t.data[k]) + tb.data[k] + tc.data[k]) / 3;
+            ASSERT_NEAR(m.data[k], expected, 1e-6 * (1 + std::abs(expected))) << name << "[" << k << "]";
+        }
+        differing += t.numel > 0 && t.data[0] != tb.data[0];
+    }
+    EXPECT_GT(differing, 0u);
+    const auto from = nlohmann::json::parse(mean->checkpoint().metadata().at("averaged_from"));
+    EXPECT_EQ(from, nlohmann::json({lit::content_hash(a), lit::content_hash(b), lit::content_hash(c)}));
+    EXPECT_EQ(mean->checkpoint().metadata().at("config"), pa->checkpoint().metadata().at("config"));
+
+    // another architecture is refused and nothing is written; so is a single checkpoint
+    ASSERT_EQ(run_tool(ckpt + " init --config configs/models/tiny.yaml --set d_model=48 --out " + path("wide.safetensors")).status, 0);
+    const ToolRun mixed = run_tool(ckpt + " average " + a + " " + path("wide.safetensors") + " --out " + path("x.safetensors"));
+    EXPECT_EQ(mixed.status, 1);
+    EXPECT_NE(mixed.out.find("has another config than"), std::string::npos) << mixed.out;
+    EXPECT_FALSE(fs::exists(path("x.safetensors")));
+    const ToolRun one = run_tool(ckpt + " average " + a + " --out " + path("y.safetensors"));
+    EXPECT_EQ(one.status, 1);
+    EXPECT_NE(one.out.find("at least two"), std::string::npos) << one.out;
 }
 
 TEST_F(EngineTools, LitInferPrintsTheEnginesChunk) {

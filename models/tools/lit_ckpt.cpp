@@ -1,4 +1,4 @@
-// lit-ckpt: write a randomly initialised checkpoint for a config, or describe a checkpoint.
+// lit-ckpt: write a randomly initialised checkpoint for a config, describe a checkpoint, or average policies.
 #include "lit/policy.h"
 
 #include "lit/cli.h"
@@ -16,6 +16,45 @@ std::vector<std::string> read_lines(const std::string& path) {
     for (std::string line; std::getline(in, line);)
         if (!line.empty()) lines.push_back(line);
     return lines;
+}
+
+// the mean of every tensor of policies that share one architecture, vocabulary and normalisation (weight
+// averaging of runs from one start, a "model soup"); metadata from the first, plus where the mean came from.
+void average(const std::vector<std::string>& paths, const std::string& out) {
+    if (paths.size() < 2) throw lit::Error("average needs at least two checkpoints");
+    std::vector<std::shared_ptr<const lit::Policy>> policies;
+    for (const auto& p : paths) policies.push_back(lit::Policy::load(p));
+    const auto& first = policies[0]->checkpoint();
+    for (size_t i = 1; i < policies.size(); ++i) {
+        const auto& other = policies[i]->checkpoint();
+        for (const char* key : {"config", "normalization", "vocabulary"}) {
+            const auto a = first.metadata().find(key), b = other.metadata().find(key);
+            if ((a == first.metadata().end()) != (b == other.metadata().end()) ||
+                (a != first.metadata().end() && a->second != b->second))
+                throw lit::Error(paths[i] + " has another " + key + " than " + paths[0] + ": only policies of one run's family average");
+        }
+        if (other.tensors().size() != first.tensors().size())
+            throw lit::Error(paths[i] + " holds " + std::to_string(other.tensors().size()) + " tensors, " + paths[0] + " " +
+                             std::to_string(first.tensors().size()));
+    }
+    std::vector<std::vector<float>> means;
+    std::vector<lit::TensorData> tensors;
+    means.reserve(first.tensors().size());
+    for (const auto& [name, t] : first.tensors()) {
+        std::vector<float>& mean = means.emplace_back(t.data, t.data + t.numel);
+        for (size_t i = 1; i < policies.size(); ++i) {
+            const lit::TensorView& o = policies[i]->checkpoint().tensor(name);  // throws if missing
+            if (o.shape != t.shape) throw lit::Error(name + " has another shape in " + paths[i] + " than in " + paths[0]);
+            for (size_t k = 0; k < t.numel; ++k) mean[k] += o.data[k];
+        }
+        for (float& v : mean) v /= float(policies.size());
+        tensors.push_back({name, t.shape, mean});
+    }
+    auto metadata = first.metadata();
+    nlohmann::json from = nlohmann::json::array();
+    for (const auto& p : paths) from.push_back(lit::content_hash(p));
+    metadata["averaged_from"] = from.dump();
+    lit::write_checkpoint(out, tensors, metadata);
 }
 
 }  // namespace
@@ -38,6 +77,12 @@ int main(int argc, char** argv) {
     std::string info_path;
     info->add_option("checkpoint", info_path)->required();
 
+    auto* avg = app.add_subcommand("average", "write the mean of several policies of one architecture (weight averaging)");
+    std::vector<std::string> avg_paths;
+    std::string avg_out;
+    avg->add_option("checkpoints", avg_paths, "two or more checkpoints")->required()->check(CLI::ExistingFile);
+    avg->add_option("--out", avg_out, "checkpoint to write")->required();
+
     LIT_CLI_PARSE(app, argc, argv);
     try {
         if (*init) {
@@ -50,6 +95,9 @@ int main(int argc, char** argv) {
             }
             lit::write_random_checkpoint(out_path, lit::config_from_json(j), read_lines(vocab_path), seed);
             std::cout << "wrote " << out_path << "\n";
+        } else if (*avg) {
+            average(avg_paths, avg_out);
+            std::cout << "wrote " << avg_out << ", the mean of " << avg_paths.size() << " policies\n";
         } else {
             auto policy = lit::Policy::load(info_path);
             size_t params = 0;
