@@ -1,7 +1,8 @@
 // metrics.h - what lit-server tells Prometheus, in Triton's vocabulary where it fits, kept by prometheus-cpp.
 //
 //   lit_requests_total{model, version, status}       replies written, by the model asked for, the version that
-//                                                     answered ("" when none did) and the status
+//                                                     answered ("" when none did) and the status; openpi frames
+//                                                     refused before decoding count as INVALID_ARGUMENT
 //   lit_request_duration_seconds{model}              arrival -> reply written, every reply
 //   lit_queue_duration_seconds{model}                arrival -> its batch started, computed requests
 //   lit_preprocess_duration_seconds{model}           decoding, resizing, tokenising of one request

@@ -95,6 +95,10 @@ Server::Server(ServerOptions options) : o_(std::move(options)) {
             return m ? std::optional(m->info) : std::nullopt;
         };
         h.submit = [this](msg::Request&& r, ReplySink reply_to) { on_request(std::move(r), std::move(reply_to)); };
+        h.refused = [this](const std::string& model, double seconds) {
+            stats_.record_reply(msg::INVALID_ARGUMENT, seconds * 1e3);
+            metrics_.reply(model, "", msg::INVALID_ARGUMENT, seconds);
+        };
         websocket_ = std::make_unique<WebsocketServer>(o_.websocket, std::move(h));
         spdlog::info("openpi WebSocket front end on ws://{}:{}/[model]{}", o_.websocket.address, o_.websocket.port,
                      o_.websocket.api_key.empty() ? "" : " (API key required)");

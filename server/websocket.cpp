@@ -77,7 +77,7 @@ private:
         const std::string model = target.size() > 1 ? target.substr(1) : "";
         const auto info = h_.resolve(model);
         if (!info) return respond(http::status::not_found, "unknown model '" + model + "'\n");
-        model_ = model;
+        model_ = model, model_name_ = info->name();
         const auto keys = o_.model_keys.find(info->name());
         keys_ = keys == o_.model_keys.end() ? o_.keys : keys->second;
         beast::get_lowest_layer(ws_).expires_never();  // the websocket's own timeouts take over
@@ -128,16 +128,12 @@ private:
         const bool text = ws_.got_text();
         const std::string frame = beast::buffers_to_string(buffer_.data());
         buffer_.consume(n);
-        if (text) {
-            send(true, "INVALID_ARGUMENT: a text frame; openpi observations are binary msgpack frames");
-            return read();
-        }
+        if (text) return refuse("a text frame; openpi observations are binary msgpack frames", arrival);
         openpi::Frame f;
         try {
             f = openpi::decode_frame(frame, keys_);
         } catch (const openpi::FrameError& e) {
-            send(true, std::string("INVALID_ARGUMENT: ") + e.what());
-            return read();
+            return refuse(e.what(), arrival);
         }
         if (!f.control.empty()) {  // episode boundaries: nothing to compute, the engine keeps no episode state
             send(false, openpi::encode_ack(f.control));
@@ -159,6 +155,13 @@ private:
                 self->read();
             });
         });
+        read();
+    }
+
+    // an INVALID_ARGUMENT text frame for a frame that never became a request; counted like any error reply
+    void refuse(const std::string& why, Clock::time_point arrival) {
+        send(true, "INVALID_ARGUMENT: " + why);
+        if (h_.refused) h_.refused(model_name_, ms_since(arrival) / 1e3);
         read();
     }
 
@@ -194,7 +197,8 @@ private:
     const std::string client_id_;
     std::optional<http::request_parser<http::string_body>> parser_;
     beast::flat_buffer buffer_;
-    std::string model_;
+    std::string model_;       // as the path names it ("" for the default)
+    std::string model_name_;  // the model's own name, for the counters
     openpi::Keys keys_;
     std::deque<Outgoing> outbox_;
     uint64_t requests_ = 0;

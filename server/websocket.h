@@ -42,6 +42,9 @@ struct WebsocketHandlers {
     std::function<std::optional<msg::ModelInfo>(const std::string& model)> resolve;
     // queues a request; `reply` is called exactly once, on any thread, with its reply (OK or not)
     std::function<void(msg::Request&& request, ReplySink reply)> submit;
+    // a frame answered with an error before it became a request (a text frame, not msgpack, fields that do not
+    // decode), for the server's counters: `model` is the connection's, `seconds` arrival -> error sent
+    std::function<void(const std::string& model, double seconds)> refused;
     std::string server_id;
 };
 

@@ -75,7 +75,7 @@ class OpenpiFrontEnd(unittest.IsolatedAsyncioTestCase):
                            check=True, stdout=subprocess.DEVNULL)
             cls.ckpt[seed] = path
         shutil.copy(cls.ckpt[1], os.path.join(cls.repo, "tiny.safetensors"))
-        cls.port = free_port()
+        cls.port, cls.http_port = free_port(), free_port()
         config = os.path.join(cls.dir, "server.yaml")
         with open(os.path.join(SOURCE, "configs/server.yaml")) as src, open(config, "w") as out:
             text = src.read().replace("max_frame_bytes: 16777216", f"max_frame_bytes: {MAX_FRAME}")
@@ -84,7 +84,7 @@ class OpenpiFrontEnd(unittest.IsolatedAsyncioTestCase):
         env = dict(os.environ, LIT_API_KEY=KEY, OMP_NUM_THREADS="1")
         cls.log = open(os.path.join(cls.dir, "server.log"), "w")
         cls.server = subprocess.Popen(
-            [SERVER, "--config", config, "--domain", DOMAIN, "--repository", cls.repo, "--watch", "--http-port", "0",
+            [SERVER, "--config", config, "--domain", DOMAIN, "--repository", cls.repo, "--watch", "--http-port", str(cls.http_port),
              "--websocket-port", str(cls.port), "--max-queue-delay-us", "2000", "--threads", "1",
              "--log-level", "info"], env=env, stdout=cls.log, stderr=subprocess.STDOUT)
         cls.uri = f"ws://127.0.0.1:{cls.port}"
@@ -174,7 +174,16 @@ class OpenpiFrontEnd(unittest.IsolatedAsyncioTestCase):
         self.assertIn("prev_total_ms", (await c.infer(obs))["server_timing"])
         await c.close()
 
+    def invalid_argument_replies(self):
+        """lit_requests_total{model="tiny", status="INVALID_ARGUMENT"} from the server's /metrics"""
+        with urllib.request.urlopen(f"http://127.0.0.1:{self.http_port}/metrics", timeout=5) as r:
+            text = r.read().decode()
+        return sum(float(line.rsplit(" ", 1)[1]) for line in text.splitlines()
+                   if line.startswith("lit_requests_total{") and 'model="tiny"' in line
+                   and 'status="INVALID_ARGUMENT"' in line)
+
     async def test_bad_frames_get_text_errors_and_the_connection_goes_on(self):
+        before = self.invalid_argument_replies()
         c = await self.client()
         rng = np.random.default_rng(6)
         size = c.metadata["image_size"]
@@ -204,6 +213,8 @@ class OpenpiFrontEnd(unittest.IsolatedAsyncioTestCase):
             await c.reply()
         np.testing.assert_array_equal((await c.infer(good))["actions"], want)  # still served, same chunk
         await c.close()
+        # every error frame is counted, the ones that never decoded into a request too
+        self.assertEqual(self.invalid_argument_replies() - before, len(cases) + 1)
 
     async def test_episode_controls_are_acknowledged(self):
         c = await self.client()
