@@ -1,12 +1,17 @@
 # One test file per component, each its own executable registered with ctest.
 include(GoogleTest)
 
-# lit_add_test(NAME SOURCES... [LIBS libs...]): builds tests/NAME and registers its tests with ctest.
+# lit_add_test(NAME SOURCES... [LIBS libs...] [TIMEOUT s]): builds tests/NAME and registers its tests with ctest
+# (TIMEOUT: a per-test limit above ctest's --timeout, for tests that train).
 function(lit_add_test name)
-  cmake_parse_arguments(T "" "" "SOURCES;LIBS" ${ARGN})
+  cmake_parse_arguments(T "" "TIMEOUT" "SOURCES;LIBS" ${ARGN})
   add_executable(${name} ${T_SOURCES})
   target_link_libraries(${name} PRIVATE GTest::gtest_main ${T_LIBS})
-  gtest_discover_tests(${name} WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} DISCOVERY_TIMEOUT 60)
+  set(properties)
+  if(T_TIMEOUT)
+    set(properties PROPERTIES TIMEOUT ${T_TIMEOUT})
+  endif()
+  gtest_discover_tests(${name} WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} DISCOVERY_TIMEOUT 60 ${properties})
 endfunction()
 
 lit_add_test(test_layers SOURCES test_layers.cpp LIBS lit_engine)
@@ -20,7 +25,9 @@ target_compile_definitions(test_tools PRIVATE LIT_CKPT_BIN="$<TARGET_FILE:lit-ck
 add_dependencies(test_tools lit-ckpt lit-infer)
 target_include_directories(test_policy PRIVATE ${PROJECT_SOURCE_DIR}/models/src)
 if(LIT_WITH_TORCH)
-  lit_add_test(test_train SOURCES test_train.cpp LIBS lit_train opencv_core opencv_imgcodecs hdf5::hdf5 hdf5::hdf5_cpp)
+  # TrainRun.PoliciesUseTheImage... trains four tiny policies (~2 min alone; 7+ on a loaded host)
+  lit_add_test(test_train SOURCES test_train.cpp LIBS lit_train opencv_core opencv_imgcodecs hdf5::hdf5 hdf5::hdf5_cpp
+               TIMEOUT 1500)
   target_include_directories(test_train PRIVATE ${PROJECT_SOURCE_DIR}/models/src)
   # the data-parallel test runs the real lit-train with --nproc
   target_compile_definitions(test_train PRIVATE LIT_TRAIN_BIN="$<TARGET_FILE:lit-train>")

@@ -446,7 +446,7 @@ TEST(TrainRun, PoliciesUseTheImageForWhereAndTheInstructionForWhich) {
     auto train = [&](const std::string& variant, bool blank, bool same_instruction) {
         TrainConfig cfg = tiny_variant(variant, 1500);  // 600 steps learn neither (all four ~1.1-1.2)
         cfg.model.patch_size = 4, cfg.model.d_model = 48;  // 16 patches per camera: a square's place shows in which
-        cfg.lr = 3e-3, cfg.warmup_steps = 20, cfg.batch_size = 32;
+        cfg.lr = 3e-3, cfg.warmup_steps = 20, cfg.batch_size = 32;  // 16 learns nothing in 1,500 steps
         const auto files = two_target_files(dir, "train", train_demos, 100, blank, same_instruction);
         const TrainResult r = run_training(cfg, quiet(files, dir / (variant + std::to_string(blank) + std::to_string(same_instruction))));
         return heldout_reach_error(r.final_checkpoint, two_target_files(dir, "test", test_demos, 900, blank, same_instruction));
