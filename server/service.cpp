@@ -95,10 +95,7 @@ Server::Server(ServerOptions options) : o_(std::move(options)) {
             return m ? std::optional(m->info) : std::nullopt;
         };
         h.submit = [this](msg::Request&& r, ReplySink reply_to) { on_request(std::move(r), std::move(reply_to)); };
-        h.refused = [this](const std::string& model, double seconds) {
-            stats_.record_reply(msg::INVALID_ARGUMENT, seconds * 1e3);
-            metrics_.reply(model, "", msg::INVALID_ARGUMENT, seconds);
-        };
+        h.refused = [this](const std::string& model, double seconds) { count_reply(model, "", msg::INVALID_ARGUMENT, seconds * 1e3); };
         websocket_ = std::make_unique<WebsocketServer>(o_.websocket, std::move(h));
         spdlog::info("openpi WebSocket front end on ws://{}:{}/[model]{}", o_.websocket.address, o_.websocket.port,
                      o_.websocket.api_key.empty() ? "" : " (API key required)");
@@ -254,9 +251,12 @@ void Server::write_reply(msg::Reply& r, const ReplySink& reply_to, Clock::time_p
     r.server_id(o_.server_id);
     if (reply_to) reply_to(r);
     else replies_->write(r);
-    const double ms = ms_between(arrival, Clock::now());
-    stats_.record_reply(r.status(), ms);
-    metrics_.reply(r.model(), r.version(), r.status(), ms / 1e3);
+    count_reply(r.model(), r.version(), r.status(), ms_between(arrival, Clock::now()));
+}
+
+void Server::count_reply(const std::string& model, const std::string& version, msg::StatusCode status, double ms) {
+    stats_.record_reply(status, ms);
+    metrics_.reply(model, version, status, ms / 1e3);
 }
 
 std::string Server::not_ready() const {

@@ -80,6 +80,8 @@ private:
     void reply_error(const msg::Request& r, const ReplySink& reply_to, msg::StatusCode status, std::string message,
                      Clock::time_point arrival, const std::string& model = "");
     void write_reply(msg::Reply& reply, const ReplySink& reply_to, Clock::time_point arrival);
+    // every reply's count and latency, in lit/status and /metrics (also for openpi frames refused undecoded)
+    void count_reply(const std::string& model, const std::string& version, msg::StatusCode status, double ms);
     // "" or the OK reply's warning about instruction words the model does not know; logs each once per model
     std::string unknown_words_warning(const std::string& model, const std::vector<std::string>& words);
     void control_loop();

@@ -25,7 +25,7 @@ target_compile_definitions(test_tools PRIVATE LIT_CKPT_BIN="$<TARGET_FILE:lit-ck
 add_dependencies(test_tools lit-ckpt lit-infer)
 target_include_directories(test_policy PRIVATE ${PROJECT_SOURCE_DIR}/models/src)
 if(LIT_WITH_TORCH)
-  # TrainRun.PoliciesUseTheImage... trains four tiny policies (~2 min alone; 7+ on a loaded host)
+  # TrainRun.PoliciesUseTheImage... trains four tiny policies (327 s in scripts/test.sh here; over 600 s on a loaded host)
   lit_add_test(test_train SOURCES test_train.cpp LIBS lit_train opencv_core opencv_imgcodecs hdf5::hdf5 hdf5::hdf5_cpp
                TIMEOUT 1500)
   target_include_directories(test_train PRIVATE ${PROJECT_SOURCE_DIR}/models/src)
