@@ -99,6 +99,8 @@ private:
 
 // the engine's observation of one step: both cameras as raw RGB (borrowing obs's bytes), the 8-D state.
 lit::Observation to_observation(const Obs& obs, const std::string& instruction, uint64_t seed);
+// a temporary Obs would die before the observation is sent (a use-after-free ASan caught in a test): refused.
+lit::Observation to_observation(Obs&& obs, const std::string& instruction, uint64_t seed) = delete;
 // a (horizon, action_dim) row-major chunk as actions.
 std::vector<Action> to_actions(const float* chunk, int horizon, int action_dim);
 

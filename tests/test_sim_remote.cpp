@@ -85,12 +85,13 @@ TEST(SimRemote, OpenpiClientDrivesTheSameEpisodesAsInProcess) {
     // a frame the server refuses comes back as an error reply, not an exception, and the connection goes on
     o.wait = 0ms;
     lit::OpenpiClient bad(o);
-    lit::Observation short_state = to_observation(env.observe(), "put the red cube on the plate", 1);
+    const Obs now = env.observe();  // the observation borrows its image bytes
+    lit::Observation short_state = to_observation(now, "put the red cube on the plate", 1);
     short_state.state.resize(3);
     const lit::InferResult r = bad.infer(short_state);
     EXPECT_EQ(r.reply.status(), lit::msg::INVALID_ARGUMENT);
     EXPECT_NE(r.reply.message().find("state"), std::string::npos) << r.reply.message();
-    EXPECT_TRUE(bad.infer(to_observation(env.observe(), "put the red cube on the plate", 1)).ok());
+    EXPECT_TRUE(bad.infer(to_observation(now, "put the red cube on the plate", 1)).ok());
     o.uri = "ws://127.0.0.1:" + std::to_string(port) + "/none";
     EXPECT_THROW(lit::OpenpiClient{o}, lit::Error);  // no such model: the upgrade is refused (404)
 }
