@@ -2,6 +2,8 @@
 
 #include "expert.h"
 
+#include "h5_write.h"
+
 #include <H5Cpp.h>
 
 #include <cmath>
@@ -12,24 +14,8 @@ namespace lit::sim {
 
 namespace {
 
-template <class T> const H5::PredType& h5_type();
-template <> const H5::PredType& h5_type<float>() { return H5::PredType::NATIVE_FLOAT; }
-template <> const H5::PredType& h5_type<uint8_t>() { return H5::PredType::NATIVE_UINT8; }
-
-// writes a row-major array; images are chunked per frame and compressed, small arrays are stored plain.
-template <class T>
-void write(H5::Group& g, const std::string& name, std::vector<hsize_t> dims, const std::vector<T>& data) {
-    H5::DataSpace space(int(dims.size()), dims.data());
-    H5::DSetCreatPropList props;
-    if (dims.size() == 4) {
-        std::vector<hsize_t> chunk = dims;
-        chunk[0] = 1;
-        props.setChunk(int(chunk.size()), chunk.data());
-        props.setDeflate(1);
-    }
-    H5::DataSet ds = g.createDataSet(name, h5_type<T>(), space, props);
-    ds.write(data.data(), h5_type<T>());
-}
+using h5::attr;
+using h5::write;
 
 template <class Row, class F> std::vector<float> rows(const std::vector<Row>& v, size_t width, F get) {
     std::vector<float> out;
@@ -39,14 +25,6 @@ template <class Row, class F> std::vector<float> rows(const std::vector<Row>& v,
         out.insert(out.end(), x.begin(), x.begin() + width);
     }
     return out;
-}
-
-void attr(H5::H5Object& o, const std::string& name, const std::string& value) {
-    H5::StrType t(H5::PredType::C_S1, value.size() + 1);
-    o.createAttribute(name, t, H5::DataSpace(H5S_SCALAR)).write(t, value.c_str());
-}
-void attr(H5::H5Object& o, const std::string& name, long value) {
-    o.createAttribute(name, H5::PredType::NATIVE_LONG, H5::DataSpace(H5S_SCALAR)).write(H5::PredType::NATIVE_LONG, &value);
 }
 
 }  // namespace

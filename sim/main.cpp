@@ -9,6 +9,7 @@
 #include "eval.h"
 #include "expert.h"
 #include "perturb.h"
+#include "pretrain.h"
 #include "tasks.h"
 #ifdef LIT_SIM_REMOTE
 #include "remote.h"
@@ -421,8 +422,26 @@ int main(int argc, char** argv) {
     r->add_option("--repeat", r_repeat, "render this many more observations and print the time per observation");
     r->add_option("--out", r_out)->capture_default_str();
 
+    std::string p_out = "data/pretrain/train.hdf5";
+    int p_scenes = 20000, p_size = 64;
+    uint64_t p_seed = 1;
+    auto* pd = app.add_subcommand("pretrain-data", "rendered scenes and questions for `lit-train pretrain` (docs/pretraining.md)");
+    pd->add_option("--scenes", p_scenes)->capture_default_str()->check(CLI::Range(1, 10000000));
+    pd->add_option("--seed", p_seed, "scene i is drawn from seed * 1000003 + i; use another seed for held-out data")
+        ->capture_default_str();
+    pd->add_option("--size", p_size, "image side in pixels")->capture_default_str()->check(CLI::Range(8, 1024));
+    pd->add_option("--out", p_out)->capture_default_str();
+
     LIT_CLI_PARSE(app, argc, argv);
     try {
+        if (pd->parsed()) {
+            if (fs::path(p_out).has_parent_path()) fs::create_directories(fs::path(p_out).parent_path());
+            Env env(p_size);
+            const auto t0 = std::chrono::steady_clock::now();
+            const long n = write_pretrain_data(env, p_out, p_scenes, p_seed);
+            std::printf("%d scenes, %ld questions written to %s in %.0f s\n", p_scenes, n, p_out.c_str(),
+                        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+        }
         if (mg->parsed()) merge(mg_records, mg_out);
         if (tl->parsed())
             for (const Task* t : suite_tasks(tl_suite)) std::printf("%s\n", t->name.c_str());

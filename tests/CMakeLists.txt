@@ -106,10 +106,11 @@ if(LIT_WITH_DDS)
 endif()
 if(LIT_WITH_MUJOCO)
   # the MuJoCo benchmark: tiny images and state-only rollouts keep these fast
-  foreach(t test_sim_env test_sim_tasks test_sim_perturb test_sim_dataset test_sim_eval)
+  foreach(t test_sim_env test_sim_tasks test_sim_perturb test_sim_dataset test_sim_eval test_sim_pretrain)
     lit_add_test(${t} SOURCES ${t}.cpp LIBS lit_sim)
   endforeach()
   target_link_libraries(test_sim_dataset PRIVATE ${HDF5_CXX_LIBRARIES} ${HDF5_LIBRARIES})
+  target_link_libraries(test_sim_pretrain PRIVATE ${HDF5_CXX_LIBRARIES} ${HDF5_LIBRARIES})
   target_link_libraries(test_sim_eval PRIVATE opencv_core opencv_imgcodecs opencv_videoio)
   # the resume test kills and reruns the real lit-sim; test_sim_tools runs each of its subcommands once
   lit_add_test(test_sim_tools SOURCES test_sim_tools.cpp LIBS lit_sim opencv_core opencv_imgcodecs opencv_imgproc)

@@ -1,0 +1,58 @@
+// pretrain.h - vision-language pretraining data for the backbone: rendered scenes and questions about them whose
+// answers come from the simulator's own state (issue 10's "pretrained backbone, made here").
+//
+//   Env env(64);
+//   PretrainScene s = sample_pretrain_scene(seed);          // wider than any task: kinds, colours, textures, views
+//   env.load(s.scene);
+//   std::vector<Question> q = ask_questions(env, s.scene, rng);  // labels read from env after the scene settled
+//   write_pretrain_data(env, "pre.hdf5", 20000, seed);       // what `lit-sim pretrain-data` runs
+//
+// Objectives (docs/pretraining.md): `where` (a referring expression -> that object's centre), `gripper` (the grip
+// point from the images alone: the state row is blanked), `exists` and `left_of` (yes/no), `count` (zero..five)
+// and `colour` (multiple choice over the colour names). Answers of the classification objectives index
+// answer_words(); the regression objectives have answer -1 and a target in metres.
+#pragma once
+
+#include "env.h"
+#include "tasks.h"
+
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace lit::sim {
+
+struct Question {
+    std::string objective, text;
+    int answer = -1;                 // index into answer_words(); -1 for where / gripper
+    std::array<float, 3> target{};   // where / gripper: world position (m)
+    bool hide_state = false;         // gripper: the state row must not give the answer away
+};
+
+const std::vector<std::string>& pretrain_objectives();  // where gripper exists left_of count colour
+const std::vector<std::string>& answer_words();          // no yes zero..five, then colour_names()
+const std::vector<std::string>& colour_names();          // the palette pretraining scenes are coloured from
+// the palette name nearest to an RGB colour (task objects are described this way too)
+std::string colour_name(const std::array<float, 3>& rgb);
+// "checkered blue cube", "white plate"
+std::string describe(const Object& o);
+std::string kind_word(Shape s);
+
+struct PretrainScene {
+    Scene scene;
+};
+// 2-5 objects of every kind, palette colours (jittered), checker textures, random layout; random table and wall
+// textures, lighting, agentview orbit and gripper start. Never the tasks' sample_scene nor the perturbation
+// manifest's instances: their seeds stay held out.
+PretrainScene sample_pretrain_scene(uint64_t seed);
+
+// questions about the scene env holds (loaded and settled): one per objective where the scene allows one.
+std::vector<Question> ask_questions(const Env& env, const Scene& scene, Rng& rng);
+
+// renders `scenes` scenes drawn from `seed` with env and writes them with their questions (HDF5: agentview,
+// wrist (N, s, s, 3) uint8, state (N, 8), questions (JSON text as uint8 bytes); attributes answers, objectives,
+// instructions (the tasks', for the vocabulary), generator). Returns the number of questions.
+long write_pretrain_data(Env& env, const std::string& path, int scenes, uint64_t seed);
+
+}  // namespace lit::sim

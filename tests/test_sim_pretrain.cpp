@@ -1,0 +1,175 @@
+// test_sim_pretrain: the pretraining data's labels agree with the scene they describe - counts, presence,
+// colours and left/right with the scene's own object list, positions with the rendered image (the pixels at the
+// labelled position change when that object is taken away) - and the file holds what was asked.
+#include "pretrain.h"
+#include "scene.h"
+
+#include <H5Cpp.h>
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include <cmath>
+#include <filesystem>
+#include <set>
+
+namespace {
+
+using namespace lit::sim;
+
+// the agentview pixel (column, row) a world point projects to, as MuJoCo's camera sees it
+std::array<int, 2> project(const Camera& c, const std::array<float, 3>& p, int size) {
+    Vec3 pos, x, y;
+    camera_pose(c, pos, x, y);
+    const Vec3 z = {x[1] * y[2] - x[2] * y[1], x[2] * y[0] - x[0] * y[2], x[0] * y[1] - x[1] * y[0]};  // backwards
+    const double d[3] = {p[0] - pos[0], p[1] - pos[1], p[2] - pos[2]};
+    auto dot = [&](const Vec3& a) { return d[0] * a[0] + d[1] * a[1] + d[2] * a[2]; };
+    const double f = 0.5 * size / std::tan(c.fovy * M_PI / 360), depth = -dot(z);
+    return {int(std::lround(0.5 * size + f * dot(x) / depth)), int(std::lround(0.5 * size - f * dot(y) / depth))};
+}
+
+// the mean absolute difference of two images over a 5x5 window
+double window_change(const std::vector<uint8_t>& a, const std::vector<uint8_t>& b, int size, std::array<int, 2> at) {
+    double sum = 0;
+    int n = 0;
+    for (int r = at[1] - 2; r <= at[1] + 2; ++r)
+        for (int c = at[0] - 2; c <= at[0] + 2; ++c) {
+            if (r < 0 || c < 0 || r >= size || c >= size) continue;
+            for (int k = 0; k < 3; ++k, ++n) sum += std::abs(int(a[(size_t(r) * size + c) * 3 + k]) - int(b[(size_t(r) * size + c) * 3 + k]));
+        }
+    return n ? sum / n : 0;
+}
+
+// the one object a description names ("the checkered blue cube on the left" names one of two blue cubes)
+std::vector<size_t> named_by(const Scene& s, const std::string& text) {
+    std::vector<size_t> out;
+    for (size_t i = 0; i < s.objects.size(); ++i) {
+        const std::string d = "the " + describe(s.objects[i]);
+        const size_t at = text.find(d);
+        // "the blue cube" must not match inside "the checkered blue cube"
+        if (at != std::string::npos && (at + d.size() == text.size() || text[at + d.size()] == ' ')) out.push_back(i);
+    }
+    return out;
+}
+
+TEST(SimPretrain, LabelsAgreeWithTheSceneAndTheImage) {
+    constexpr int size = 96;
+    Env env(size);
+    std::map<std::string, int> asked;
+    int where_checked = 0, where_seen = 0;
+    for (uint64_t seed = 0; seed < 40; ++seed) {
+        const Scene scene = sample_pretrain_scene(seed).scene;
+        ASSERT_GE(scene.objects.size(), 1u);
+        env.load(scene);
+        Rng rng(seed);
+        const std::vector<Question> qs = ask_questions(env, scene, rng);
+        const Obs before = env.observe();
+        for (const Question& q : qs) {
+            ++asked[q.objective];
+            SCOPED_TRACE(q.text);
+            const std::string answer = q.answer >= 0 ? answer_words().at(size_t(q.answer)) : "";
+            if (q.objective == "count") {
+                int n = 0;
+                for (const auto& o : scene.objects) n += q.text.find(" " + kind_word(o.shape) + "s ") != std::string::npos;
+                const char* words[] = {"zero", "one", "two", "three", "four", "five"};
+                EXPECT_EQ(answer, words[n]);
+            } else if (q.objective == "exists") {
+                bool present = false;
+                for (const auto& o : scene.objects)
+                    present |= q.text == "is there a " + colour_name(o.rgb) + " " + kind_word(o.shape);
+                EXPECT_EQ(answer, present ? "yes" : "no");
+            } else if (q.objective == "colour") {
+                const Object* only = nullptr;
+                for (const auto& o : scene.objects)
+                    if (q.text == "what colour is the " + kind_word(o.shape)) {
+                        EXPECT_EQ(only, nullptr) << "the question names a kind two objects share";
+                        only = &o;
+                    }
+                ASSERT_NE(only, nullptr);
+                EXPECT_EQ(answer, colour_name(only->rgb));
+            } else if (q.objective == "left_of") {
+                const auto a = q.text.find(" left of ");
+                const auto first = named_by(scene, q.text.substr(0, a)), second = named_by(scene, q.text.substr(a + 8));
+                ASSERT_EQ(first.size(), 1u);
+                ASSERT_EQ(second.size(), 1u);
+                const double ya = env.object_pose(scene.objects[first[0]].name).pos[1];
+                const double yb = env.object_pose(scene.objects[second[0]].name).pos[1];
+                EXPECT_EQ(answer, ya < yb ? "yes" : "no");  // left is -y, as the tasks name it
+            } else if (q.objective == "gripper") {
+                EXPECT_TRUE(q.hide_state);
+                for (int k = 0; k < 3; ++k) EXPECT_FLOAT_EQ(q.target[k], before.ee_pos[k]);
+            } else if (q.objective == "where") {
+                ASSERT_EQ(q.answer, -1);
+                const auto named = named_by(scene, q.text);
+                ASSERT_GE(named.size(), 1u);
+                // the labelled object is the one at the target (a look-alike pair names both; the target picks one)
+                const Object* hit = nullptr;
+                for (size_t i : named) {
+                    const Vec3 p = env.object_pose(scene.objects[i].name).pos;
+                    if (std::hypot(p[0] - q.target[0], p[1] - q.target[1]) < 1e-4) hit = &scene.objects[i];
+                }
+                ASSERT_NE(hit, nullptr);
+                const Object& o = *hit;
+                if (!o.movable()) continue;
+                // take the object away: the image changes where the label says it is
+                env.place_object(o.name, {0.0, 0.0, -1.0});
+                const Obs after = env.observe();
+                env.load(scene);
+                ++where_checked;
+                where_seen += window_change(before.agentview, after.agentview, size, project(scene.agentview, q.target, size)) > 20;
+            }
+        }
+    }
+    for (const auto& o : pretrain_objectives()) EXPECT_GE(asked[o], 5) << o << " is rarely asked";
+    ASSERT_GE(where_checked, 10);
+    // occlusion by another object or the gripper may hide a few
+    EXPECT_GE(where_seen, where_checked * 8 / 10) << where_seen << " of " << where_checked;
+}
+
+TEST(SimPretrain, WideScenesVaryEveryFactor) {
+    std::set<std::string> looks, tables;
+    std::set<int> counts;
+    std::set<long> azimuths;
+    for (uint64_t seed = 0; seed < 200; ++seed) {
+        const Scene s = sample_pretrain_scene(seed).scene;
+        counts.insert(int(s.objects.size()));
+        for (const auto& o : s.objects) looks.insert(describe(o));
+        tables.insert(s.table.builtin);
+        azimuths.insert(std::lround(s.agentview.azimuth));
+    }
+    EXPECT_GE(counts.size(), 4u);
+    EXPECT_GE(looks.size(), 30u);  // of 10 colours x 4 kinds, plus checkered cubes
+    EXPECT_EQ(tables.size(), 3u);
+    EXPECT_GE(azimuths.size(), 20u);
+}
+
+TEST(SimPretrain, FileHoldsTheScenesAndTheirQuestions) {
+    const std::string path = (std::filesystem::temp_directory_path() / ("pretrain_" + std::to_string(::getpid()) + ".hdf5")).string();
+    Env env(32);
+    const long n = write_pretrain_data(env, path, 6, 7);
+    H5::H5File f(path, H5F_ACC_RDONLY);
+    H5::DataSet images = f.openDataSet("agentview");
+    hsize_t dims[4];
+    images.getSpace().getSimpleExtentDims(dims);
+    EXPECT_EQ(dims[0], 6u);
+    EXPECT_EQ(dims[1], 32u);
+    H5::DataSet text = f.openDataSet("questions");
+    hsize_t len;
+    text.getSpace().getSimpleExtentDims(&len);
+    std::string json(len, '\0');
+    text.read(json.data(), H5::PredType::NATIVE_UINT8);
+    const auto q = nlohmann::json::parse(json);
+    EXPECT_EQ(long(q.size()), n);
+    // scene 2 of seed 7 asks what ask_questions asks of it
+    env.load(sample_pretrain_scene(7 * 1000003ull + 2).scene);
+    Rng rng((7 * 1000003ull + 2) ^ 0x717565737469ull);
+    const auto again = ask_questions(env, sample_pretrain_scene(7 * 1000003ull + 2).scene, rng);
+    std::vector<std::string> stored;
+    for (const auto& e : q)
+        if (e["scene"] == 2) stored.push_back(e["text"]);
+    ASSERT_EQ(stored.size(), again.size());
+    for (size_t i = 0; i < again.size(); ++i) EXPECT_EQ(stored[i], again[i].text);
+    std::filesystem::remove(path);
+    EXPECT_THROW(write_pretrain_data(env, path, 0, 7), std::runtime_error);
+}
+
+}  // namespace
