@@ -6,7 +6,7 @@ add_library(lit_sim
   expert.cpp
   perturb.cpp
   dataset.cpp
-  pretrain.cpp
+  pretrain_data.cpp
   eval.cpp
 )
 target_include_directories(lit_sim PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${HDF5_INCLUDE_DIRS})

@@ -9,7 +9,7 @@
 #include "eval.h"
 #include "expert.h"
 #include "perturb.h"
-#include "pretrain.h"
+#include "pretrain_data.h"
 #include "tasks.h"
 #ifdef LIT_SIM_REMOTE
 #include "remote.h"

@@ -32,6 +32,11 @@ if(LIT_WITH_TORCH)
   # the data-parallel test runs the real lit-train with --nproc
   target_compile_definitions(test_train PRIVATE LIT_TRAIN_BIN="$<TARGET_FILE:lit-train>")
   add_dependencies(test_train lit-train)
+  if(LIT_WITH_MUJOCO)
+    # pretraining on scenes the simulator renders in the test
+    lit_add_test(test_pretrain SOURCES test_pretrain.cpp LIBS lit_train lit_sim)
+    target_include_directories(test_pretrain PRIVATE ${PROJECT_SOURCE_DIR}/models/src)
+  endif()
 else()
   # a build without LibTorch says so in ctest's output instead of losing the trainer tests silently
   add_test(NAME TrainNotBuilt COMMAND sh -c "echo 'test_train not built: configured with LIT_WITH_TORCH=OFF (no LibTorch found)'; exit 77")

@@ -1,7 +1,7 @@
 // test_sim_pretrain: the pretraining data's labels agree with the scene they describe - counts, presence,
 // colours and left/right with the scene's own object list, positions with the rendered image (the pixels at the
 // labelled position change when that object is taken away) - and the file holds what was asked.
-#include "pretrain.h"
+#include "pretrain_data.h"
 #include "scene.h"
 
 #include <H5Cpp.h>

@@ -5,6 +5,7 @@ add_library(lit_train
   synthetic.cpp
   model.cpp
   trainer.cpp
+  pretrain.cpp
   report.cpp
   distributed.cpp
 )

@@ -3,6 +3,7 @@
 //   lit-train train --config configs/train/lit.yaml --data task1.hdf5 task2.hdf5 --out runs/lit
 //   lit-train train --config configs/train/lit.yaml --data ... --out runs/lit --resume
 //   lit-train synth --out demo.hdf5 --demos 20 --steps 40
+#include "pretrain.h"
 #include "synthetic.h"
 #include "trainer.h"
 
@@ -121,8 +122,38 @@ int main(int argc, char** argv) {
     synth_cmd->add_option("--image-size", spec.image_size, "stored image side")->check(CLI::Range(8, 1024));
     synth_cmd->add_option("--seed", spec.seed, "seed");
 
+    auto* pre_cmd = app.add_subcommand("pretrain", "pretrain the backbone on lit-sim pretrain-data scenes (docs/pretraining.md)");
+    std::string pre_config;
+    std::vector<std::string> pre_train, pre_heldout;
+    lit::train::PretrainOptions pre;
+    int64_t pre_steps = -1;
+    bool pre_quiet = false;
+    pre_cmd->add_option("--config", pre_config, "pretraining yaml (configs/pretrain/conv64.yaml)")->required()->check(CLI::ExistingFile);
+    pre_cmd->add_option("--data", pre_train, "pretrain-data HDF5 files to train on")->required()->check(CLI::ExistingFile);
+    pre_cmd->add_option("--heldout", pre_heldout, "pretrain-data HDF5 files of other seeds, for the report")
+        ->required()->check(CLI::ExistingFile);
+    pre_cmd->add_option("--out", pre.out_dir, "run directory: backbone.safetensors, pretrain_report.json, log")->required();
+    pre_cmd->add_option("--steps", pre_steps, "optimisation steps");
+    pre_cmd->add_option("--eval-every", pre.eval_every, "steps per held-out evaluation in the log")->capture_default_str();
+    pre_cmd->add_option("--stop-after", pre.stop_after, "stop after this step, resumable (time-boxed runs)");
+    pre_cmd->add_option("--device", pre.device, "cpu or cuda")->check(CLI::IsMember({"cpu", "cuda"}));
+    pre_cmd->add_option("--threads", pre.threads, "intra-op threads (0: one per core)");
+    pre_cmd->add_flag("--resume", pre.resume, "continue the interrupted run in --out");
+    pre_cmd->add_flag("--no-progress", pre_quiet, "no log line per logged step on stderr");
+
     LIT_CLI_PARSE(app, argc, argv);
     try {
+        if (*pre_cmd) {
+            lit::train::TrainConfig cfg = lit::train::train_config_from_yaml_file(pre_config);
+            if (pre_steps > 0) cfg.steps = pre_steps;
+            pre.progress = !pre_quiet;
+            std::signal(SIGINT, on_interrupt);
+            std::signal(SIGTERM, on_interrupt);
+            const auto r = lit::train::run_pretraining(cfg, pre_train, pre_heldout, pre);
+            if (r.stopped) return 130;
+            spdlog::info("pretrained backbone: {}; held out: {}", r.checkpoint, r.report["heldout"].dump());
+            return 0;
+        }
         if (*synth_cmd) {
             lit::train::write_synthetic_libero(synth_out, spec);
             spdlog::info("wrote {}: {} demos of {} steps", synth_out, spec.demos, spec.steps);

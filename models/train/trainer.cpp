@@ -64,6 +64,8 @@ struct ResumeState {
 }  // namespace
 
 void request_stop() { stop_requested = true; }
+bool stop_is_requested() { return stop_requested; }
+void clear_stop_request() { stop_requested = false; }
 
 void configure_torch_backend() {
     // Debian's LibTorch 1.13 runs Conv2d through its bundled oneDNN (mkldnn). On this project's Intel Xeon

@@ -56,6 +56,9 @@ TrainResult run_training(const TrainConfig& cfg, const TrainOptions& options);
 
 // asks a running run_training() to write its resume state and return (e.g. from a SIGINT handler).
 void request_stop();
+// whether request_stop() was called (other loops, e.g. pretraining, honour it too); and forgetting it.
+bool stop_is_requested();
+void clear_stop_request();
 
 // LibTorch backend choices run_training() makes (oneDNN off: its convolution backward is wrong on some hosts).
 void configure_torch_backend();

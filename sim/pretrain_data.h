@@ -1,4 +1,4 @@
-// pretrain.h - vision-language pretraining data for the backbone: rendered scenes and questions about them whose
+// pretrain_data.h - vision-language pretraining data for the backbone: rendered scenes and questions about them whose
 // answers come from the simulator's own state (issue 10's "pretrained backbone, made here").
 //
 //   Env env(64);

@@ -1,4 +1,4 @@
-#include "pretrain.h"
+#include "pretrain_data.h"
 
 #include "h5_write.h"
 

@@ -1,0 +1,423 @@
+// pretrain.cpp - data, head, loop and held-out report of backbone pretraining (pretrain.h).
+#include "pretrain.h"
+
+#include "dataset.h"
+#include "tokenizer.h"
+
+#include "lit/checkpoint.h"
+
+#include <H5Cpp.h>
+#include <spdlog/spdlog.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <random>
+#include <set>
+#include <thread>
+
+namespace lit::train {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using torch::Tensor;
+
+namespace {
+
+std::string read_attr(const H5::H5File& f, const std::string& name) {
+    const H5::Attribute a = f.openGroup("/").openAttribute(name);
+    std::string s;
+    a.read(a.getStrType(), s);
+    return s;
+}
+
+std::vector<hsize_t> dims_of(const H5::DataSet& ds) {
+    const H5::DataSpace space = ds.getSpace();
+    std::vector<hsize_t> d(size_t(space.getSimpleExtentNdims()));
+    space.getSimpleExtentDims(d.data());
+    return d;
+}
+
+// position targets are normalised per axis with the training questions' statistics
+struct TargetScale {
+    std::array<float, 3> mean{}, std{};
+    explicit TargetScale(const PretrainData& d) {
+        std::array<double, 3> sum{}, sq{};
+        int n = 0;
+        for (const auto& q : d.questions)
+            if (q.answer < 0) {
+                ++n;
+                for (int k = 0; k < 3; ++k) sum[k] += q.target[k], sq[k] += double(q.target[k]) * q.target[k];
+            }
+        for (int k = 0; k < 3; ++k) {
+            mean[k] = n ? float(sum[k] / n) : 0.f;
+            std[k] = n ? float(std::max(1e-3, std::sqrt(std::max(0.0, sq[k] / n - mean[k] * double(mean[k]))))) : 1.f;
+        }
+    }
+};
+
+struct QuestionBatch {
+    Batch batch;
+    Tensor answer;        // (B) int64, -1 for position questions
+    Tensor target;        // (B, 3) normalised
+    Tensor is_position;   // (B) bool
+};
+
+QuestionBatch make_batch(const PretrainData& d, std::span<const int64_t> ids, const Tokenizer& tok,
+                         const ModelConfig& m, const Normalization& norm, const TargetScale& scale) {
+    const int64_t B = int64_t(ids.size());
+    const int S = m.state_dim;
+    std::vector<std::vector<int>> tokens;
+    size_t T = 1;
+    for (int64_t i : ids) {
+        tokens.push_back(tok.encode(d.questions[size_t(i)].text, m.max_lang_tokens));
+        T = std::max(T, tokens.back().size());
+    }
+    QuestionBatch qb;
+    Batch& b = qb.batch;
+    b.tokens = torch::zeros({B, int64_t(T)}, torch::kInt64);
+    b.lang_mask = torch::zeros({B, int64_t(T)}, torch::kBool);
+    b.state = torch::zeros({B, S});
+    qb.answer = torch::full({B}, -1, torch::kInt64);
+    qb.target = torch::zeros({B, 3});
+    qb.is_position = torch::zeros({B}, torch::kBool);
+    const size_t frame = size_t(m.visual_tokens()) * m.patch_dim();
+    Tensor pixels = torch::empty({B, m.visual_tokens(), m.patch_dim()}, torch::kUInt8);
+    auto tk = b.tokens.accessor<int64_t, 2>();
+    auto mk = b.lang_mask.accessor<bool, 2>();
+    for (int64_t i = 0; i < B; ++i) {
+        const PretrainQuestion& q = d.questions[size_t(ids[size_t(i)])];
+        for (size_t k = 0; k < tokens[size_t(i)].size(); ++k) tk[i][int64_t(k)] = tokens[size_t(i)][k], mk[i][int64_t(k)] = true;
+        // a hidden state is the mean state: zero after normalisation
+        if (!q.hide_state)
+            for (int s = 0; s < S; ++s)
+                b.state[i][s] = (d.states[size_t(q.scene) * S + s] - norm.state_mean[size_t(s)]) / norm.state_std[size_t(s)];
+        std::copy_n(d.pixels.data() + size_t(q.scene) * frame, frame, pixels.data_ptr<uint8_t>() + i * frame);
+        qb.answer[i] = q.answer;
+        qb.is_position[i] = q.answer < 0;
+        for (int k = 0; k < 3; ++k) qb.target[i][k] = (q.target[size_t(k)] - scale.mean[size_t(k)]) / scale.std[size_t(k)];
+    }
+    b.patches = pixels.to(torch::kFloat32).div_(127.5f).sub_(1.0f);  // as the engine does
+    return qb;
+}
+
+// the head's output on a batch: (B, n_answers + 3)
+Tensor answer(TorchPolicy& p, PretrainHead& head, const Batch& b) {
+    const Encoded e = p->backbone->forward(b, true);
+    const Tensor rows = torch::cat({e.sem.back(), e.vis.back()}, 1);
+    const Tensor vis_bias = torch::zeros({rows.size(0), 1, 1, e.vis.back().size(1)}, rows.options());
+    return head->forward(rows, torch::cat({e.sem_bias, vis_bias}, -1));
+}
+
+struct Loss {
+    Tensor total, answer, position;
+};
+
+Loss loss_of(const Tensor& out, const QuestionBatch& qb, int n_answers) {
+    Loss l;
+    const Tensor cls = qb.is_position.logical_not();
+    const auto zero = torch::zeros({}, out.options());
+    l.answer = cls.any().item<bool>()
+                   ? torch::nn::functional::cross_entropy(out.index({cls}).slice(1, 0, n_answers), qb.answer.index({cls}))
+                   : zero;
+    l.position = qb.is_position.any().item<bool>()
+                     ? (out.index({qb.is_position}).slice(1, n_answers) - qb.target.index({qb.is_position})).pow(2).sum(1).mean()
+                     : zero;
+    l.total = l.answer + l.position;
+    return l;
+}
+
+}  // namespace
+
+PretrainData PretrainData::load(const std::vector<std::string>& files, const ModelConfig& m) {
+    if (files.empty()) throw Error("pretrain: no data file");
+    PretrainData d;
+    H5::Exception::dontPrint();
+    for (const std::string& path : files) {
+        try {
+            H5::H5File f(path, H5F_ACC_RDONLY);
+            const auto objectives = json::parse(read_attr(f, "objectives")).get<std::vector<std::string>>();
+            const auto answers = json::parse(read_attr(f, "answers")).get<std::vector<std::string>>();
+            if (d.objectives.empty()) d.objectives = objectives, d.answers = answers;
+            if (objectives != d.objectives || answers != d.answers)
+                throw Error(path + ": its objectives or answer words differ from " + files[0] + "'s");
+            d.instructions = json::parse(read_attr(f, "instructions")).get<std::vector<std::string>>();
+            const H5::DataSet text = f.openDataSet("questions");
+            std::string js(size_t(dims_of(text).at(0)), '\0');
+            text.read(js.data(), H5::PredType::NATIVE_UINT8);
+            const H5::DataSet state = f.openDataSet("state");
+            const auto sd = dims_of(state);
+            if (sd.size() != 2 || int(sd[1]) != m.state_dim) throw Error(path + ": state is not (N, " + std::to_string(m.state_dim) + ")");
+            const int64_t n = int64_t(sd[0]), first = d.scenes;
+            std::vector<float> st(size_t(n) * sd[1]);
+            state.read(st.data(), H5::PredType::NATIVE_FLOAT);
+            d.states.insert(d.states.end(), st.begin(), st.end());
+            const size_t frame = size_t(m.visual_tokens()) * m.patch_dim(), cam_frame = frame / m.cameras.size();
+            d.pixels.resize((size_t(first) + size_t(n)) * frame);
+            for (size_t c = 0; c < m.cameras.size(); ++c) {
+                const H5::DataSet img = f.openDataSet(m.cameras[c]);
+                const auto id = dims_of(img);
+                if (id.size() != 4 || id[0] != sd[0] || id[3] != 3) throw Error(path + ": " + m.cameras[c] + " is not (N, h, w, 3)");
+                std::vector<uint8_t> raw(size_t(n) * id[1] * id[2] * 3);
+                img.read(raw.data(), H5::PredType::NATIVE_UINT8);
+                for (int64_t i = 0; i < n; ++i)
+                    image_to_patch_pixels(raw.data() + size_t(i) * id[1] * id[2] * 3, int(id[1]), int(id[2]), m, false,
+                                          d.pixels.data() + size_t(first + i) * frame + c * cam_frame);
+            }
+            for (const auto& q : json::parse(js)) {
+                PretrainQuestion pq;
+                pq.scene = int(first + q["scene"].get<int64_t>());
+                const auto o = std::find(objectives.begin(), objectives.end(), q["objective"].get<std::string>());
+                if (o == objectives.end() || q["scene"].get<int64_t>() >= n) throw Error(path + ": a question names an unknown objective or scene");
+                pq.objective = int(o - objectives.begin());
+                pq.text = q["text"];
+                pq.answer = q["answer"];
+                if (pq.answer >= int(answers.size())) throw Error(path + ": an answer index is out of range");
+                pq.target = q["target"].get<std::array<float, 3>>();
+                pq.hide_state = q["hide_state"];
+                d.questions.push_back(pq);
+            }
+            d.scenes += n;
+        } catch (const H5::Exception& e) {
+            throw Error(path + ": not a pretrain-data file (" + e.getDetailMsg() + ")");
+        } catch (const json::exception& e) {
+            throw Error(path + ": malformed questions (" + std::string(e.what()) + ")");
+        }
+    }
+    return d;
+}
+
+std::vector<std::string> PretrainData::vocabulary() const {
+    std::set<std::string> words;
+    for (const auto& q : questions)
+        for (auto& w : Tokenizer::words(q.text)) words.insert(w);
+    for (const auto& s : instructions)
+        for (auto& w : Tokenizer::words(s)) words.insert(w);
+    words.erase("<unk>");
+    std::vector<std::string> v = {"<unk>"};
+    v.insert(v.end(), words.begin(), words.end());
+    return v;
+}
+
+PretrainHeadImpl::PretrainHeadImpl(const ModelConfig& c, int n_answers) : n_heads(c.n_heads) {
+    query = register_parameter("query", torch::randn({1, 1, c.d_model}) * 0.02);
+    ln = register_module("ln", torch::nn::LayerNorm(torch::nn::LayerNormOptions({c.d_model})));
+    pool = register_module("pool", CrossAttention(c.d_model));
+    mlp = register_module("mlp", Mlp(c.d_model, c.d_model * c.mlp_ratio, n_answers + 3));
+}
+
+Tensor PretrainHeadImpl::forward(const Tensor& rows, const Tensor& key_bias) {
+    const Tensor q = query.expand({rows.size(0), 1, query.size(2)});
+    return mlp->forward(pool->forward(q, pool->kv(ln(rows)), key_bias, n_heads)).squeeze(1);
+}
+
+json evaluate_pretraining(TorchPolicy& p, PretrainHead& head, const PretrainData& data, const PretrainData& train,
+                          const std::vector<std::string>& vocabulary, const Normalization& norm, const torch::Device& device) {
+    torch::NoGradGuard no_grad;
+    p->eval();
+    head->eval();
+    const Tokenizer tok(vocabulary);
+    const TargetScale scale(train);
+    const int n_answers = int(data.answers.size());
+    const size_t n_obj = data.objectives.size();
+    std::vector<double> correct(n_obj), error_cm(n_obj), chance_correct(n_obj), chance_cm(n_obj);
+    std::vector<int> count(n_obj);
+    // chance: the training set's most frequent answer per objective, or its mean position
+    std::vector<std::map<int, int>> freq(n_obj);
+    std::vector<std::array<double, 3>> mean_pos(n_obj);
+    std::vector<int> n_pos(n_obj);
+    for (const auto& q : train.questions) {
+        if (q.answer >= 0) ++freq[size_t(q.objective)][q.answer];
+        else {
+            ++n_pos[size_t(q.objective)];
+            for (int k = 0; k < 3; ++k) mean_pos[size_t(q.objective)][size_t(k)] += q.target[size_t(k)];
+        }
+    }
+    std::vector<int> majority(n_obj, -1);
+    for (size_t o = 0; o < n_obj; ++o) {
+        int best = -1;
+        for (const auto& [a, n] : freq[o])
+            if (best < 0 || n > freq[o][best]) best = a;
+        majority[o] = best;
+        for (auto& v : mean_pos[o]) v /= std::max(1, n_pos[o]);
+    }
+    constexpr int64_t chunk = 256;
+    for (int64_t begin = 0; begin < int64_t(data.questions.size()); begin += chunk) {
+        std::vector<int64_t> ids;
+        for (int64_t i = begin; i < std::min<int64_t>(begin + chunk, int64_t(data.questions.size())); ++i) ids.push_back(i);
+        const QuestionBatch qb = make_batch(data, ids, tok, p->c, norm, scale);
+        const Tensor out = answer(p, head, qb.batch.to(device)).to(torch::kCPU);
+        const Tensor guess = out.slice(1, 0, n_answers).argmax(1);
+        for (size_t i = 0; i < ids.size(); ++i) {
+            const PretrainQuestion& q = data.questions[size_t(ids[i])];
+            const size_t o = size_t(q.objective);
+            ++count[o];
+            if (q.answer >= 0) {
+                correct[o] += guess[int64_t(i)].item<int64_t>() == q.answer;
+                chance_correct[o] += majority[o] == q.answer;
+            } else {
+                double e = 0, c = 0;
+                for (int k = 0; k < 3; ++k) {
+                    const double pred = out[int64_t(i)][n_answers + k].item<float>() * scale.std[size_t(k)] + scale.mean[size_t(k)];
+                    e += (pred - q.target[size_t(k)]) * (pred - q.target[size_t(k)]);
+                    c += (mean_pos[o][size_t(k)] - q.target[size_t(k)]) * (mean_pos[o][size_t(k)] - q.target[size_t(k)]);
+                }
+                error_cm[o] += 100 * std::sqrt(e);
+                chance_cm[o] += 100 * std::sqrt(c);
+            }
+        }
+    }
+    p->train();
+    head->train();
+    json r = json::object();
+    for (size_t o = 0; o < n_obj; ++o) {
+        if (!count[o]) continue;
+        const bool position = n_pos[o] > 0;
+        r[data.objectives[o]] = position ? json{{"questions", count[o]}, {"error_cm", error_cm[o] / count[o]},
+                                                {"chance_error_cm", chance_cm[o] / count[o]}}
+                                         : json{{"questions", count[o]}, {"accuracy", correct[o] / count[o]},
+                                                {"chance_accuracy", chance_correct[o] / count[o]}};
+    }
+    return r;
+}
+
+PretrainResult run_pretraining(const TrainConfig& cfg, const std::vector<std::string>& train_files,
+                               const std::vector<std::string>& heldout_files, const PretrainOptions& opt) {
+    configure_torch_backend();
+    clear_stop_request();
+    at::set_num_threads(opt.threads > 0 ? opt.threads : int(std::max(1u, std::thread::hardware_concurrency())));
+    const torch::Device device(opt.device);
+    if (device.is_cuda() && !torch::cuda::is_available()) throw Error("--device cuda: this LibTorch has no CUDA device");
+    if (cfg.stages.size() != 1 || !cfg.stage_model(cfg.stages[0]).uses_images())
+        throw Error("pretrain: the config needs exactly one stage whose conditioning reads the images (e.g. baseline)");
+    const auto t0 = std::chrono::steady_clock::now();
+    const PretrainData data = PretrainData::load(train_files, cfg.model);
+    const PretrainData heldout = PretrainData::load(heldout_files, cfg.model);
+    if (heldout.answers != data.answers) throw Error("pretrain: held-out data has other answer words");
+    spdlog::info("pretrain data: {} scenes, {} questions; held out {} scenes, {} questions; loaded in {:.0f} s",
+                 data.scenes, data.questions.size(), heldout.scenes, heldout.questions.size(),
+                 std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+
+    const std::vector<std::string> vocab = data.vocabulary();
+    const Tokenizer tok(vocab);
+    const TargetScale scale(data);
+    Normalization norm;
+    {
+        const int S = cfg.model.state_dim;
+        std::vector<double> sum(size_t(S), 0.0), sq(size_t(S), 0.0);
+        for (int64_t i = 0; i < data.scenes; ++i)
+            for (int s = 0; s < S; ++s) {
+                const double v = data.states[size_t(i) * S + s];
+                sum[size_t(s)] += v, sq[size_t(s)] += v * v;
+            }
+        for (int s = 0; s < S; ++s) {
+            const double mu = sum[size_t(s)] / double(data.scenes);
+            norm.state_mean.push_back(float(mu));
+            norm.state_std.push_back(float(std::max(1e-4, std::sqrt(std::max(0.0, sq[size_t(s)] / double(data.scenes) - mu * mu)))));
+        }
+        // the checkpoint is a policy: its (untrained) expert needs action statistics, identity here
+        norm.action_mean.assign(size_t(cfg.model.action_dim), 0.f);
+        norm.action_std.assign(size_t(cfg.model.action_dim), 1.f);
+    }
+    TorchPolicy policy = build_stage_model(cfg, 0, int(vocab.size()), nullptr);
+    PretrainHead head(cfg.model, int(data.answers.size()));
+    policy->to(device);
+    head->to(device);
+    // only the backbone and the head learn; the expert's parameters stay at their initialisation
+    std::vector<Tensor> decay, no_decay;
+    for (auto& item : policy->named_parameters())
+        if (item.key().rfind("backbone.", 0) == 0) (item.value().dim() >= 2 ? decay : no_decay).push_back(item.value());
+    for (auto& t : head->parameters()) (t.dim() >= 2 ? decay : no_decay).push_back(t);
+    std::vector<torch::optim::OptimizerParamGroup> groups;
+    groups.emplace_back(decay, std::make_unique<torch::optim::AdamWOptions>(
+                                   torch::optim::AdamWOptions(cfg.lr).betas({cfg.beta1, cfg.beta2}).weight_decay(cfg.weight_decay)));
+    groups.emplace_back(no_decay, std::make_unique<torch::optim::AdamWOptions>(
+                                      torch::optim::AdamWOptions(cfg.lr).betas({cfg.beta1, cfg.beta2}).weight_decay(0.0)));
+    torch::optim::AdamW optimizer(std::move(groups), torch::optim::AdamWOptions(cfg.lr));
+
+    const fs::path out(opt.out_dir), resume = out / "resume";
+    fs::create_directories(resume);
+    int64_t step = 0;
+    double trained_s = 0;
+    if (opt.resume) {
+        if (!fs::exists(resume / "state.json")) throw Error(opt.out_dir + ": nothing to resume (no resume/state.json)");
+        const json st = json::parse(std::ifstream(resume / "state.json"));
+        step = st["step"], trained_s = st["seconds"];
+        torch::serialize::InputArchive a;
+        a.load_from((resume / "weights.pt").string());
+        policy->load(a);
+        torch::serialize::InputArchive h;
+        h.load_from((resume / "head.pt").string());
+        head->load(h);
+        torch::load(optimizer, (resume / "optimizer.pt").string());
+        spdlog::info("resumed at step {}", step);
+    }
+    auto save_resume = [&] {
+        torch::serialize::OutputArchive a, h;
+        policy->save(a);
+        a.save_to((resume / "weights.pt").string());
+        head->save(h);
+        h.save_to((resume / "head.pt").string());
+        torch::save(optimizer, (resume / "optimizer.pt").string());
+        std::ofstream(resume / "state.json") << json{{"step", step}, {"seconds", trained_s}}.dump() << "\n";
+    };
+
+    std::ofstream log(out / "pretrain_log.jsonl", std::ios::app);
+    std::mt19937_64 rng(cfg.seed * 7919 + uint64_t(step));
+    std::uniform_int_distribution<int64_t> pick(0, int64_t(data.questions.size()) - 1);
+    const int n_answers = int(data.answers.size());
+    PretrainResult result;
+    auto t_run = std::chrono::steady_clock::now();
+    double seconds_at_start = trained_s;
+    while (step < cfg.steps) {
+        std::vector<int64_t> ids(size_t(cfg.batch_size));
+        for (auto& i : ids) i = pick(rng);
+        QuestionBatch qb = make_batch(data, ids, tok, cfg.model, norm, scale);
+        qb.batch.patches = augment_patches(qb.batch.patches, cfg.model, cfg.data, rng);
+        const double lr = learning_rate(cfg, step, cfg.steps);
+        for (auto& g : optimizer.param_groups()) static_cast<torch::optim::AdamWOptions&>(g.options()).lr(lr);
+        const Tensor o = answer(policy, head, qb.batch.to(device));
+        const Loss l = loss_of(o, {qb.batch, qb.answer.to(device), qb.target.to(device), qb.is_position.to(device)}, n_answers);
+        optimizer.zero_grad();
+        l.total.backward();
+        std::vector<Tensor> params = optimizer.param_groups()[0].params();
+        for (auto& t : optimizer.param_groups()[1].params()) params.push_back(t);
+        const double grad_norm = torch::nn::utils::clip_grad_norm_(params, cfg.grad_clip);
+        if (std::isfinite(l.total.item<double>()) && std::isfinite(grad_norm)) optimizer.step();
+        ++step;
+        trained_s = seconds_at_start + std::chrono::duration<double>(std::chrono::steady_clock::now() - t_run).count();
+        if (step % cfg.log_every == 0 || step == cfg.steps) {
+            json row = {{"step", step}, {"lr", lr}, {"loss", l.total.item<double>()}, {"answer_loss", l.answer.item<double>()},
+                        {"position_loss", l.position.item<double>()}, {"grad_norm", grad_norm}, {"seconds", trained_s}};
+            if (step % opt.eval_every == 0 || step == cfg.steps)
+                row["heldout"] = evaluate_pretraining(policy, head, heldout, data, vocab, norm, device);
+            log << row.dump() << "\n" << std::flush;
+            if (opt.progress) spdlog::info("pretrain step {}/{} loss {:.4f} (answers {:.4f}, positions {:.4f})", step, cfg.steps,
+                                           l.total.item<double>(), l.answer.item<double>(), l.position.item<double>());
+        }
+        if (step % cfg.checkpoint_every == 0) save_resume();
+        if (((opt.stop_after >= 0 && step >= opt.stop_after) || stop_is_requested()) && step < cfg.steps) {
+            save_resume();
+            result.stopped = true;
+            return result;
+        }
+    }
+    save_resume();
+    result.report = {{"heldout", evaluate_pretraining(policy, head, heldout, data, vocab, norm, device)},
+                     {"train_scenes", data.scenes}, {"train_questions", data.questions.size()},
+                     {"heldout_scenes", heldout.scenes}, {"heldout_questions", heldout.questions.size()},
+                     {"steps", cfg.steps}, {"batch_size", cfg.batch_size}, {"training_seconds", trained_s},
+                     {"target_mean", scale.mean}, {"target_std", scale.std}};
+    result.checkpoint = (out / "backbone.safetensors").string();
+    policy->to(torch::kCPU);
+    save_policy(policy, result.checkpoint, norm, vocab,
+                {{"role", "pretrained backbone (lit-train pretrain): load with backbone_init, not for serving"},
+                 {"pretrain_report", result.report.dump()}});
+    std::ofstream(out / "pretrain_report.json") << result.report.dump(1) << "\n";
+    return result;
+}
+
+}  // namespace lit::train

@@ -1,0 +1,83 @@
+// pretrain.h - vision-language pretraining of the backbone on `lit-sim pretrain-data` scenes (docs/pretraining.md).
+//
+//   PretrainData train = PretrainData::load("data/pretrain/train_a.hdf5", ...);
+//   PretrainResult r = run_pretraining(cfg, {train files}, {held-out files}, options);
+//   // r.checkpoint: a `baseline` policy checkpoint whose backbone.* tensors (and vocabulary) are the pretrained
+//   // backbone; every variant loads them with `backbone_init: <checkpoint>`.
+//
+// The backbone reads the question as its instruction, the two cameras and the robot state (zeroed for the
+// `gripper` objective, whose answer is the state). A head - one learned query attending to the final layer's
+// rows, then an MLP - answers: logits over the answer words and a 3-D position (normalised per axis). The head is
+// pretraining's alone and is not part of the checkpoint the policies load.
+#pragma once
+
+#include "model.h"
+#include "train_config.h"
+#include "trainer.h"
+
+#include <nlohmann/json.hpp>
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace lit::train {
+
+struct PretrainQuestion {
+    int scene = 0, objective = 0;
+    std::string text;
+    int answer = -1;                 // index into answers; -1: a position question
+    std::array<float, 3> target{};   // metres
+    bool hide_state = false;
+};
+
+// scenes (patch pixels, states) and questions of one or more pretrain-data files, decoded once into memory.
+class PretrainData {
+public:
+    static PretrainData load(const std::vector<std::string>& files, const ModelConfig& model);
+    std::vector<std::string> objectives, answers, instructions;
+    std::vector<PretrainQuestion> questions;
+    std::vector<uint8_t> pixels;  // (scenes, n_cam P, patch_dim)
+    std::vector<float> states;    // (scenes, S) raw
+    int64_t scenes = 0;
+    // "<unk>", then the sorted words of every question and every task instruction
+    std::vector<std::string> vocabulary() const;
+};
+
+struct PretrainHeadImpl : torch::nn::Module {
+    PretrainHeadImpl(const ModelConfig& c, int n_answers);
+    // final-layer rows (B, n, d) with their key bias (B, 1, 1, n) -> (B, n_answers + 3)
+    torch::Tensor forward(const torch::Tensor& rows, const torch::Tensor& key_bias);
+    int n_heads;
+    torch::Tensor query;  // (1, 1, d)
+    torch::nn::LayerNorm ln{nullptr};
+    CrossAttention pool{nullptr};
+    Mlp mlp{nullptr};
+};
+TORCH_MODULE(PretrainHead);
+
+struct PretrainOptions {
+    std::string out_dir, device = "cpu";
+    int threads = 0;
+    bool resume = false;
+    int64_t stop_after = -1;  // stop after this step, resumable
+    bool progress = true;
+    int eval_every = 500;     // steps per held-out evaluation (logged)
+};
+
+struct PretrainResult {
+    std::string checkpoint;  // out_dir/backbone.safetensors (empty when stopped)
+    nlohmann::json report;   // held-out accuracy / error per objective, against chance; cost
+    bool stopped = false;
+};
+
+// per objective on `data`: accuracy (classification) or mean error in cm (positions), with the chance level of
+// answering every question of that objective with the training set's most frequent answer / mean position.
+nlohmann::json evaluate_pretraining(TorchPolicy& policy, PretrainHead& head, const PretrainData& data,
+                                    const PretrainData& train, const std::vector<std::string>& vocabulary,
+                                    const Normalization& norm, const torch::Device& device);
+
+PretrainResult run_pretraining(const TrainConfig& cfg, const std::vector<std::string>& train_files,
+                               const std::vector<std::string>& heldout_files, const PretrainOptions& options);
+
+}  // namespace lit::train

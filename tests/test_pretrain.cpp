@@ -1,0 +1,127 @@
+// test_pretrain: backbone pretraining on rendered scenes - the loss falls on real pretrain-data, the checkpoint's
+// vocabulary covers the tasks' instructions, and every variant's every stage starts from the pretrained backbone
+// through backbone_init, tensor for tensor.
+#include "pretrain.h"
+#include "trainer.h"
+
+#include "env.h"
+#include "pretrain_data.h"
+#include "tasks.h"
+#include "tokenizer.h"
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include <filesystem>
+#include <fstream>
+#include <numeric>
+#include <unistd.h>
+
+namespace fs = std::filesystem;
+using namespace lit;
+using namespace lit::train;
+
+namespace {
+
+class TrainPretrain : public ::testing::Test {
+protected:
+    static inline fs::path dir;
+    static inline std::string checkpoint;
+    static inline std::vector<nlohmann::json> log;
+
+    // one tiny pretraining run shared by the tests: 300 rendered scenes, 300 steps
+    static void SetUpTestSuite() {
+        dir = fs::temp_directory_path() / ("lit_pretrain_" + std::to_string(::getpid()));
+        fs::create_directories(dir);
+        sim::Env env(16);
+        sim::write_pretrain_data(env, (dir / "train.hdf5").string(), 300, 5);
+        sim::write_pretrain_data(env, (dir / "heldout.hdf5").string(), 60, 6);
+        TrainConfig cfg = train_config_from_yaml_file("configs/pretrain/conv64.yaml");
+        cfg.model = config_from_yaml_file("configs/models/tiny.yaml");
+        cfg.steps = 300, cfg.batch_size = 32, cfg.log_every = 10, cfg.warmup_steps = 20, cfg.checkpoint_every = 1000;
+        PretrainOptions o;
+        o.out_dir = (dir / "run").string(), o.threads = 1, o.progress = false, o.eval_every = 300;
+        const PretrainResult r = run_pretraining(cfg, {(dir / "train.hdf5").string()}, {(dir / "heldout.hdf5").string()}, o);
+        checkpoint = r.checkpoint;
+        std::ifstream in(dir / "run" / "pretrain_log.jsonl");
+        for (std::string line; std::getline(in, line);) log.push_back(nlohmann::json::parse(line));
+    }
+    static void TearDownTestSuite() { fs::remove_all(dir); }
+};
+
+TEST_F(TrainPretrain, LowersItsLossOnRenderedScenes) {
+    ASSERT_EQ(log.size(), 30u);
+    auto mean_loss = [&](size_t begin, size_t end) {
+        double s = 0;
+        for (size_t i = begin; i < end; ++i) s += log[i]["loss"].get<double>();
+        return s / double(end - begin);
+    };
+    const double first = mean_loss(0, 5), last = mean_loss(25, 30);
+    EXPECT_LT(last, 0.8 * first) << "first " << first << ", last " << last;
+    // the report names every objective with its chance level
+    const auto report = nlohmann::json::parse(std::ifstream(dir / "run" / "pretrain_report.json"));
+    for (const auto& o : sim::pretrain_objectives()) {
+        ASSERT_TRUE(report["heldout"].contains(o)) << o;
+        EXPECT_TRUE(report["heldout"][o].contains("chance_accuracy") || report["heldout"][o].contains("chance_error_cm")) << o;
+    }
+}
+
+TEST_F(TrainPretrain, VocabularyCoversEveryTaskInstruction) {
+    const Checkpoint ck = Checkpoint::open(checkpoint);
+    const auto vocab = nlohmann::json::parse(ck.metadata().at("vocabulary")).get<std::vector<std::string>>();
+    const Tokenizer tok(vocab);
+    for (const auto& t : sim::all_tasks()) {
+        std::vector<std::string> unknown;
+        tok.encode(t.instruction, 64, &unknown);
+        EXPECT_TRUE(unknown.empty()) << t.instruction << ": " << unknown.front();
+    }
+}
+
+TEST_F(TrainPretrain, EveryVariantStartsFromThePretrainedBackbone) {
+    const Checkpoint ck = Checkpoint::open(checkpoint);
+    const int vocab = int(nlohmann::json::parse(ck.metadata().at("vocabulary")).size());
+    int stages = 0;
+    for (const auto& entry : fs::directory_iterator("configs/train")) {
+        TrainConfig cfg = train_config_from_yaml_file(entry.path().string());
+        if (!cfg.init.empty()) continue;  // continuing a run loads every tensor from it instead
+        cfg.model = config_from_yaml_file("configs/models/tiny.yaml");
+        cfg.backbone_init = checkpoint;
+        for (int k = 0; k < int(cfg.stages.size()); ++k, ++stages) {
+            SCOPED_TRACE(entry.path().filename().string() + " stage " + std::to_string(k));
+            TorchPolicy p = build_stage_model(cfg, k, vocab, nullptr);
+            int backbone = 0;
+            for (const auto& [name, t] : named_tensors(p)) {
+                if (name.rfind("backbone.", 0) != 0) continue;
+                const TensorView& v = ck.tensor(name);
+                const torch::Tensor c = t.detach().contiguous();
+                ASSERT_EQ(size_t(c.numel()), v.numel) << name;
+                double diff = 0;
+                for (size_t i = 0; i < v.numel; ++i) diff = std::max(diff, double(std::abs(c.data_ptr<float>()[i] - v.data[i])));
+                EXPECT_EQ(diff, 0.0) << name << " is not the pretrained tensor";
+                ++backbone;
+            }
+            EXPECT_GT(backbone, 10);
+        }
+    }
+    EXPECT_GE(stages, 10);  // eight variants, most with two stages
+}
+
+TEST_F(TrainPretrain, RefusesWhatIsNotPretrainData) {
+    TrainConfig cfg = train_config_from_yaml_file("configs/pretrain/conv64.yaml");
+    cfg.model = config_from_yaml_file("configs/models/tiny.yaml");
+    PretrainOptions o;
+    o.out_dir = (dir / "bad").string(), o.threads = 1, o.progress = false;
+    std::ofstream(dir / "junk.hdf5") << "not hdf5";
+    try {
+        run_pretraining(cfg, {(dir / "junk.hdf5").string()}, {(dir / "heldout.hdf5").string()}, o);
+        FAIL() << "junk accepted";
+    } catch (const Error& e) {
+        EXPECT_NE(std::string(e.what()).find("not a pretrain-data file"), std::string::npos) << e.what();
+    }
+    // a config whose one stage never reads the images cannot pretrain vision
+    TrainConfig blind = cfg;
+    blind.stages[0].conditioning = Conditioning::language_state;
+    EXPECT_THROW(run_pretraining(blind, {(dir / "train.hdf5").string()}, {(dir / "heldout.hdf5").string()}, o), Error);
+}
+
+}  // namespace
