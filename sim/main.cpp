@@ -431,6 +431,10 @@ int main(int argc, char** argv) {
         ->capture_default_str();
     pd->add_option("--size", p_size, "image side in pixels")->capture_default_str()->check(CLI::Range(8, 1024));
     pd->add_option("--out", p_out)->capture_default_str();
+    std::string p_source = "wide";
+    pd->add_option("--source", p_source,
+                   "wide (pretraining scenes), tasks (the tasks' layouts) or tasks:<dimension> (under a LIBERO-Plus shift)")
+        ->capture_default_str();
 
     LIT_CLI_PARSE(app, argc, argv);
     try {
@@ -438,7 +442,7 @@ int main(int argc, char** argv) {
             if (fs::path(p_out).has_parent_path()) fs::create_directories(fs::path(p_out).parent_path());
             Env env(p_size);
             const auto t0 = std::chrono::steady_clock::now();
-            const long n = write_pretrain_data(env, p_out, p_scenes, p_seed);
+            const long n = write_pretrain_data(env, p_out, p_scenes, p_seed, p_source);
             std::printf("%d scenes, %ld questions written to %s in %.0f s\n", p_scenes, n, p_out.c_str(),
                         std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
         }

@@ -1,6 +1,7 @@
 #include "pretrain_data.h"
 
 #include "h5_write.h"
+#include "perturb.h"
 
 #include <nlohmann/json.hpp>
 
@@ -101,10 +102,9 @@ std::string kind_word(Shape s) {
 
 std::string describe(const Object& o) { return std::string(o.checker ? "checkered " : "") + colour_key(o); }
 
-PretrainScene sample_pretrain_scene(uint64_t seed) {
+Scene sample_pretrain_scene(uint64_t seed) {
     Rng rng(seed ^ 0x70726574726169ull);  // "pretrai": a stream of its own, never a task layout seed's
-    PretrainScene ps;
-    Scene& s = ps.scene;
+    Scene s;
     const int n = 2 + rng.below(4);
     for (int i = 0; i < n; ++i) {
         const double u = rng.uniform();
@@ -136,7 +136,19 @@ PretrainScene sample_pretrain_scene(uint64_t seed) {
     }
     s.ee_start = {rng.uniform(-0.2, 0.12), rng.uniform(-0.22, 0.22), rng.uniform(0.06, 0.3)};
     s.ee_yaw_start = rng.uniform(-0.8, 0.8);
-    return ps;
+    return s;
+}
+
+Episode task_scene_for_report(uint64_t seed, const std::string& dimension) {
+    const auto& tasks = all_tasks();
+    const Task& t = tasks[size_t(seed % tasks.size())];
+    Episode ep = make_episode(t, (uint64_t(3) << 40) + seed);
+    if (dimension.empty()) return ep;
+    if (dimension == "language") throw std::runtime_error("pretrain-data: the language dimension rewrites instructions, not scenes");
+    Rng rng(seed ^ 0x7265706f7274ull);  // "report"
+    const Perturbation& p = perturbation(dimension);
+    p.apply(p.sample(1 + rng.below(5), rng), ep);
+    return ep;
 }
 
 std::vector<Question> ask_questions(const Env& env, const Scene& scene, Rng& rng) {
@@ -233,24 +245,31 @@ std::vector<Question> ask_questions(const Env& env, const Scene& scene, Rng& rng
     return out;
 }
 
-long write_pretrain_data(Env& env, const std::string& path, int scenes, uint64_t seed) {
+long write_pretrain_data(Env& env, const std::string& path, int scenes, uint64_t seed, const std::string& source) {
     if (scenes < 1) throw std::runtime_error("pretrain-data: --scenes must be at least 1");
+    const bool wide = source == "wide";
+    if (!wide && source != "tasks" && source.rfind("tasks:", 0) != 0)
+        throw std::runtime_error("pretrain-data: unknown source " + source + " (wide, tasks, tasks:<dimension>)");
+    const std::string dimension = source.size() > 6 ? source.substr(6) : "";
     std::vector<uint8_t> agentview, wrist;
     std::vector<float> state;
     json questions = json::array();
     int size = 0;
     for (int i = 0; i < scenes; ++i) {
         const uint64_t scene_seed = seed * 1000003ull + uint64_t(i);
-        const PretrainScene ps = sample_pretrain_scene(scene_seed);
-        env.load(ps.scene);
-        const Obs o = env.observe();
+        Episode ep;
+        if (wide) ep.scene = sample_pretrain_scene(scene_seed);
+        else ep = task_scene_for_report(scene_seed, dimension);
+        env.load(ep.scene);
+        Obs o = env.observe();
+        if (!ep.noise.kind.empty()) corrupt(ep.noise, o.agentview, o.size);
         size = o.size;
         agentview.insert(agentview.end(), o.agentview.begin(), o.agentview.end());
         wrist.insert(wrist.end(), o.wrist.begin(), o.wrist.end());
         const auto s = o.state();
         state.insert(state.end(), s.begin(), s.end());
         Rng rng(scene_seed ^ 0x717565737469ull);
-        for (const Question& q : ask_questions(env, ps.scene, rng))
+        for (const Question& q : ask_questions(env, ep.scene, rng))
             questions.push_back({{"scene", i}, {"objective", q.objective}, {"text", q.text}, {"answer", q.answer},
                                  {"target", q.target}, {"hide_state", q.hide_state}});
     }
@@ -268,7 +287,7 @@ long write_pretrain_data(Env& env, const std::string& path, int scenes, uint64_t
         h5::attr(root, "answers", json(answer_words()).dump());
         h5::attr(root, "objectives", json(pretrain_objectives()).dump());
         h5::attr(root, "instructions", instructions.dump());
-        h5::attr(root, "generator", json{{"seed", seed}, {"scenes", scenes}, {"image_size", size}}.dump());
+        h5::attr(root, "generator", json{{"seed", seed}, {"scenes", scenes}, {"image_size", size}, {"source", source}}.dump());
     } catch (const H5::Exception& e) {
         throw std::runtime_error("HDF5: cannot write " + path + ": " + e.getDetailMsg());
     }

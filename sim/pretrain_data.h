@@ -2,9 +2,9 @@
 // answers come from the simulator's own state (issue 10's "pretrained backbone, made here").
 //
 //   Env env(64);
-//   PretrainScene s = sample_pretrain_scene(seed);          // wider than any task: kinds, colours, textures, views
-//   env.load(s.scene);
-//   std::vector<Question> q = ask_questions(env, s.scene, rng);  // labels read from env after the scene settled
+//   Scene s = sample_pretrain_scene(seed);                // wider than any task: kinds, colours, textures, views
+//   env.load(s);
+//   std::vector<Question> q = ask_questions(env, s, rng);  // labels read from env after the scene settled
 //   write_pretrain_data(env, "pre.hdf5", 20000, seed);       // what `lit-sim pretrain-data` runs
 //
 // Objectives (docs/pretraining.md): `where` (a referring expression -> that object's centre), `gripper` (the grip
@@ -39,13 +39,16 @@ std::string colour_name(const std::array<float, 3>& rgb);
 std::string describe(const Object& o);
 std::string kind_word(Shape s);
 
-struct PretrainScene {
-    Scene scene;
-};
 // 2-5 objects of every kind, palette colours (jittered), checker textures, random layout; random table and wall
 // textures, lighting, agentview orbit and gripper start. Never the tasks' sample_scene nor the perturbation
 // manifest's instances: their seeds stay held out.
-PretrainScene sample_pretrain_scene(uint64_t seed);
+Scene sample_pretrain_scene(uint64_t seed);
+
+// the report's other scenes: the tasks' own layouts (sample_scene, layout seed 3 * 2^40 + seed, disjoint from the
+// demonstrations' and the evaluations'), optionally under one LIBERO-Plus dimension at a random level 1-5 drawn
+// from `seed` (never the manifest's instances). `perturbation` "" for none; "language" is refused (the questions
+// are pretraining's own words). The episode carries the sensor noise to apply to the agentview image.
+Episode task_scene_for_report(uint64_t seed, const std::string& perturbation);
 
 // questions about the scene env holds (loaded and settled): one per objective where the scene allows one.
 std::vector<Question> ask_questions(const Env& env, const Scene& scene, Rng& rng);
@@ -53,6 +56,8 @@ std::vector<Question> ask_questions(const Env& env, const Scene& scene, Rng& rng
 // renders `scenes` scenes drawn from `seed` with env and writes them with their questions (HDF5: agentview,
 // wrist (N, s, s, 3) uint8, state (N, 8), questions (JSON text as uint8 bytes); attributes answers, objectives,
 // instructions (the tasks', for the vocabulary), generator). Returns the number of questions.
-long write_pretrain_data(Env& env, const std::string& path, int scenes, uint64_t seed);
+// `source` "wide" (sample_pretrain_scene, what pretraining trains on) or "tasks" / "tasks:<dimension>"
+// (task_scene_for_report, for the held-out report).
+long write_pretrain_data(Env& env, const std::string& path, int scenes, uint64_t seed, const std::string& source = "wide");
 
 }  // namespace lit::sim

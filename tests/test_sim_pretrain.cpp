@@ -1,6 +1,7 @@
 // test_sim_pretrain: the pretraining data's labels agree with the scene they describe - counts, presence,
 // colours and left/right with the scene's own object list, positions with the rendered image (the pixels at the
 // labelled position change when that object is taken away) - and the file holds what was asked.
+#include "perturb.h"
 #include "pretrain_data.h"
 #include "scene.h"
 
@@ -56,8 +57,13 @@ TEST(SimPretrain, LabelsAgreeWithTheSceneAndTheImage) {
     Env env(size);
     std::map<std::string, int> asked;
     int where_checked = 0, where_seen = 0;
-    for (uint64_t seed = 0; seed < 40; ++seed) {
-        const Scene scene = sample_pretrain_scene(seed).scene;
+    // the pretraining scenes, and the report's task layouts in distribution and under the scene shifts
+    std::vector<Scene> scenes;
+    for (uint64_t seed = 0; seed < 30; ++seed) scenes.push_back(sample_pretrain_scene(seed));
+    for (const char* dim : {"", "camera", "layout", "lighting", "background", "robot_init"})
+        for (uint64_t seed = 0; seed < 3; ++seed) scenes.push_back(task_scene_for_report(seed, dim).scene);
+    for (uint64_t seed = 0; seed < scenes.size(); ++seed) {
+        const Scene& scene = scenes[seed];
         ASSERT_GE(scene.objects.size(), 1u);
         env.load(scene);
         Rng rng(seed);
@@ -130,7 +136,7 @@ TEST(SimPretrain, WideScenesVaryEveryFactor) {
     std::set<int> counts;
     std::set<long> azimuths;
     for (uint64_t seed = 0; seed < 200; ++seed) {
-        const Scene s = sample_pretrain_scene(seed).scene;
+        const Scene s = sample_pretrain_scene(seed);
         counts.insert(int(s.objects.size()));
         for (const auto& o : s.objects) looks.insert(describe(o));
         tables.insert(s.table.builtin);
@@ -160,9 +166,9 @@ TEST(SimPretrain, FileHoldsTheScenesAndTheirQuestions) {
     const auto q = nlohmann::json::parse(json);
     EXPECT_EQ(long(q.size()), n);
     // scene 2 of seed 7 asks what ask_questions asks of it
-    env.load(sample_pretrain_scene(7 * 1000003ull + 2).scene);
+    env.load(sample_pretrain_scene(7 * 1000003ull + 2));
     Rng rng((7 * 1000003ull + 2) ^ 0x717565737469ull);
-    const auto again = ask_questions(env, sample_pretrain_scene(7 * 1000003ull + 2).scene, rng);
+    const auto again = ask_questions(env, sample_pretrain_scene(7 * 1000003ull + 2), rng);
     std::vector<std::string> stored;
     for (const auto& e : q)
         if (e["scene"] == 2) stored.push_back(e["text"]);
@@ -170,6 +176,9 @@ TEST(SimPretrain, FileHoldsTheScenesAndTheirQuestions) {
     for (size_t i = 0; i < again.size(); ++i) EXPECT_EQ(stored[i], again[i].text);
     std::filesystem::remove(path);
     EXPECT_THROW(write_pretrain_data(env, path, 0, 7), std::runtime_error);
+    EXPECT_THROW(write_pretrain_data(env, path, 2, 7, "tasks:language"), std::runtime_error);
+    EXPECT_THROW(write_pretrain_data(env, path, 2, 7, "everything"), std::runtime_error);
+    EXPECT_THROW(write_pretrain_data(env, path, 2, 7, "tasks:nonsense"), std::runtime_error);
 }
 
 }  // namespace
