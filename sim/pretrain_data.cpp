@@ -242,6 +242,11 @@ std::vector<Question> ask_questions(const Env& env, const Scene& scene, Rng& rng
                            answer_index(colour_name(objs[i].rgb)), {}, false});
         }
     }
+    for (Question& q : out) {
+        if (q.answer >= 0) continue;
+        const auto uv = project_to_image(scene.agentview, {q.target[0], q.target[1], q.target[2]});
+        if (uv[0] >= 0 && uv[0] < 1 && uv[1] >= 0 && uv[1] < 1) q.point = {float(uv[0]), float(uv[1])};
+    }
     return out;
 }
 
@@ -271,7 +276,7 @@ long write_pretrain_data(Env& env, const std::string& path, int scenes, uint64_t
         Rng rng(scene_seed ^ 0x717565737469ull);
         for (const Question& q : ask_questions(env, ep.scene, rng))
             questions.push_back({{"scene", i}, {"objective", q.objective}, {"text", q.text}, {"answer", q.answer},
-                                 {"target", q.target}, {"hide_state", q.hide_state}});
+                                 {"target", q.target}, {"hide_state", q.hide_state}, {"point", q.point}});
     }
     json instructions = json::array();
     for (const Task& t : all_tasks()) instructions.push_back(t.instruction);

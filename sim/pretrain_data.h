@@ -28,6 +28,9 @@ struct Question {
     int answer = -1;                 // index into answer_words(); -1 for where / gripper
     std::array<float, 3> target{};   // where / gripper: world position (m)
     bool hide_state = false;         // gripper: the state row must not give the answer away
+    // where / gripper: the target's agentview pixel as fractions of the side, (column, row); -1 off the image.
+    // The trainer points at the visual token holding it (camera-invariant, dense: docs/pretraining.md).
+    std::array<float, 2> point{-1.f, -1.f};
 };
 
 const std::vector<std::string>& pretrain_objectives();  // where gripper exists left_of count colour

@@ -123,6 +123,18 @@ void camera_pose(const Camera& c, Vec3& pos, Vec3& xaxis, Vec3& yaxis) {
     yaxis = cross(xaxis, f);
 }
 
+std::array<double, 2> project_to_image(const Camera& c, const Vec3& p) {
+    Vec3 pos, x, y;
+    camera_pose(c, pos, x, y);
+    const Vec3 back = cross(x, y);  // MuJoCo cameras look along -z
+    const Vec3 d = {p[0] - pos[0], p[1] - pos[1], p[2] - pos[2]};
+    auto dot = [&](const Vec3& a) { return d[0] * a[0] + d[1] * a[1] + d[2] * a[2]; };
+    const double depth = -dot(back);
+    if (depth <= 0) return {-1, -1};
+    const double f = 0.5 / std::tan(c.fovy * M_PI / 360);  // focal length in image sides
+    return {0.5 + f * dot(x) / depth, 0.5 - f * dot(y) / depth};
+}
+
 std::string to_mjcf(const Scene& s) {
     std::ostringstream o;
     o << "<mujoco model='lit_tabletop'>\n<compiler autolimits='true' angle='radian'/>\n"

@@ -71,5 +71,8 @@ std::string to_mjcf(const Scene& s);
 
 // agentview pose from the orbit parameters: position and the camera's x and y axes (MJCF xyaxes).
 void camera_pose(const Camera& c, Vec3& pos, Vec3& xaxis, Vec3& yaxis);
+// where a world point appears in the agentview image, as (column, row) fractions of the side (0..1 inside the
+// image, top-left origin); {-1, -1} behind the camera.
+std::array<double, 2> project_to_image(const Camera& c, const Vec3& p);
 
 }  // namespace lit::sim

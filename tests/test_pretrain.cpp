@@ -36,11 +36,13 @@ protected:
         sim::Env env(16);
         sim::write_pretrain_data(env, (dir / "train.hdf5").string(), 300, 5);
         sim::write_pretrain_data(env, (dir / "heldout.hdf5").string(), 60, 6);
+        sim::write_pretrain_data(env, (dir / "tasks_camera.hdf5").string(), 20, 6, "tasks:camera");
         TrainConfig cfg = train_config_from_yaml_file("configs/pretrain/conv64.yaml");
         cfg.model = config_from_yaml_file("configs/models/tiny.yaml");
         cfg.steps = 300, cfg.batch_size = 32, cfg.log_every = 10, cfg.warmup_steps = 20, cfg.checkpoint_every = 1000;
         PretrainOptions o;
         o.out_dir = (dir / "run").string(), o.threads = 1, o.progress = false, o.eval_every = 300;
+        o.report_sets = {{"tasks_camera", (dir / "tasks_camera.hdf5").string()}};
         const PretrainResult r = run_pretraining(cfg, {(dir / "train.hdf5").string()}, {(dir / "heldout.hdf5").string()}, o);
         checkpoint = r.checkpoint;
         std::ifstream in(dir / "run" / "pretrain_log.jsonl");
@@ -62,6 +64,7 @@ TEST_F(TrainPretrain, LowersItsLossOnRenderedScenes) {
     const auto report = nlohmann::json::parse(std::ifstream(dir / "run" / "pretrain_report.json"));
     for (const auto& o : sim::pretrain_objectives()) {
         ASSERT_TRUE(report["heldout"].contains(o)) << o;
+        EXPECT_TRUE(report["sets"]["tasks_camera"].contains(o)) << o;
         EXPECT_TRUE(report["heldout"][o].contains("chance_accuracy") || report["heldout"][o].contains("chance_error_cm")) << o;
     }
 }

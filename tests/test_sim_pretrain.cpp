@@ -122,6 +122,12 @@ TEST(SimPretrain, LabelsAgreeWithTheSceneAndTheImage) {
                 env.load(scene);
                 ++where_checked;
                 where_seen += window_change(before.agentview, after.agentview, size, project(scene.agentview, q.target, size)) > 20;
+                // the pointing label is the same pixel
+                const auto px = project(scene.agentview, q.target, size);
+                if (q.point[0] >= 0) {
+                    EXPECT_NEAR(q.point[0] * size, px[0], 1.0);
+                    EXPECT_NEAR(q.point[1] * size, px[1], 1.0);
+                }
             }
         }
     }

@@ -134,6 +134,8 @@ int main(int argc, char** argv) {
         ->required()->check(CLI::ExistingFile);
     pre_cmd->add_option("--out", pre.out_dir, "run directory: backbone.safetensors, pretrain_report.json, log")->required();
     pre_cmd->add_option("--steps", pre_steps, "optimisation steps");
+    std::vector<std::string> pre_reports;
+    pre_cmd->add_option("--report", pre_reports, "NAME=FILE: a further held-out set for the final report (repeatable)");
     pre_cmd->add_option("--eval-every", pre.eval_every, "steps per held-out evaluation in the log")->capture_default_str();
     pre_cmd->add_option("--stop-after", pre.stop_after, "stop after this step, resumable (time-boxed runs)");
     pre_cmd->add_option("--device", pre.device, "cpu or cuda")->check(CLI::IsMember({"cpu", "cuda"}));
@@ -147,6 +149,11 @@ int main(int argc, char** argv) {
             lit::train::TrainConfig cfg = lit::train::train_config_from_yaml_file(pre_config);
             if (pre_steps > 0) cfg.steps = pre_steps;
             pre.progress = !pre_quiet;
+            for (const std::string& r : pre_reports) {
+                const auto eq = r.find('=');
+                if (eq == std::string::npos || eq == 0) throw lit::Error("--report " + r + ": expected NAME=FILE");
+                pre.report_sets.emplace_back(r.substr(0, eq), r.substr(eq + 1));
+            }
             std::signal(SIGINT, on_interrupt);
             std::signal(SIGTERM, on_interrupt);
             const auto r = lit::train::run_pretraining(cfg, pre_train, pre_heldout, pre);

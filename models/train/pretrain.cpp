@@ -64,12 +64,12 @@ struct QuestionBatch {
     Tensor answer;        // (B) int64, -1 for position questions
     Tensor target;        // (B, 3) normalised
     Tensor is_position;   // (B) bool
+    Tensor point;         // (B) int64: the agentview token holding the target, -1 for none
 };
 
 QuestionBatch make_batch(const PretrainData& d, std::span<const int64_t> ids, const Tokenizer& tok,
-                         const ModelConfig& m, const Normalization& norm, const TargetScale& scale) {
+                         const ModelConfig& m, const TargetScale& scale) {
     const int64_t B = int64_t(ids.size());
-    const int S = m.state_dim;
     std::vector<std::vector<int>> tokens;
     size_t T = 1;
     for (int64_t i : ids) {
@@ -80,10 +80,12 @@ QuestionBatch make_batch(const PretrainData& d, std::span<const int64_t> ids, co
     Batch& b = qb.batch;
     b.tokens = torch::zeros({B, int64_t(T)}, torch::kInt64);
     b.lang_mask = torch::zeros({B, int64_t(T)}, torch::kBool);
-    b.state = torch::zeros({B, S});
+    b.state = torch::zeros({B, m.state_dim});
     qb.answer = torch::full({B}, -1, torch::kInt64);
     qb.target = torch::zeros({B, 3});
     qb.is_position = torch::zeros({B}, torch::kBool);
+    qb.point = torch::full({B}, -1, torch::kInt64);
+    const int grid = m.image_size / m.patch_size;
     const size_t frame = size_t(m.visual_tokens()) * m.patch_dim();
     Tensor pixels = torch::empty({B, m.visual_tokens(), m.patch_dim()}, torch::kUInt8);
     auto tk = b.tokens.accessor<int64_t, 2>();
@@ -91,32 +93,42 @@ QuestionBatch make_batch(const PretrainData& d, std::span<const int64_t> ids, co
     for (int64_t i = 0; i < B; ++i) {
         const PretrainQuestion& q = d.questions[size_t(ids[size_t(i)])];
         for (size_t k = 0; k < tokens[size_t(i)].size(); ++k) tk[i][int64_t(k)] = tokens[size_t(i)][k], mk[i][int64_t(k)] = true;
-        // a hidden state is the mean state: zero after normalisation
-        if (!q.hide_state)
-            for (int s = 0; s < S; ++s)
-                b.state[i][s] = (d.states[size_t(q.scene) * S + s] - norm.state_mean[size_t(s)]) / norm.state_std[size_t(s)];
+        // the state row stays blank (zero: the mean state) for every question: the gripper pose would give its
+        // own question away, and a scene's exact state would let the backbone memorise scenes instead of seeing
+        // them (with the state given, 200 scenes were learnt by heart through it while the gripper question,
+        // state hidden, stayed at chance)
         std::copy_n(d.pixels.data() + size_t(q.scene) * frame, frame, pixels.data_ptr<uint8_t>() + i * frame);
         qb.answer[i] = q.answer;
         qb.is_position[i] = q.answer < 0;
+        if (q.point[0] >= 0) {
+            const int col = std::min(grid - 1, int(q.point[0] * float(grid))), row = std::min(grid - 1, int(q.point[1] * float(grid)));
+            qb.point[i] = row * grid + col;
+        }
         for (int k = 0; k < 3; ++k) qb.target[i][k] = (q.target[size_t(k)] - scale.mean[size_t(k)]) / scale.std[size_t(k)];
     }
     b.patches = pixels.to(torch::kFloat32).div_(127.5f).sub_(1.0f);  // as the engine does
     return qb;
 }
 
-// the head's output on a batch: (B, n_answers + 3)
-Tensor answer(TorchPolicy& p, PretrainHead& head, const Batch& b) {
+// the head's outputs on a batch: answers and positions (B, n_answers + 3), pointing logits (B, P)
+struct Answers {
+    Tensor out, point;
+};
+Answers answer(TorchPolicy& p, PretrainHead& head, const Batch& b) {
     const Encoded e = p->backbone->forward(b, true);
     const Tensor rows = torch::cat({e.sem.back(), e.vis.back()}, 1);
     const Tensor vis_bias = torch::zeros({rows.size(0), 1, 1, e.vis.back().size(1)}, rows.options());
-    return head->forward(rows, torch::cat({e.sem_bias, vis_bias}, -1));
+    // agentview is the first camera: its P rows lead the visual rows
+    return {head->forward(rows, torch::cat({e.sem_bias, vis_bias}, -1)),
+            head->point_logits(e.vis.back().slice(1, 0, p->c.patches_per_camera()))};
 }
 
 struct Loss {
-    Tensor total, answer, position;
+    Tensor total, answer, position, point;
 };
 
-Loss loss_of(const Tensor& out, const QuestionBatch& qb, int n_answers) {
+Loss loss_of(const Answers& a, const QuestionBatch& qb, int n_answers) {
+    const Tensor& out = a.out;
     Loss l;
     const Tensor cls = qb.is_position.logical_not();
     const auto zero = torch::zeros({}, out.options());
@@ -126,7 +138,11 @@ Loss loss_of(const Tensor& out, const QuestionBatch& qb, int n_answers) {
     l.position = qb.is_position.any().item<bool>()
                      ? (out.index({qb.is_position}).slice(1, n_answers) - qb.target.index({qb.is_position})).pow(2).sum(1).mean()
                      : zero;
-    l.total = l.answer + l.position;
+    const Tensor pointed = qb.point >= 0;
+    l.point = pointed.any().item<bool>()
+                  ? torch::nn::functional::cross_entropy(a.point.index({pointed}), qb.point.index({pointed}))
+                  : zero;
+    l.total = l.answer + l.position + l.point;
     return l;
 }
 
@@ -178,6 +194,7 @@ PretrainData PretrainData::load(const std::vector<std::string>& files, const Mod
                 if (pq.answer >= int(answers.size())) throw Error(path + ": an answer index is out of range");
                 pq.target = q["target"].get<std::array<float, 3>>();
                 pq.hide_state = q["hide_state"];
+                pq.point = q.value("point", std::array<float, 2>{-1.f, -1.f});
                 d.questions.push_back(pq);
             }
             d.scenes += n;
@@ -207,7 +224,11 @@ PretrainHeadImpl::PretrainHeadImpl(const ModelConfig& c, int n_answers) : n_head
     ln = register_module("ln", torch::nn::LayerNorm(torch::nn::LayerNormOptions({c.d_model})));
     pool = register_module("pool", CrossAttention(c.d_model));
     mlp = register_module("mlp", Mlp(c.d_model, c.d_model * c.mlp_ratio, n_answers + 3));
+    ln_point = register_module("ln_point", torch::nn::LayerNorm(torch::nn::LayerNormOptions({c.d_model})));
+    point = register_module("point", torch::nn::Linear(c.d_model, 1));
 }
+
+Tensor PretrainHeadImpl::point_logits(const Tensor& rows) { return point(ln_point(rows)).squeeze(-1); }
 
 Tensor PretrainHeadImpl::forward(const Tensor& rows, const Tensor& key_bias) {
     const Tensor q = query.expand({rows.size(0), 1, query.size(2)});
@@ -215,7 +236,7 @@ Tensor PretrainHeadImpl::forward(const Tensor& rows, const Tensor& key_bias) {
 }
 
 json evaluate_pretraining(TorchPolicy& p, PretrainHead& head, const PretrainData& data, const PretrainData& train,
-                          const std::vector<std::string>& vocabulary, const Normalization& norm, const torch::Device& device) {
+                          const std::vector<std::string>& vocabulary, const torch::Device& device) {
     torch::NoGradGuard no_grad;
     p->eval();
     head->eval();
@@ -223,8 +244,9 @@ json evaluate_pretraining(TorchPolicy& p, PretrainHead& head, const PretrainData
     const TargetScale scale(train);
     const int n_answers = int(data.answers.size());
     const size_t n_obj = data.objectives.size();
-    std::vector<double> correct(n_obj), error_cm(n_obj), chance_correct(n_obj), chance_cm(n_obj);
-    std::vector<int> count(n_obj);
+    std::vector<double> correct(n_obj), error_cm(n_obj), chance_correct(n_obj), chance_cm(n_obj), pointed_right(n_obj),
+        chance_pointed(n_obj);
+    std::vector<int> count(n_obj), pointed(n_obj);
     // chance: the training set's most frequent answer per objective, or its mean position
     std::vector<std::map<int, int>> freq(n_obj);
     std::vector<std::array<double, 3>> mean_pos(n_obj);
@@ -236,6 +258,21 @@ json evaluate_pretraining(TorchPolicy& p, PretrainHead& head, const PretrainData
             for (int k = 0; k < 3; ++k) mean_pos[size_t(q.objective)][size_t(k)] += q.target[size_t(k)];
         }
     }
+    // pointing chance: the training set's most frequent target token per objective
+    std::vector<std::map<int64_t, int>> point_freq(n_obj);
+    for (int64_t begin = 0; begin < int64_t(train.questions.size()); begin += 4096) {
+        std::vector<int64_t> ids;
+        for (int64_t i = begin; i < std::min<int64_t>(begin + 4096, int64_t(train.questions.size())); ++i)
+            if (train.questions[size_t(i)].answer < 0) ids.push_back(i);
+        if (ids.empty()) continue;
+        const Tensor pt = make_batch(train, ids, tok, p->c, scale).point;
+        for (size_t i = 0; i < ids.size(); ++i)
+            if (pt[int64_t(i)].item<int64_t>() >= 0) ++point_freq[size_t(train.questions[size_t(ids[i])].objective)][pt[int64_t(i)].item<int64_t>()];
+    }
+    std::vector<int64_t> point_majority(n_obj, -1);
+    for (size_t o = 0; o < n_obj; ++o)
+        for (const auto& [t, n] : point_freq[o])
+            if (point_majority[o] < 0 || n > point_freq[o][point_majority[o]]) point_majority[o] = t;
     std::vector<int> majority(n_obj, -1);
     for (size_t o = 0; o < n_obj; ++o) {
         int best = -1;
@@ -248,8 +285,9 @@ json evaluate_pretraining(TorchPolicy& p, PretrainHead& head, const PretrainData
     for (int64_t begin = 0; begin < int64_t(data.questions.size()); begin += chunk) {
         std::vector<int64_t> ids;
         for (int64_t i = begin; i < std::min<int64_t>(begin + chunk, int64_t(data.questions.size())); ++i) ids.push_back(i);
-        const QuestionBatch qb = make_batch(data, ids, tok, p->c, norm, scale);
-        const Tensor out = answer(p, head, qb.batch.to(device)).to(torch::kCPU);
+        const QuestionBatch qb = make_batch(data, ids, tok, p->c, scale);
+        const Answers a = answer(p, head, qb.batch.to(device));
+        const Tensor out = a.out.to(torch::kCPU), point_guess = a.point.argmax(1).to(torch::kCPU);
         const Tensor guess = out.slice(1, 0, n_answers).argmax(1);
         for (size_t i = 0; i < ids.size(); ++i) {
             const PretrainQuestion& q = data.questions[size_t(ids[i])];
@@ -267,6 +305,12 @@ json evaluate_pretraining(TorchPolicy& p, PretrainHead& head, const PretrainData
                 }
                 error_cm[o] += 100 * std::sqrt(e);
                 chance_cm[o] += 100 * std::sqrt(c);
+                const int64_t target_token = qb.point[int64_t(i)].item<int64_t>();
+                if (target_token >= 0) {
+                    ++pointed[o];
+                    pointed_right[o] += point_guess[int64_t(i)].item<int64_t>() == target_token;
+                    chance_pointed[o] += point_majority[o] == target_token;
+                }
             }
         }
     }
@@ -277,7 +321,10 @@ json evaluate_pretraining(TorchPolicy& p, PretrainHead& head, const PretrainData
         if (!count[o]) continue;
         const bool position = n_pos[o] > 0;
         r[data.objectives[o]] = position ? json{{"questions", count[o]}, {"error_cm", error_cm[o] / count[o]},
-                                                {"chance_error_cm", chance_cm[o] / count[o]}}
+                                                {"chance_error_cm", chance_cm[o] / count[o]},
+                                                {"pointed", pointed[o]},
+                                                {"pointing_accuracy", pointed[o] ? pointed_right[o] / pointed[o] : 0.0},
+                                                {"chance_pointing_accuracy", pointed[o] ? chance_pointed[o] / pointed[o] : 0.0}}
                                          : json{{"questions", count[o]}, {"accuracy", correct[o] / count[o]},
                                                 {"chance_accuracy", chance_correct[o] / count[o]}};
     }
@@ -375,12 +422,13 @@ PretrainResult run_pretraining(const TrainConfig& cfg, const std::vector<std::st
     while (step < cfg.steps) {
         std::vector<int64_t> ids(size_t(cfg.batch_size));
         for (auto& i : ids) i = pick(rng);
-        QuestionBatch qb = make_batch(data, ids, tok, cfg.model, norm, scale);
+        QuestionBatch qb = make_batch(data, ids, tok, cfg.model, scale);
         qb.batch.patches = augment_patches(qb.batch.patches, cfg.model, cfg.data, rng);
         const double lr = learning_rate(cfg, step, cfg.steps);
         for (auto& g : optimizer.param_groups()) static_cast<torch::optim::AdamWOptions&>(g.options()).lr(lr);
-        const Tensor o = answer(policy, head, qb.batch.to(device));
-        const Loss l = loss_of(o, {qb.batch, qb.answer.to(device), qb.target.to(device), qb.is_position.to(device)}, n_answers);
+        const Answers o = answer(policy, head, qb.batch.to(device));
+        const Loss l = loss_of(o, {qb.batch, qb.answer.to(device), qb.target.to(device), qb.is_position.to(device), qb.point.to(device)},
+                               n_answers);
         optimizer.zero_grad();
         l.total.backward();
         std::vector<Tensor> params = optimizer.param_groups()[0].params();
@@ -391,12 +439,13 @@ PretrainResult run_pretraining(const TrainConfig& cfg, const std::vector<std::st
         trained_s = seconds_at_start + std::chrono::duration<double>(std::chrono::steady_clock::now() - t_run).count();
         if (step % cfg.log_every == 0 || step == cfg.steps) {
             json row = {{"step", step}, {"lr", lr}, {"loss", l.total.item<double>()}, {"answer_loss", l.answer.item<double>()},
-                        {"position_loss", l.position.item<double>()}, {"grad_norm", grad_norm}, {"seconds", trained_s}};
+                        {"position_loss", l.position.item<double>()}, {"point_loss", l.point.item<double>()}, {"grad_norm", grad_norm}, {"seconds", trained_s}};
             if (step % opt.eval_every == 0 || step == cfg.steps)
-                row["heldout"] = evaluate_pretraining(policy, head, heldout, data, vocab, norm, device);
+                row["heldout"] = evaluate_pretraining(policy, head, heldout, data, vocab, device);
             log << row.dump() << "\n" << std::flush;
-            if (opt.progress) spdlog::info("pretrain step {}/{} loss {:.4f} (answers {:.4f}, positions {:.4f})", step, cfg.steps,
-                                           l.total.item<double>(), l.answer.item<double>(), l.position.item<double>());
+            if (opt.progress)
+                spdlog::info("pretrain step {}/{} loss {:.4f} (answers {:.4f}, positions {:.4f}, pointing {:.4f})", step, cfg.steps,
+                             l.total.item<double>(), l.answer.item<double>(), l.position.item<double>(), l.point.item<double>());
         }
         if (step % cfg.checkpoint_every == 0) save_resume();
         if (((opt.stop_after >= 0 && step >= opt.stop_after) || stop_is_requested()) && step < cfg.steps) {
@@ -406,11 +455,13 @@ PretrainResult run_pretraining(const TrainConfig& cfg, const std::vector<std::st
         }
     }
     save_resume();
-    result.report = {{"heldout", evaluate_pretraining(policy, head, heldout, data, vocab, norm, device)},
+    result.report = {{"heldout", evaluate_pretraining(policy, head, heldout, data, vocab, device)},
                      {"train_scenes", data.scenes}, {"train_questions", data.questions.size()},
                      {"heldout_scenes", heldout.scenes}, {"heldout_questions", heldout.questions.size()},
                      {"steps", cfg.steps}, {"batch_size", cfg.batch_size}, {"training_seconds", trained_s},
                      {"target_mean", scale.mean}, {"target_std", scale.std}};
+    for (const auto& [name, file] : opt.report_sets)
+        result.report["sets"][name] = evaluate_pretraining(policy, head, PretrainData::load({file}, cfg.model), data, vocab, device);
     result.checkpoint = (out / "backbone.safetensors").string();
     policy->to(torch::kCPU);
     save_policy(policy, result.checkpoint, norm, vocab,

@@ -5,10 +5,12 @@
 //   // r.checkpoint: a `baseline` policy checkpoint whose backbone.* tensors (and vocabulary) are the pretrained
 //   // backbone; every variant loads them with `backbone_init: <checkpoint>`.
 //
-// The backbone reads the question as its instruction, the two cameras and the robot state (zeroed for the
-// `gripper` objective, whose answer is the state). A head - one learned query attending to the final layer's
-// rows, then an MLP - answers: logits over the answer words and a 3-D position (normalised per axis). The head is
-// pretraining's alone and is not part of the checkpoint the policies load.
+// The backbone reads the question as its instruction and the two cameras; its state row stays blank (the
+// normalised mean state) for every question, so the answers must come from the images. A head - one learned query attending to the final layer's
+// rows, then an MLP - answers: logits over the answer words and a 3-D position (normalised per axis); for the
+// position questions a linear scorer on each agentview token also points at the token that holds the target
+// (cross-entropy over the tokens). The head is pretraining's alone and is not part of the checkpoint the
+// policies load.
 #pragma once
 
 #include "model.h"
@@ -29,6 +31,7 @@ struct PretrainQuestion {
     int answer = -1;                 // index into answers; -1: a position question
     std::array<float, 3> target{};   // metres
     bool hide_state = false;
+    std::array<float, 2> point{-1.f, -1.f};  // agentview (column, row) fractions of the target; -1: none
 };
 
 // scenes (patch pixels, states) and questions of one or more pretrain-data files, decoded once into memory.
@@ -48,11 +51,14 @@ struct PretrainHeadImpl : torch::nn::Module {
     PretrainHeadImpl(const ModelConfig& c, int n_answers);
     // final-layer rows (B, n, d) with their key bias (B, 1, 1, n) -> (B, n_answers + 3)
     torch::Tensor forward(const torch::Tensor& rows, const torch::Tensor& key_bias);
+    // the agentview's final-layer visual rows (B, P, d) -> a logit per token (B, P): which one holds the target
+    torch::Tensor point_logits(const torch::Tensor& agentview_rows);
     int n_heads;
     torch::Tensor query;  // (1, 1, d)
-    torch::nn::LayerNorm ln{nullptr};
+    torch::nn::LayerNorm ln{nullptr}, ln_point{nullptr};
     CrossAttention pool{nullptr};
     Mlp mlp{nullptr};
+    torch::nn::Linear point{nullptr};
 };
 TORCH_MODULE(PretrainHead);
 
@@ -63,6 +69,8 @@ struct PretrainOptions {
     int64_t stop_after = -1;  // stop after this step, resumable
     bool progress = true;
     int eval_every = 500;     // steps per held-out evaluation (logged)
+    // more held-out sets for the final report, by name (e.g. the tasks' layouts under one perturbation)
+    std::vector<std::pair<std::string, std::string>> report_sets;
 };
 
 struct PretrainResult {
@@ -75,7 +83,7 @@ struct PretrainResult {
 // answering every question of that objective with the training set's most frequent answer / mean position.
 nlohmann::json evaluate_pretraining(TorchPolicy& policy, PretrainHead& head, const PretrainData& data,
                                     const PretrainData& train, const std::vector<std::string>& vocabulary,
-                                    const Normalization& norm, const torch::Device& device);
+                                    const torch::Device& device);
 
 PretrainResult run_pretraining(const TrainConfig& cfg, const std::vector<std::string>& train_files,
                                const std::vector<std::string>& heldout_files, const PretrainOptions& options);
