@@ -3,6 +3,7 @@
 #include "dataset.h"
 #include "env.h"
 #include "perturb.h"
+#include "pretrain_data.h"
 #include "tasks.h"
 #include "tool_run.h"
 
@@ -158,6 +159,26 @@ TEST_F(SimTools, ManifestWritesTheLibrarysInstancesAndRenderFindsOne) {
     const ToolRun none = run_tool(sim + " render --manifest " + file + " --instance nope --out " + path("g"));
     EXPECT_EQ(none.status, 1);
     EXPECT_NE(none.out.find("no instance nope in " + file), std::string::npos) << none.out;
+}
+
+TEST_F(SimTools, PretrainDataWritesWhatTheLibraryWrites) {
+    const ToolRun r = run_tool(sim + " pretrain-data --scenes 3 --seed 5 --size 16 --source tasks:camera --out " + path("cli.hdf5"));
+    ASSERT_EQ(r.status, 0) << r.out;
+    EXPECT_NE(r.out.find("3 scenes"), std::string::npos) << r.out;
+    Env env(16);
+    write_pretrain_data(env, path("lib.hdf5"), 3, 5, "tasks:camera");
+    auto bytes = [](const std::string& file, const std::string& name) {
+        H5::H5File f(file, H5F_ACC_RDONLY);
+        H5::DataSet ds = f.openDataSet(name);
+        std::vector<uint8_t> out(ds.getSpace().getSimpleExtentNpoints());
+        ds.read(out.data(), H5::PredType::NATIVE_UINT8);
+        return out;
+    };
+    EXPECT_EQ(bytes(path("cli.hdf5"), "agentview"), bytes(path("lib.hdf5"), "agentview"));
+    EXPECT_EQ(bytes(path("cli.hdf5"), "questions"), bytes(path("lib.hdf5"), "questions"));
+    const ToolRun bad = run_tool(sim + " pretrain-data --scenes 2 --source tasks:language --out " + path("x.hdf5"));
+    EXPECT_EQ(bad.status, 1) << bad.out;
+    EXPECT_NE(bad.out.find("language"), std::string::npos) << bad.out;
 }
 
 }  // namespace
