@@ -268,8 +268,10 @@ TEST(TrainConfigs, EveryVariantBuildsTheArchitectureItsNameSays) {
         const auto steps = cfg.stage_steps();
         EXPECT_EQ(std::accumulate(steps.begin(), steps.end(), int64_t(0)), cfg.steps);
         if (want.size() == 2) {
-            // the paper's 10K + 20K split everywhere but the shipped recipe's budget (docs/results.md: 4K + 6K)
-            const double first = entry.path().filename() == "default.yaml" ? 0.4 : 1.0 / 3.0;
+            // the paper's 10K + 20K split everywhere but the shipped recipe's budget (docs/results.md: 4K + 6K),
+            // which its pretrained-backbone lever keeps
+            const auto name = entry.path().filename();
+            const double first = name == "default.yaml" || name == "recipe_pretrained.yaml" ? 0.4 : 1.0 / 3.0;
             EXPECT_NEAR(double(steps[0]) / double(cfg.steps), first, 1e-3);
         }
         for (size_t k = 0; k < want.size(); ++k) {

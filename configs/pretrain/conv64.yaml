@@ -5,7 +5,7 @@ variant: pretrain
 stages:
   - {name: pretrain, conditioning: baseline}
 model_config: configs/models/conv64.yaml
-steps: 6000
+steps: 4500
 batch_size: 64
 lr: 1.0e-3
 weight_decay: 0.01
