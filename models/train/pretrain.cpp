@@ -247,27 +247,27 @@ json evaluate_pretraining(TorchPolicy& p, PretrainHead& head, const PretrainData
     std::vector<double> correct(n_obj), error_cm(n_obj), chance_correct(n_obj), chance_cm(n_obj), pointed_right(n_obj),
         chance_pointed(n_obj);
     std::vector<int> count(n_obj), pointed(n_obj);
-    // chance: the training set's most frequent answer per objective, or its mean position
+    // chance: the best constant answer on the evaluated set itself - its most frequent answer per objective, its
+    // mean position, its most frequent target token (a bound no input-blind model can beat)
     std::vector<std::map<int, int>> freq(n_obj);
     std::vector<std::array<double, 3>> mean_pos(n_obj);
     std::vector<int> n_pos(n_obj);
-    for (const auto& q : train.questions) {
+    for (const auto& q : data.questions) {
         if (q.answer >= 0) ++freq[size_t(q.objective)][q.answer];
         else {
             ++n_pos[size_t(q.objective)];
             for (int k = 0; k < 3; ++k) mean_pos[size_t(q.objective)][size_t(k)] += q.target[size_t(k)];
         }
     }
-    // pointing chance: the training set's most frequent target token per objective
     std::vector<std::map<int64_t, int>> point_freq(n_obj);
-    for (int64_t begin = 0; begin < int64_t(train.questions.size()); begin += 4096) {
+    for (int64_t begin = 0; begin < int64_t(data.questions.size()); begin += 4096) {
         std::vector<int64_t> ids;
-        for (int64_t i = begin; i < std::min<int64_t>(begin + 4096, int64_t(train.questions.size())); ++i)
-            if (train.questions[size_t(i)].answer < 0) ids.push_back(i);
+        for (int64_t i = begin; i < std::min<int64_t>(begin + 4096, int64_t(data.questions.size())); ++i)
+            if (data.questions[size_t(i)].answer < 0) ids.push_back(i);
         if (ids.empty()) continue;
-        const Tensor pt = make_batch(train, ids, tok, p->c, scale).point;
+        const Tensor pt = make_batch(data, ids, tok, p->c, scale).point;
         for (size_t i = 0; i < ids.size(); ++i)
-            if (pt[int64_t(i)].item<int64_t>() >= 0) ++point_freq[size_t(train.questions[size_t(ids[i])].objective)][pt[int64_t(i)].item<int64_t>()];
+            if (pt[int64_t(i)].item<int64_t>() >= 0) ++point_freq[size_t(data.questions[size_t(ids[i])].objective)][pt[int64_t(i)].item<int64_t>()];
     }
     std::vector<int64_t> point_majority(n_obj, -1);
     for (size_t o = 0; o < n_obj; ++o)

@@ -79,8 +79,9 @@ struct PretrainResult {
     bool stopped = false;
 };
 
-// per objective on `data`: accuracy (classification) or mean error in cm (positions), with the chance level of
-// answering every question of that objective with the training set's most frequent answer / mean position.
+// per objective on `data`: accuracy (classification) or mean error in cm and pointing accuracy (positions), with
+// the chance level of the best constant answer on `data` itself (its most frequent answer, mean position, most
+// frequent token). `train` gives the position normalisation.
 nlohmann::json evaluate_pretraining(TorchPolicy& policy, PretrainHead& head, const PretrainData& data,
                                     const PretrainData& train, const std::vector<std::string>& vocabulary,
                                     const torch::Device& device);
