@@ -193,7 +193,6 @@ PretrainData PretrainData::load(const std::vector<std::string>& files, const Mod
                 pq.answer = q["answer"];
                 if (pq.answer >= int(answers.size())) throw Error(path + ": an answer index is out of range");
                 pq.target = q["target"].get<std::array<float, 3>>();
-                pq.hide_state = q["hide_state"];
                 pq.point = q.value("point", std::array<float, 2>{-1.f, -1.f});
                 d.questions.push_back(pq);
             }
@@ -374,16 +373,11 @@ PretrainResult run_pretraining(const TrainConfig& cfg, const std::vector<std::st
     policy->to(device);
     head->to(device);
     // only the backbone and the head learn; the expert's parameters stay at their initialisation
-    std::vector<Tensor> decay, no_decay;
+    std::vector<Tensor> trained;
     for (auto& item : policy->named_parameters())
-        if (item.key().rfind("backbone.", 0) == 0) (item.value().dim() >= 2 ? decay : no_decay).push_back(item.value());
-    for (auto& t : head->parameters()) (t.dim() >= 2 ? decay : no_decay).push_back(t);
-    std::vector<torch::optim::OptimizerParamGroup> groups;
-    groups.emplace_back(decay, std::make_unique<torch::optim::AdamWOptions>(
-                                   torch::optim::AdamWOptions(cfg.lr).betas({cfg.beta1, cfg.beta2}).weight_decay(cfg.weight_decay)));
-    groups.emplace_back(no_decay, std::make_unique<torch::optim::AdamWOptions>(
-                                      torch::optim::AdamWOptions(cfg.lr).betas({cfg.beta1, cfg.beta2}).weight_decay(0.0)));
-    torch::optim::AdamW optimizer(std::move(groups), torch::optim::AdamWOptions(cfg.lr));
+        if (item.key().rfind("backbone.", 0) == 0) trained.push_back(item.value());
+    for (auto& t : head->parameters()) trained.push_back(t);
+    torch::optim::AdamW optimizer(adamw_groups(trained, cfg), torch::optim::AdamWOptions(cfg.lr));
 
     const fs::path out(opt.out_dir), resume = out / "resume";
     fs::create_directories(resume);
@@ -431,9 +425,7 @@ PretrainResult run_pretraining(const TrainConfig& cfg, const std::vector<std::st
                                n_answers);
         optimizer.zero_grad();
         l.total.backward();
-        std::vector<Tensor> params = optimizer.param_groups()[0].params();
-        for (auto& t : optimizer.param_groups()[1].params()) params.push_back(t);
-        const double grad_norm = torch::nn::utils::clip_grad_norm_(params, cfg.grad_clip);
+        const double grad_norm = torch::nn::utils::clip_grad_norm_(trained, cfg.grad_clip);
         if (std::isfinite(l.total.item<double>()) && std::isfinite(grad_norm)) optimizer.step();
         ++step;
         trained_s = seconds_at_start + std::chrono::duration<double>(std::chrono::steady_clock::now() - t_run).count();

@@ -30,7 +30,6 @@ struct PretrainQuestion {
     std::string text;
     int answer = -1;                 // index into answers; -1: a position question
     std::array<float, 3> target{};   // metres
-    bool hide_state = false;
     std::array<float, 2> point{-1.f, -1.f};  // agentview (column, row) fractions of the target; -1: none
 };
 

@@ -41,19 +41,12 @@ std::vector<std::string> checkpoint_vocabulary(const Checkpoint& ck) {
     return metadata_json(ck, "vocabulary").get<std::vector<std::string>>();
 }
 
-// parameters with requires_grad, split into decayed matrices and undecayed vectors (biases, norms)
+// parameters with requires_grad
 std::vector<torch::optim::OptimizerParamGroup> param_groups(TorchPolicy& p, const TrainConfig& cfg) {
-    std::vector<torch::Tensor> decay, no_decay;
+    std::vector<torch::Tensor> trained;
     for (auto& t : p->parameters())
-        if (t.requires_grad()) (t.dim() >= 2 ? decay : no_decay).push_back(t);
-    std::vector<torch::optim::OptimizerParamGroup> groups;
-    auto opts = [&](double wd) {
-        return std::make_unique<torch::optim::AdamWOptions>(
-            torch::optim::AdamWOptions(cfg.lr).betas({cfg.beta1, cfg.beta2}).weight_decay(wd));
-    };
-    groups.emplace_back(decay, opts(cfg.weight_decay));
-    groups.emplace_back(no_decay, opts(0.0));
-    return groups;
+        if (t.requires_grad()) trained.push_back(t);
+    return adamw_groups(trained, cfg);
 }
 
 struct ResumeState {
@@ -62,6 +55,19 @@ struct ResumeState {
 };
 
 }  // namespace
+
+std::vector<torch::optim::OptimizerParamGroup> adamw_groups(const std::vector<torch::Tensor>& params, const TrainConfig& cfg) {
+    std::vector<torch::Tensor> decay, no_decay;
+    for (const auto& t : params) (t.dim() >= 2 ? decay : no_decay).push_back(t);
+    auto opts = [&](double wd) {
+        return std::make_unique<torch::optim::AdamWOptions>(
+            torch::optim::AdamWOptions(cfg.lr).betas({cfg.beta1, cfg.beta2}).weight_decay(wd));
+    };
+    std::vector<torch::optim::OptimizerParamGroup> groups;
+    groups.emplace_back(decay, opts(cfg.weight_decay));
+    groups.emplace_back(no_decay, opts(0.0));
+    return groups;
+}
 
 void request_stop() { stop_requested = true; }
 bool stop_is_requested() { return stop_requested; }

@@ -49,6 +49,9 @@ struct TrainResult {
 // (the paper's Stage 2 start).
 TorchPolicy build_stage_model(const TrainConfig& cfg, int stage, int vocab_size, TorchPolicy* previous);
 
+// AdamW groups of the config's betas: matrices decayed by weight_decay, vectors (biases, norms) not decayed.
+std::vector<torch::optim::OptimizerParamGroup> adamw_groups(const std::vector<torch::Tensor>& params, const TrainConfig& cfg);
+
 // peak lr * linear warm-up, then cosine decay to min_lr_ratio * lr over the stage.
 double learning_rate(const TrainConfig& cfg, int64_t step, int64_t stage_steps);
 
