@@ -8,6 +8,7 @@
 
 #include <cmath>
 #include <cstring>
+#include <optional>
 #include <stdexcept>
 
 namespace lit::sim {
@@ -129,14 +130,52 @@ void slip(Env& env, const Task& task, const Object& obj, Rng& rng) {
     }
 }
 
+// the driver plans until the drawn step, the expert from then on (Takeover)
+class TakeoverPlanner : public Planner {
+public:
+    TakeoverPlanner(ExpertPlanner& expert, const Takeover& t, uint64_t seed)
+        : expert_(expert), driver_(*t.driver), t_(t), draws_(seed ^ 0x7a4e0fe5ull) {}
+    void reset(const Episode& ep) override {
+        expert_.reset(ep);
+        driver_.reset(ep);
+        const int chunks = int(t_.horizon * ep.task->max_steps) / t_.exec;
+        switch_at_ = t_.exec * draws_.below(chunks + 1);
+        steps_ = 0;
+        expert_on_ = false;
+    }
+    std::vector<Action> plan(const Obs& obs, const std::string& instruction) override {
+        if (!expert_on_ && steps_ >= switch_at_) expert_.take_over(), expert_on_ = true;
+        if (expert_on_) return expert_.plan(obs, instruction);
+        std::vector<Action> chunk = driver_.plan(obs, instruction);
+        chunk.resize(std::min<size_t>(chunk.size(), size_t(t_.exec)));
+        steps_ += int(chunk.size());
+        return chunk;
+    }
+    bool expert_on() const { return expert_on_; }
+
+private:
+    ExpertPlanner& expert_;
+    Planner& driver_;
+    const Takeover& t_;
+    Rng draws_;
+    int switch_at_ = 0, steps_ = 0;
+    bool expert_on_ = false;
+};
+
 }  // namespace
 
-int collect_demos(Env& env, const Task& task, int demos, uint64_t seed, DatasetWriter& writer, double slip_prob) {
+int collect_demos(Env& env, const Task& task, int demos, uint64_t seed, DatasetWriter& writer, double slip_prob,
+                  const Takeover* takeover) {
     ExpertPlanner expert(env, seed);
+    std::optional<TakeoverPlanner> mixed;
+    if (takeover) mixed.emplace(expert, *takeover, seed);
+    Planner& planner = mixed ? static_cast<Planner&>(*mixed) : expert;
+    const int n_exec = mixed ? takeover->exec : 1;
     Rng slips(seed ^ 0x5eed51195ull);
     Demo d;
     float last_grip = -1;
     auto record = [&](const Obs& o, const Action& a) {
+        if (mixed && !mixed->expert_on()) return;  // the driver's own steps are not demonstrations
         d.obs.push_back(o);
         d.actions.push_back(a);
         d.states.push_back(env.full_state());
@@ -146,11 +185,13 @@ int collect_demos(Env& env, const Task& task, int demos, uint64_t seed, DatasetW
             if (const Object* obj = object_under_gripper(env, task)) slip(env, task, *obj, slips);
         last_grip = a[6];
     };
+    const size_t min_steps = mixed ? size_t(takeover->min_steps) : 1;
     int attempt = 0;
     for (int kept = 0; kept < demos && attempt < 3 * demos; ++attempt) {
         d.clear();
         last_grip = -1;
-        if (!run_episode(env, make_episode(task, seed * 1000003ull + uint64_t(attempt)), expert, 1, record).success) continue;
+        const Episode ep = make_episode(task, seed * 1000003ull + uint64_t(attempt));
+        if (!run_episode(env, ep, planner, n_exec, record).success || d.obs.size() < min_steps) continue;
         writer.add(d);
         ++kept;
     }

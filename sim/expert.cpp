@@ -17,6 +17,8 @@ constexpr int min_grip_steps = 2, max_grip_steps = 12;
 // fingers at rest this closed hold nothing (a cube or cylinder stops them near 0.02-0.025): open, rise, try again
 constexpr double empty_grip = 0.037;
 constexpr int max_regrasps = 3;  // per goal
+constexpr double held_grip = 0.01;  // fingers closed past this may hold something (take_over)
+constexpr double low_grip = 0.06;   // a grip point below this height (m above the table) is among the objects
 
 double wrap_quarter(double yaw) {  // a cube looks the same every 90 degrees
     return yaw - M_PI / 2 * std::round(yaw / (M_PI / 2));
@@ -34,6 +36,37 @@ void ExpertPlanner::reset(const Episode& ep) {
     hover_h_ = rng_.uniform(0.06, 0.1);
     carry_h_ = rng_.uniform(0.06, 0.1);
     next(Phase::hover);
+}
+
+void ExpertPlanner::take_over() {
+    goal_ = 0;
+    while (goal_ < task_->goals.size() && goal_met(env_, *task_, task_->goals[goal_])) ++goal_;
+    regrasps_ = 0;
+    regrasp_ = false;
+    if (goal_ == task_->goals.size()) return next(Phase::done);
+    const Goal& g = task_->goals[goal_];
+    const Object& obj = task_->object(g.object);
+    const float fingers = env_.observe_state().gripper[0];
+    if (fingers < held_grip) {  // open (or nearly): go for the object
+        const auto grip = env_.observe_state().ee_pos;
+        const Pose p = env_.object_pose(g.object);
+        next(Phase::hover);  // draws this grasp's offsets and yaw
+        if (std::hypot(grip[0] - p.pos[0], grip[1] - p.pos[1]) < reach_tol * 2 && grip[2] < p.pos[2] + hover_h_)
+            next(Phase::descend);  // already above it, on the way down
+        else if (grip[2] < low_grip)
+            regrasp_ = true, next(Phase::retreat);  // down among the objects: rise before crossing the table
+        return;
+    }
+    if (env_.touches_gripper(g.object)) {  // the goal's object is in the fingers: lift it, or carry it on
+        const Pose p = env_.object_pose(g.object);
+        const bool lifted = p.pos[2] - obj.half_height() > 0.01;
+        next(lifted ? Phase::carry : Phase::lift);
+        grip_to_bottom_ = env_.observe_state().ee_pos[2] - (p.pos[2] - obj.half_height());
+        return;
+    }
+    // closed on nothing or on another object: let go, rise, then the goal from above
+    regrasp_ = true;
+    next(Phase::open);
 }
 
 void ExpertPlanner::next(Phase p) {

@@ -4,6 +4,9 @@
 // hover and carry heights, grasp and place offsets and a little action noise. Closing and opening last until
 // the fingers come to rest: the demonstrations never wait in place. A grasp that closes on nothing is opened,
 // retreated from and tried again (collection makes such misses: collect_demos' slips).
+//
+// take_over() hands it an episode in progress (a policy's, for takeover demonstrations): it goes on from the
+// first unmet goal and from whatever the gripper holds.
 #pragma once
 
 #include "eval.h"
@@ -15,6 +18,8 @@ public:
     ExpertPlanner(const Env& env, uint64_t seed) : env_(env), seed_(seed) {}
     void reset(const Episode& ep) override;
     std::vector<Action> plan(const Obs& obs, const std::string& instruction) override;
+    // after reset(ep) and some steps by another planner: carry on from the episode's state now
+    void take_over();
 
 private:
     enum class Phase { hover, descend, close, lift, carry, lower, open, retreat, done };

@@ -1,5 +1,6 @@
 // lit-sim: the LIBERO-style tabletop benchmark.
 //   lit-sim collect    --suite all --demos 50 --out data/sim        scripted demonstrations, LIBERO-layout HDF5
+//                      [--takeover CKPT]                             ... from states a policy reaches
 //   lit-sim manifest   --per-level 1 --out configs/sim_perturb.json  perturbation instances (seven dimensions)
 //   lit-sim eval-local --checkpoint m.safetensors [--manifest M]     in-process evaluation with lit::Policy
 //   lit-sim eval       --manifest M [--vendor cyclone]               the same episodes through lit-server (DDS builds)
@@ -29,6 +30,7 @@
 #include <set>
 #include <csignal>
 #include <algorithm>
+#include <optional>
 #include <thread>
 
 namespace fs = std::filesystem;
@@ -51,6 +53,9 @@ struct CollectArgs {
     int demos = 50, size = 128, jobs = 2;
     uint64_t seed = 0;
     double slip_prob = 0.25;
+    std::string takeover;  // a checkpoint that drives each attempt until the expert takes over
+    int takeover_exec = 4;
+    double takeover_horizon = 0.4;
 };
 
 void collect(const CollectArgs& a) {
@@ -60,15 +65,24 @@ void collect(const CollectArgs& a) {
     std::mutex print;
     auto t0 = std::chrono::steady_clock::now();
     std::atomic<long> steps{0};
+    std::shared_ptr<const lit::Policy> policy;
+    std::string version;
+    if (!a.takeover.empty()) policy = lit::Policy::load(a.takeover), version = lit::content_hash(a.takeover);
     auto worker = [&] {
         Env env(a.size);
+        std::optional<PolicyPlanner> driver;
+        if (policy) driver.emplace(policy, version);
+        const Takeover takeover{driver ? &*driver : nullptr, a.takeover_exec, a.takeover_horizon};
         for (size_t i; (i = next++) < tasks.size();) {
             const Task& t = *tasks[i];
             json env_args = {{"env_name", "lit-sim"}, {"type", "mujoco"},
                              {"env_kwargs", {{"camera_heights", a.size}, {"camera_widths", a.size}, {"control_freq", control_hz},
                                              {"camera_names", {"agentview", "robot0_eye_in_hand"}}, {"seed", a.seed}}}};
+            if (driver)
+                env_args["takeover"] = {{"checkpoint", version}, {"exec", a.takeover_exec},
+                                        {"horizon", a.takeover_horizon}};
             DatasetWriter w((fs::path(a.out) / (t.name + "_demo.hdf5")).string(), t, env_args);
-            int attempts = collect_demos(env, t, a.demos, a.seed, w, a.slip_prob);
+            int attempts = collect_demos(env, t, a.demos, a.seed, w, a.slip_prob, driver ? &takeover : nullptr);
             steps += w.steps();
             std::lock_guard lock(print);
             std::printf("%-34s %d demos kept of %d attempts\n", t.name.c_str(), w.demos(), attempts);
@@ -349,6 +363,17 @@ int main(int argc, char** argv) {
         ->capture_default_str()
         ->check(CLI::Range(0.0, 1.0));
     c->add_option("--jobs", ca.jobs, "tasks collected in parallel")->capture_default_str();
+    c->add_option("--takeover", ca.takeover,
+                  "checkpoint that drives each attempt for a drawn number of steps before the expert takes over; "
+                  "only the expert's steps are recorded (DAgger-style data from the policy's own states)")
+        ->check(CLI::ExistingFile);
+    c->add_option("--takeover-exec", ca.takeover_exec, "actions executed per policy chunk")
+        ->capture_default_str()
+        ->check(CLI::Range(1, 64));
+    c->add_option("--takeover-horizon", ca.takeover_horizon,
+                  "the switch step is drawn uniformly up to this fraction of the task's max_steps")
+        ->capture_default_str()
+        ->check(CLI::Range(0.0, 1.0));
 
     std::string m_suite = "all", m_out = "configs/sim_perturb.json";
     int m_per_level = 1;

@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <filesystem>
 
 namespace {
@@ -144,6 +145,56 @@ TEST(SimDataset, SlipsTeachRegrasping) {
         EXPECT_GE(empty_closes, 1) << "demo " << i;
     }
     f.close();
+    fs::remove_all(dir);
+}
+
+// a driver climbing straight up with the gripper open, for takeover collection
+struct Climber : Planner {
+    int calls = 0;
+    static constexpr Action up{0, 0, 1, 0, 0, 0, -1};
+    void reset(const Episode&) override {}
+    std::vector<Action> plan(const Obs&, const std::string&) override {
+        ++calls;
+        return std::vector<Action>(8, up);
+    }
+};
+
+// takeover demonstrations: the driver's steps run but are not recorded; the expert's, from wherever the driver
+// left the robot, are (the first recorded states start higher than any plain demonstration's)
+TEST(SimDataset, TakeoverRecordsOnlyTheExpertsSteps) {
+    fs::path dir = fs::temp_directory_path() / ("lit_sim_ds_takeover_" + std::to_string(::getpid()));
+    fs::create_directories(dir);
+    const Task& task = find_task("goal_red_cube_bowl");
+    Climber climber;
+    const Takeover takeover{&climber, 4, 0.1, 8};  // switch within the first 30 steps
+    auto first_heights = [&](const std::string& path, const Takeover* t) {
+        {
+            Env env(16);
+            DatasetWriter w(path, task, {{"env_name", "lit-sim"}});
+            collect_demos(env, task, 4, 0, w, 0.0, t);
+            EXPECT_EQ(w.demos(), 4);
+        }
+        H5::H5File f(path, H5F_ACC_RDONLY);
+        std::vector<float> z;
+        for (int i = 0; i < 4; ++i) {
+            H5::Group demo = f.openGroup("data/demo_" + std::to_string(i));
+            const hsize_t T = dims(demo.openDataSet("actions"))[0];
+            std::vector<float> act(T * 7), pos(T * 3);
+            demo.openDataSet("actions").read(act.data(), H5::PredType::NATIVE_FLOAT);
+            demo.openGroup("obs").openDataSet("ee_pos").read(pos.data(), H5::PredType::NATIVE_FLOAT);
+            for (hsize_t s = 0; s < T; ++s)
+                EXPECT_FALSE(std::equal(Climber::up.begin(), Climber::up.end(), &act[s * 7])) << "demo " << i << " step " << s;
+            z.push_back(pos[2]);
+        }
+        return z;
+    };
+    const auto plain = first_heights((dir / "plain.hdf5").string(), nullptr);
+    const auto taken = first_heights((dir / "takeover.hdf5").string(), &takeover);
+    EXPECT_GT(climber.calls, 0);
+    const float highest_plain = *std::max_element(plain.begin(), plain.end());
+    int raised = 0;
+    for (float z : taken) raised += z > highest_plain + 0.02f;
+    EXPECT_GE(raised, 2);  // the climber ran 4-28 steps before the expert took over, in most attempts
     fs::remove_all(dir);
 }
 

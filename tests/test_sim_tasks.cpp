@@ -174,6 +174,79 @@ struct ExpertUntil : Planner {
     }
 };
 
+// `first` plans until `when` holds, then a fresh expert (another seed: another style) takes the episode over
+struct Handover : Planner {
+    Planner& first;
+    ExpertPlanner second;
+    const Env& env;
+    std::function<bool(const Env&)> when;
+    bool handed = false;
+    std::vector<Action> after;  // the second expert's actions
+    Handover(const Env& e, Planner& f, std::function<bool(const Env&)> w) : first(f), second(e, 9), env(e), when(std::move(w)) {}
+    void reset(const Episode& ep) override {
+        first.reset(ep);
+        second.reset(ep);
+        handed = false;
+        after.clear();
+    }
+    std::vector<Action> plan(const Obs& obs, const std::string& instruction) override {
+        if (!handed && when(env)) second.take_over(), handed = true;
+        if (!handed) return first.plan(obs, instruction);
+        std::vector<Action> a = second.plan(obs, instruction);
+        after.insert(after.end(), a.begin(), a.end());
+        return a;
+    }
+};
+
+// take_over goes on from the episode as it is: it keeps a lifted object closed in the fingers, lets go of a wrong
+// object or of nothing before grasping, and skips a goal already met
+TEST(Expert, TakesOverWhereverTheEpisodeIs) {
+    const Task& t = find_task("goal_red_cube_plate");
+    const Episode ep = make_episode(t, 21);
+    Env env(0);
+    env.load(ep.scene);
+    const double rest_z = env.object_pose("red_cube").pos[2];
+    auto held_up = [rest_z](const char* name) {
+        return [name, rest_z](const Env& e) { return e.object_pose(name).pos[2] > rest_z + 0.03 && e.touches_gripper(name); };
+    };
+    const Action closed_still{0, 0, 0, 0, 0, 0, 1};
+    Task other = t;
+    other.goals = {{"blue_cube", "bowl"}};
+    struct Case {
+        std::string name;
+        std::unique_ptr<Planner> first;
+        std::function<bool(const Env&)> when;
+        float first_grip;  // the taking-over expert's first gripper command: +1 keeps closed, -1 opens
+    };
+    Case cases[3];
+    cases[0] = {"the goal's cube lifted", std::make_unique<ExpertPlanner>(env, 3), held_up("red_cube"), 1.f};
+    cases[1] = {"closed on nothing", std::make_unique<ExpertUntil>(env, [](const Env&) { return true; }, closed_still),
+                [](const Env& e) { return e.observe_state().gripper[0] > 0.037f; }, -1.f};
+    cases[2] = {"another cube lifted", std::make_unique<ExpertUntil>(env, [](const Env&) { return false; }, closed_still, &other),
+                held_up("blue_cube"), -1.f};
+    for (auto& c : cases) {
+        Handover h(env, *c.first, c.when);
+        EpisodeResult r = run_episode(env, ep, h, 1);
+        ASSERT_TRUE(h.handed) << c.name;
+        EXPECT_TRUE(r.success) << c.name;
+        ASSERT_FALSE(h.after.empty()) << c.name;
+        EXPECT_EQ(h.after[0][6], c.first_grip) << c.name;
+    }
+    // long task, first goal met by another expert: the second goal's object next, the first left where it is
+    const Task& lt = find_task("long_red_bowl_blue_plate");
+    const Episode lep = make_episode(lt, 22);
+    ExpertPlanner first(env, 4);
+    const Goal g0 = lt.goals[0];
+    Handover h(env, first, [&](const Env& e) { return goal_met(e, lt, g0); });
+    bool first_object_touched_after = false;
+    EpisodeResult r = run_episode(env, lep, h, 1, [&](const Obs&, const Action&) {
+        first_object_touched_after = first_object_touched_after || (h.handed && env.touches_gripper(g0.object));
+    });
+    ASSERT_TRUE(h.handed);
+    EXPECT_TRUE(r.success);
+    EXPECT_FALSE(first_object_touched_after);
+}
+
 // the failure report names the first stage the goal never passed; each case stops the expert at another stage
 TEST(SimTasks, FailureStageIsTheFirstStageTheGoalNeverPassed) {
     Task t = find_task("goal_red_cube_plate");

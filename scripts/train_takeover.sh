@@ -1,0 +1,65 @@
+#!/usr/bin/env bash
+# A takeover round (DAgger's first round, the scripted expert as the teacher) on top of a policy: the policy
+# drives each collection attempt for a drawn 0-40% of the task's steps, the expert takes over from wherever the
+# episode is, and only the expert's steps are kept (lit-sim collect --takeover). Then Stage 2 continues from the
+# policy on its demonstrations plus these (configs/train/default_takeover.yaml), and the candidate and the policy
+# are evaluated side by side through lit-server on the decision protocol of configs/eval/protocol.md
+# ("Takeover demonstrations"). Every step resumes: run it again after an interruption.
+#   POLICY      the policy that drives (default models/default.safetensors; the config's init must match it)
+#   DEMOS       its own demonstrations (default data/sim64x50_regrasp, collected as scripts/train_default.sh does)
+#   TAKEOVER    output directory of the takeover demonstrations (default data/sim64x50_takeover)
+#   RUN         training run directory (default runs/default_takeover)
+#   STOP_AFTER  stop training after global step N; NPROC, THREADS as in scripts/train_default.sh
+set -euo pipefail
+cd "$(dirname "$0")/.."
+policy=${POLICY:-models/default.safetensors}
+demos=${DEMOS:-data/sim64x50_regrasp}
+takeover=${TAKEOVER:-data/sim64x50_takeover}
+run=${RUN:-runs/default_takeover}
+bin=${BIN:-build}
+[ -x "$bin/models/train/lit-train" ] && [ -x "$bin/sim/lit-sim" ] || bash scripts/build.sh
+
+# 1. demonstrations, one process per task, two at a time; a task's file counts once it is marked done
+collect_task() {  # OUT SEED TASK [collect flags]
+  [ -f "$1/$3.done" ] && return 0
+  OMP_NUM_THREADS=1 "$BIN_DIR/sim/lit-sim" collect --task "$3" --size 64 --jobs 1 --seed "$2" --out "$1" "${@:4}" \
+    > "$1/$3.log" 2>&1 && touch "$1/$3.done"
+}
+export -f collect_task
+export BIN_DIR=$bin
+collect_all() {  # OUT SEED [collect flags]
+  mkdir -p "$1"
+  "$bin/sim/lit-sim" tasks --suite all | xargs -P 2 -I{} bash -c 'collect_task "$@"' _ "$1" "$2" {} "${@:3}"
+  for t in $("$bin/sim/lit-sim" tasks --suite all); do
+    [ -f "$1/$t.done" ] || { echo "collecting $t failed: $1/$t.log"; exit 1; }
+  done
+}
+collect_all "$demos" 0 --demos 50
+collect_all "$takeover" 3 --demos 30 --takeover "$policy" --takeover-exec 4 --takeover-horizon 0.4
+
+# 2. Stage 2 continued from the policy on both sets; resumable, skipped once finished
+if [ ! -f "$run/model.safetensors" ]; then
+  resume=() stop=()
+  [ -f "$run/resume/state.json" ] && resume=(--resume)
+  [ -n "${STOP_AFTER:-}" ] && stop=(--stop-after "$STOP_AFTER")
+  set +e
+  "$bin/models/train/lit-train" train --config configs/train/default_takeover.yaml --data "$demos"/*.hdf5 \
+    "$takeover"/*.hdf5 --out "$run" --threads "${THREADS:-1}" --nproc "${NPROC:-2}" --no-progress "${resume[@]}" "${stop[@]}"
+  rc=$?
+  set -e
+  if [ $rc -eq 130 ]; then echo "training stopped; run $0 again to continue"; exit 0; fi
+  [ $rc -eq 0 ] || exit $rc
+fi
+
+# 3. the decision protocol: candidate and policy on the same 80 episodes through one lit-server
+domain=${DOMAIN:-77}
+repo=$(mktemp -d)
+OMP_NUM_THREADS=1 "$bin/server/lit-server" --config configs/server.yaml --domain "$domain" --repository "$repo" \
+  --http-port 0 --model candidate="$run/model.safetensors" --model policy="$policy" --log-level warn &
+server=$!
+trap 'kill -TERM $server 2>/dev/null; wait $server 2>/dev/null; rm -rf "$repo"' EXIT
+for m in policy candidate; do
+  "$bin/sim/lit-sim" eval --domain "$domain" --model "$m" --suite all --episodes 5 --seed 1 --exec 4 --size 64 \
+    --jobs 2 --out "$run/decision_$m"
+done
+python3 scripts/compare_evals.py "$run/decision_policy.jsonl" "$run/decision_candidate.jsonl"
