@@ -27,6 +27,9 @@ limits:                       # checked on arrival, before any decoding: INVALID
   max_image_bytes: 4194304      # per camera, encoded or raw
   max_image_side: 1024          # width and height of a raw RGB8 image
   max_images: 8
+duplicates:                   # a resent (client_id, request_id) is never computed twice (docs/serving.md)
+  window_ms: 10000            # answered from the first reply this long after it; 0: off (every copy computed)
+  capacity: 4096              # requests remembered at most; the oldest answered are forgotten first
 http:                         # /healthz, /readyz, /metrics (Prometheus), /v1/models (docs/serving.md)
   address: 127.0.0.1          # 0.0.0.0 to be scraped from other hosts
   port: 8090                  # 0: off; each server on a host needs its own

@@ -12,12 +12,15 @@
 int main(int argc, char** argv) {
     CLI::App app{"lit-server: serve LIT policies over DDS"};
     std::string http_address, engine_threads, config, vendor, fastdds_profiles, cyclone_config, security_enclave, repository, server_id, log_level = "info";
-    std::vector<std::string> models;
+    std::vector<std::string> models, sets;
     std::string websocket_address;
     int domain = -1, max_batch = 0, max_queue = 0, instances = 0, http_port = -1, websocket_port = -1;
-    int64_t max_delay_us = -1;
+    int64_t max_delay_us = -1, duplicate_window_ms = -1;
     bool watch = false;
     app.add_option("--config", config, "server YAML (configs/server.yaml)");
+    app.add_option("--set", sets,
+                   "KEY=VALUE: any server.yaml key by its dotted path, e.g. models.default=small or "
+                   "duplicates.window_ms=0 (repeatable; applied to the YAML, before the flags below)");
     app.add_option("--vendor", vendor, "fastdds or cyclone");
     app.add_option("--domain", domain, "DDS domain id");
     app.add_option("--fastdds-profiles", fastdds_profiles, "Fast DDS XML profiles");
@@ -30,6 +33,8 @@ int main(int argc, char** argv) {
     app.add_option("--max-queue-delay-us", max_delay_us);
     app.add_option("--max-queue-size", max_queue);
     app.add_option("--instances", instances, "batch worker threads");
+    app.add_option("--duplicate-window-ms", duplicate_window_ms,
+                   "a resent request id is answered from its first reply for this long; 0: off");
     app.add_option("--threads", engine_threads,
                    "engine threads per batch: auto (the cores other processes leave free, re-measured every second) "
                    "or a count; OMP_NUM_THREADS also fixes it");
@@ -53,7 +58,8 @@ int main(int argc, char** argv) {
     pthread_sigmask(SIG_BLOCK, &stop, nullptr);
 
     try {
-        lit::server::ServerOptions o = config.empty() ? lit::server::ServerOptions{} : lit::server::load_server_options(config);
+        lit::server::ServerOptions o = config.empty() && sets.empty() ? lit::server::ServerOptions{}
+                                                                       : lit::server::load_server_options(config, sets);
         if (!vendor.empty()) o.dds.vendor = lit::wire::parse_vendor(vendor);
         if (domain >= 0) o.dds.domain = domain;
         if (!fastdds_profiles.empty()) o.dds.fastdds_profiles = fastdds_profiles;
@@ -70,6 +76,7 @@ int main(int argc, char** argv) {
         if (max_delay_us >= 0) o.batching.max_queue_delay = std::chrono::microseconds(max_delay_us);
         if (max_queue > 0) o.batching.max_queue_size = size_t(max_queue);
         if (instances > 0) o.batching.instances = instances;
+        if (duplicate_window_ms >= 0) o.duplicates.window = std::chrono::milliseconds(duplicate_window_ms);
         if (!http_address.empty()) o.http_address = http_address;
         if (http_port >= 0) o.http_port = http_port;
         if (!websocket_address.empty()) o.websocket.address = websocket_address;

@@ -47,6 +47,7 @@ Metrics::Metrics()
       loads_(P::BuildCounter().Name("lit_model_loads_total").Help("Checkpoints loaded, swaps included").Register(*registry_)),
       swaps_(P::BuildCounter().Name("lit_model_swaps_total").Help("Loads that replaced a served version").Register(*registry_)),
       load_failures_(P::BuildCounter().Name("lit_model_load_failures_total").Help("Checkpoints refused; the old version kept serving").Register(*registry_)),
+      duplicates_(P::BuildCounter().Name("lit_duplicate_requests_total").Help("Resent requests (same client and request id), never computed twice: dropped while the first is in flight, or answered from its reply").Register(*registry_)),
       version_(P::BuildGauge().Name("lit_model_version_info").Help("1 for the version each model serves now").Register(*registry_)),
       matched_(P::BuildGauge().Name("lit_dds_matched_requesters").Help("Client reply readers matched by the reply writer").Register(*registry_)),
       rss_(P::BuildGauge().Name("process_resident_memory_bytes").Help("Resident memory size in bytes").Register(*registry_)),
@@ -78,6 +79,8 @@ void Metrics::loaded(const std::string& model, const std::string& version, bool 
 }
 
 void Metrics::load_failed(const std::string& model) { load_failures_.Add({{"model", model}}).Increment(); }
+
+void Metrics::duplicate(bool answered) { duplicates_.Add({{"outcome", answered ? "answered" : "in_flight"}}).Increment(); }
 
 void Metrics::unloaded(const std::string& model) {
     std::lock_guard lock(versions_mutex_);

@@ -43,6 +43,8 @@ public:
     // a checkpoint loaded as `model` (a swap when the model already served another version), or refused
     void loaded(const std::string& model, const std::string& version, bool swap);
     void load_failed(const std::string& model);
+    // a resent request: dropped while its first copy is in flight, or answered from the first copy's reply
+    void duplicate(bool answered);
     void unloaded(const std::string& model);
     // the Prometheus text format; the gauges are set from these readings first
     std::string scrape(size_t queue_depth, size_t in_flight, size_t matched_requesters);
@@ -60,6 +62,7 @@ private:
     prometheus::Family<prometheus::Counter>& loads_;
     prometheus::Family<prometheus::Counter>& swaps_;
     prometheus::Family<prometheus::Counter>& load_failures_;
+    prometheus::Family<prometheus::Counter>& duplicates_;
     prometheus::Family<prometheus::Gauge>& version_;
     prometheus::Family<prometheus::Gauge>& matched_;
     prometheus::Family<prometheus::Gauge>& rss_;

@@ -142,6 +142,17 @@ void Server::on_request(msg::Request r, ReplySink reply_to) {
         replies_->write(ping);
         return;
     }
+    if (!reply_to) {  // DDS: a resend of (client_id, request_id) is never computed twice (dedup.h)
+        msg::Reply stored;
+        switch (dedup_.admit(r.client_id(), r.request_id(), &stored)) {
+        case Dedup::Seen::fresh: break;
+        case Dedup::Seen::in_flight: metrics_.duplicate(false); return;  // the first copy's reply answers it
+        case Dedup::Seen::answered:
+            metrics_.duplicate(true);
+            stored.timings(msg::TimingBreakdown{});  // zero: not computed again (batch_size 0 says so)
+            return write_reply(stored, reply_to, arrival);
+        }
+    }
     if (closed_) return reply_error(r, reply_to, msg::BUSY, "server is shutting down", arrival);
     const auto model = registry_.get(r.model());
     if (!model)
@@ -250,7 +261,10 @@ void Server::reply_error(const msg::Request& rq, const ReplySink& reply_to, msg:
 void Server::write_reply(msg::Reply& r, const ReplySink& reply_to, Clock::time_point arrival) {
     r.server_id(o_.server_id);
     if (reply_to) reply_to(r);
-    else replies_->write(r);
+    else {
+        dedup_.replied(r);  // before the write: a resend arriving after it finds the reply
+        replies_->write(r);
+    }
     count_reply(r.model(), r.version(), r.status(), ms_between(arrival, Clock::now()));
 }
 

@@ -7,6 +7,7 @@
 #pragma once
 
 #include "batcher.h"
+#include "dedup.h"
 #include "http.h"
 #include "metrics.h"
 #include "registry.h"
@@ -42,14 +43,17 @@ struct ServerOptions {
     BatcherOptions batching;
     int engine_threads = EngineThreads::automatic;  // OpenMP threads per batch, shared by the batch workers
     wire::RequestLimits limits;  // refused on arrival with INVALID_ARGUMENT naming the bound
+    DedupOptions duplicates;     // resent DDS requests answered from the first copy's result (dedup.h)
     std::string http_address = "127.0.0.1";  // /healthz, /readyz, /metrics, /v1/models (http.h)
     int http_port = 8090;                    // 0: no HTTP endpoints
     WebsocketOptions websocket;              // openpi clients (websocket.h); port 0: off
     std::chrono::milliseconds status_period{1000};
 };
 
-// reads configs/server.yaml (docs/serving.md lists the keys); throws lit::Error.
-ServerOptions load_server_options(const std::string& yaml_path);
+// reads configs/server.yaml (docs/serving.md lists the keys), then applies overrides, each KEY=VALUE with a
+// dotted key (`models.default=small`) whose value is read as YAML; an empty path starts from no file. Throws
+// lit::Error naming the file (or --set) and the key.
+ServerOptions load_server_options(const std::string& yaml_path, const std::vector<std::string>& overrides = {});
 
 class Server {
 public:
@@ -93,6 +97,7 @@ private:
     Stats stats_;
     Metrics metrics_;
     std::atomic<size_t> in_flight_{0};
+    Dedup dedup_{o_.duplicates};
     std::shared_ptr<wire::Participant> dds_;
     std::unique_ptr<wire::Writer<msg::Reply>> replies_;
     std::unique_ptr<wire::Writer<msg::Metadata>> metadata_;

@@ -70,6 +70,7 @@ if(LIT_WITH_DDS)
 endif()
 if(LIT_WITH_DDS)
   lit_add_test(test_batcher SOURCES test_batcher.cpp LIBS lit_server)
+  lit_add_test(test_dedup SOURCES test_dedup.cpp LIBS lit_server)
   lit_add_test(test_registry SOURCES test_registry.cpp LIBS lit_server)
   lit_add_test(test_server_config SOURCES test_server_config.cpp LIBS lit_server)
   lit_add_test(test_monitoring SOURCES test_monitoring.cpp LIBS lit_server yaml-cpp)
@@ -79,7 +80,7 @@ if(LIT_WITH_DDS)
   # from scripts/make_keystore.sh, and `stranger`, a participant outside it
   add_executable(stranger integration/stranger.cpp)
   target_link_libraries(stranger PRIVATE lit_wire)
-  foreach(t test_server_loopback test_faults test_security test_metrics)
+  foreach(t test_server_loopback test_faults test_security test_metrics test_c_client)
     lit_add_test(${t} SOURCES integration/${t}.cpp LIBS lit_server lit_client fastrtps)
     target_compile_definitions(${t} PRIVATE LIT_SERVER_BIN="$<TARGET_FILE:lit-server>"
       LIT_LOAD_BIN="$<TARGET_FILE:lit-load>" LIT_CLIENT_BIN="$<TARGET_FILE:lit-client>" LIT_ADMIN_BIN="$<TARGET_FILE:lit-admin>"
@@ -87,6 +88,9 @@ if(LIT_WITH_DDS)
     add_dependencies(${t} lit-server lit-load lit-client lit-admin lit-echo stranger)
   endforeach()
   target_link_libraries(test_metrics PRIVATE PkgConfig::HTTPLIB)  # the test's own HTTP client
+  # the C robot of examples/c_client, which shares no code with the server
+  target_compile_definitions(test_c_client PRIVATE LIT_C_ROBOT_BIN="$<TARGET_FILE:lit-c-robot>")
+  add_dependencies(test_c_client lit-c-robot)
   # openpi clients over the WebSocket front end: a Python client written from openpi's protocol, with Debian's
   # python3-websockets, python3-msgpack and python3-numpy (the system interpreter: a pyenv one lacks them)
   find_program(LIT_SYSTEM_PYTHON3 python3 PATHS /usr/bin NO_DEFAULT_PATH)

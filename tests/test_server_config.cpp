@@ -70,6 +70,7 @@ limits:
   max_image_bytes: 1000
   max_image_side: 20
   max_images: 3
+duplicates: {window_ms: 2500, capacity: 99}
 http:
   address: 0.0.0.0
   port: 9999
@@ -108,6 +109,8 @@ status_period_ms: 4321
     EXPECT_EQ(o.limits.max_image_bytes, 1000u);
     EXPECT_EQ(o.limits.max_image_side, 20u);
     EXPECT_EQ(o.limits.max_images, 3u);
+    EXPECT_EQ(o.duplicates.window, std::chrono::milliseconds(2500));
+    EXPECT_EQ(o.duplicates.capacity, 99u);
     EXPECT_EQ(o.status_period, std::chrono::milliseconds(4321));
     EXPECT_EQ(o.http_address, "0.0.0.0");
     EXPECT_EQ(o.http_port, 9999);
@@ -197,6 +200,37 @@ TEST_F(ServerConfig, AbsentKeysKeepTheBuiltInDefaults) {
     EXPECT_EQ(o.batching.max_queue_size, d.batching.max_queue_size);
     EXPECT_EQ(o.batching.instances, d.batching.instances);
     EXPECT_EQ(o.status_period, d.status_period);
+}
+
+// --set KEY=VALUE gives every key a flag: it edits the YAML before it is read, so the same checks apply
+TEST_F(ServerConfig, SetOverridesAnyKeyByItsDottedPath) {
+    const std::string file = write("dds: {domain: 3}\nmodels: {repository: r, default: a}\n");
+    const auto o = load_server_options(file, {"models.default=b", "dds.domain=9", "duplicates.window_ms=0",
+                                              "models.checkpoints={x: x.safetensors}", "status_period_ms=250"});
+    EXPECT_EQ(o.default_model, "b");
+    EXPECT_EQ(o.repository, "r");  // untouched keys stay the file's
+    EXPECT_EQ(o.dds.domain, 9);
+    EXPECT_EQ(o.duplicates.window, std::chrono::milliseconds(0));  // a section the file lacks is made
+    ASSERT_EQ(o.models.size(), 1u);
+    EXPECT_EQ(o.models[0], std::make_pair(std::string("x"), std::string("x.safetensors")));
+    EXPECT_EQ(o.status_period, std::chrono::milliseconds(250));
+    // no file: the built-in defaults and the overrides
+    const auto bare = load_server_options("", {"batching.max_batch_size=3"});
+    EXPECT_EQ(bare.batching.max_batch_size, 3);
+    EXPECT_EQ(bare.dds.domain, lit::server::ServerOptions{}.dds.domain);
+    auto error = [&](std::vector<std::string> sets) {
+        try {
+            load_server_options(file, sets);
+        } catch (const lit::Error& e) {
+            return std::string(e.what());
+        }
+        return std::string();
+    };
+    EXPECT_NE(error({"models.defualt=b"}).find("models: unknown key 'defualt'"), std::string::npos);
+    EXPECT_NE(error({"dds.domain=seven"}).find(file), std::string::npos);  // a value that does not convert
+    EXPECT_NE(error({"models.default"}).find("expected KEY=VALUE"), std::string::npos);
+    EXPECT_NE(error({"dds.domain.x=1"}).find("'dds.domain' is not a section"), std::string::npos);
+    EXPECT_NE(error({"batching.max_batch_size=0"}).find("max_batch_size must be at least 1"), std::string::npos);
 }
 
 TEST_F(ServerConfig, UnknownKeysAndBadValuesAreNamed) {

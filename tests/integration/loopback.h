@@ -256,10 +256,11 @@ struct RawPeer {
     bool matched(std::chrono::milliseconds timeout = 10000ms) {
         return eventually([&] { return writer->matched() >= 1 && reader->matched() >= 1; }, timeout);
     }
-    void send(uint64_t request_id, const Obs& o, int64_t deadline_ns = 0) {
+    void send(uint64_t request_id, const Obs& o, int64_t deadline_ns = 0, const std::string& model = "") {
         msg::Request r;
         r.client_id(id);
         r.request_id(request_id);
+        r.model(model);
         for (const auto& img : o.obs.images) {
             msg::Image m;
             m.camera(img.camera);

@@ -666,4 +666,55 @@ TEST(Server, MalformedPayloadsOnTheRequestTopicDoNotStopIt) {
     EXPECT_EQ(server.stop(SIGTERM), 0);
 }
 
+// a resent request id is never computed twice (dedup.h, docs/serving.md "Duplicate request ids"): while its first
+// copy waits it is dropped, one reply answering both; after the reply it is answered from that reply whatever it
+// carries; an error reply is not remembered, and past the window a resend is computed afresh
+TEST(Server, ResentRequestIdsAreNeverComputedTwice) {
+    constexpr int domain = 137;
+    Repo repo;
+    // a lone request waits 300 ms for company: a resend sent right after it finds it still queued
+    ServerProcess server(server_args(Vendor::cyclone, domain, repo,
+                                     {"--max-queue-delay-us", "300000", "--duplicate-window-ms", "1500"}));
+    auto dds = lit::wire::Participant::create(loopback(Vendor::cyclone, domain));
+    RawPeer robot(dds, "dup-robot"), observer(dds, "");
+    ASSERT_TRUE(robot.matched() && observer.matched());
+    auto replies_to = [&](uint64_t id) {
+        std::lock_guard lock(observer.mutex);
+        return std::count_if(observer.all.begin(), observer.all.end(),
+                             [&](const msg::Reply& r) { return r.client_id() == "dup-robot" && r.request_id() == id; });
+    };
+    const Obs a = make_obs(3), b = make_obs(4);
+    const lit::ActionChunk chunk_a = repo.policy->infer(a.obs), chunk_b = repo.policy->infer(b.obs);
+
+    robot.send(1, a);
+    robot.send(1, a);  // while the first copy waits in the queue
+    const auto first = robot.wait(1);
+    ASSERT_TRUE(first);
+    expect_same_chunk(*first, chunk_a);
+    EXPECT_EQ(first->timings().batch_size(), 1u);  // computed alone: the resend did not join its batch
+    robot.send(2, b);  // replies come in order: a computed resend of 1 would be on the topic before this one
+    ASSERT_TRUE(robot.wait(2));
+    EXPECT_EQ(replies_to(1), 1);
+
+    robot.send(1, b);  // answered: the first result again, not b's chunk, and not computed
+    ASSERT_TRUE(eventually([&] { return replies_to(1) == 2; }, 10000ms));
+    const auto again = robot.wait(1);
+    expect_same_chunk(*again, chunk_a);
+    EXPECT_EQ(again->timings().batch_size(), 0u);
+    EXPECT_EQ(again->version(), first->version());
+
+    robot.send(5, a, 0, "no-such-model");  // an error is not a result: the resend is computed
+    ASSERT_TRUE(eventually([&] { return replies_to(5) == 1; }, 10000ms));
+    EXPECT_EQ(robot.wait(5)->status(), msg::UNKNOWN_MODEL);
+    robot.send(5, a);
+    ASSERT_TRUE(eventually([&] { return replies_to(5) == 2; }, 10000ms));
+    expect_same_chunk(*robot.wait(5), chunk_a);
+
+    std::this_thread::sleep_for(1600ms);  // past the 1.5 s window since request 1 was answered
+    robot.send(1, b);
+    ASSERT_TRUE(eventually([&] { return replies_to(1) == 3; }, 10000ms));
+    expect_same_chunk(*robot.wait(1), chunk_b);
+    EXPECT_EQ(server.stop(SIGTERM), 0);
+}
+
 }  // namespace
