@@ -68,6 +68,7 @@ if(LIT_WITH_DDS)
   add_subdirectory(idl)
   add_subdirectory(server)
   add_subdirectory(client)
+  add_subdirectory(examples/c_client)
 endif()
 if(LIT_WITH_TORCH)
   # the trainer needs LibTorch and HDF5; without them it is skipped, so the engine still builds
