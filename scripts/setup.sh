@@ -20,6 +20,8 @@ packages=(
   libgtest-dev libgmock-dev libbenchmark-dev
   # fuzzing and sanitizers; openssl also makes the secure mode's keystore (scripts/make_keystore.sh)
   clang libclang-rt-dev openssl
+  # the network path test: namespaces, a veth pair, tc (iproute2)
+  iproute2
 )
 
 sudo_cmd=()

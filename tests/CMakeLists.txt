@@ -106,6 +106,10 @@ if(LIT_WITH_DDS)
     add_test(NAME OpenpiFrontEnd COMMAND sh -c "echo 'needs /usr/bin/python3 with python3-websockets python3-msgpack python3-numpy (scripts/setup.sh)'; exit 77")
   endif()
   set_tests_properties(OpenpiFrontEnd PROPERTIES SKIP_RETURN_CODE 77)
+  # server and robot in two network namespaces joined by a veth pair: network profiles of both vendors, the
+  # discovery server, a partition and heal, a bandwidth-limited link; skipped (77) where netns is not permitted
+  add_test(NAME NetworkPath COMMAND bash ${PROJECT_SOURCE_DIR}/tests/network_path.sh ${CMAKE_BINARY_DIR} 151)
+  set_tests_properties(NetworkPath PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 240)
   if(LIT_WITH_TORCH AND NOT LIT_SANITIZE)
     # README.md's "first hour" block, run as written (it names build/..., the folder scripts/build.sh uses,
     # so a sanitizer build would only run the Release binaries again)

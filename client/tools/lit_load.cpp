@@ -107,9 +107,11 @@ Sample sample_of(const InferResult& r) {
 }
 
 // openpi observations carry raw uint8 (H, W, 3) arrays: the image files decoded once, before the clock
+// (buffers must start empty: the images borrow its elements, which must not move)
 lit::Observation as_raw_rgb(const lit::Observation& obs, std::vector<std::vector<uint8_t>>& buffers) {
     lit::Observation raw = obs;
     raw.images.clear();
+    buffers.reserve(obs.images.size());
     for (const auto& img : obs.images) {
         cv::Mat bgr = cv::imdecode(cv::Mat(1, int(img.bytes.size()), CV_8U, const_cast<uint8_t*>(img.bytes.data())),
                                    cv::IMREAD_COLOR), rgb;
@@ -234,6 +236,8 @@ int main(int argc, char** argv) {
     app.add_option("--label", label, "a name for this run in the JSON/CSV output");
     app.add_option("--json", json_out, "write the results as JSON");
     app.add_option("--csv", csv_out, "write the results as CSV");
+    bool raw_images = false;
+    app.add_flag("--raw", raw_images, "DDS: send the images decoded, as raw RGB8, instead of the files' PNG/JPEG bytes");
     LIT_CLI_PARSE(app, argc, argv);
     if (concurrency.empty() && rates.empty()) concurrency = {1, 4, 16, 32};
 
@@ -257,7 +261,6 @@ int main(int argc, char** argv) {
                                                    .wait = std::chrono::milliseconds(wait_ms)};
             lit::OpenpiClient(options).model();  // waits up to --wait-ms for the server, as over DDS
             std::vector<std::vector<uint8_t>> raw_buffers;
-            raw_buffers.reserve(obs.images.size());
             const lit::Observation raw = as_raw_rgb(obs, raw_buffers);
             const auto asker = [&]() -> Ask {
                 auto c = std::make_shared<lit::OpenpiClient>(options);  // connected (and its metadata read) before the clock
@@ -278,18 +281,20 @@ int main(int argc, char** argv) {
                 std::fprintf(stderr, "lit-load: no server on %s domain %d\n", dds.vendor.c_str(), dds.options.domain);
                 return 3;
             }
-            if (auto problem = client.check(obs); !problem.empty()) {
+            std::vector<std::vector<uint8_t>> raw_buffers;
+            const lit::Observation sent = raw_images ? as_raw_rgb(obs, raw_buffers) : obs;
+            if (auto problem = client.check(sent); !problem.empty()) {
                 std::fprintf(stderr, "lit-load: the observation does not fit the model: %s\n", problem.c_str());
                 return 2;
             }
             const auto asker = [&]() -> Ask { return [&client](const lit::Observation& o) { return client.infer(o); }; };
             for (int c : concurrency) {
-                closed_loop(asker, obs, c, warmup, max_requests);
-                steps.push_back(closed_loop(asker, obs, c, duration, max_requests));
+                closed_loop(asker, sent, c, warmup, max_requests);
+                steps.push_back(closed_loop(asker, sent, c, duration, max_requests));
             }
             for (double r : rates) {
-                open_loop(client, obs, r, warmup, max_requests);
-                steps.push_back(open_loop(client, obs, r, duration, max_requests));
+                open_loop(client, sent, r, warmup, max_requests);
+                steps.push_back(open_loop(client, sent, r, duration, max_requests));
             }
         }
         nlohmann::json all = nlohmann::json::array();
