@@ -3,6 +3,7 @@ add_library(lit_engine
   src/config.cpp
   src/checkpoint.cpp
   src/tokenizer.cpp
+  src/image.cpp
   src/preprocess.cpp
   src/layers.cpp
   src/weights.cpp

@@ -1,6 +1,7 @@
 // test_policy: batched inference equals one-at-a-time, determinism, conditioning of every variant,
 // preprocessing paths, un-normalisation, and every bad observation refused per request.
 #include "forward.h"
+#include "lit/image.h"
 #include "lit/observation_files.h"
 #include "lit/policy.h"
 #include "tokenizer.h"
@@ -17,6 +18,15 @@
 namespace {
 
 namespace fs = std::filesystem;
+
+// a PNG's signature and IHDR chunk declaring width x height (8-bit RGB), and nothing after: no pixels
+std::vector<uint8_t> png_header(uint32_t width, uint32_t height) {
+    std::vector<uint8_t> b = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n', 0, 0, 0, 13, 'I', 'H', 'D', 'R'};
+    for (uint32_t v : {width, height})
+        for (int shift = 24; shift >= 0; shift -= 8) b.push_back(uint8_t(v >> shift));
+    b.insert(b.end(), {8, 2, 0, 0, 0, 0, 0, 0, 0});  // depth 8, RGB, then a CRC left zero
+    return b;
+}
 
 const std::vector<std::string> vocab = {"<unk>", "pick", "up", "the", "red", "cube", "place", "it", "on", "plate"};
 
@@ -352,10 +362,23 @@ TEST_F(PolicyTest, BadObservationsAreRefusedPerRequest) {
              o.obs.images[0].encoding = lit::ImageEncoding::png;
              o.obs.images[0].width = o.obs.images[0].height = 0;
          }},
-        {"cannot decode PNG",
+        {"cannot read the PNG header's image size",
          [](OwnedObs& o) {
              o.bytes[0] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n', 1, 2, 3};
              o.obs.images[0].encoding = lit::ImageEncoding::png;
+         }},
+        {"cannot decode PNG",  // a readable 16x16 header, then no image data
+         [](OwnedObs& o) {
+             o.bytes[0] = png_header(16, 16);
+             o.obs.images[0].encoding = lit::ImageEncoding::png;
+         }},
+        // a decompression bomb: 20000x20000 pixels (1.2 GB decoded) declared in a few bytes; refused on the
+        // header, never decoded (a 1.1 MB file of this size took 2.4 GB and 16 s before)
+        {"declares 20000x20000 pixels, over the engine's limit of 4096 a side",
+         [](OwnedObs& o) {
+             o.bytes[0] = png_header(20000, 20000);
+             o.obs.images[0].encoding = lit::ImageEncoding::png;
+             o.obs.images[0].width = o.obs.images[0].height = 0;
          }},
         {"declared 16x16 but the image is 20x20",
          [](OwnedObs& o) {
@@ -391,6 +414,27 @@ TEST_F(PolicyTest, BadObservationsAreRefusedPerRequest) {
     const auto r = stage1->infer(o.obs);
     EXPECT_EQ(r.status, lit::Status::invalid_argument);
     EXPECT_NE(r.error.find("needs a goal pose"), std::string::npos);
+}
+
+// the sizes OpenCV's encoders wrote, read back from the headers alone; cut-short and foreign bytes give none
+TEST(EncodedImageSize, ReadsPngAndJpegHeadersWithoutDecoding) {
+    const cv::Mat m(23, 37, CV_8UC3, cv::Scalar(10, 200, 30));
+    for (const auto& [ext, params] : std::vector<std::pair<std::string, std::vector<int>>>{
+             {".png", {}}, {".jpg", {}}, {".jpg", {cv::IMWRITE_JPEG_PROGRESSIVE, 1}}}) {
+        std::vector<uint8_t> bytes;
+        ASSERT_TRUE(cv::imencode(ext, m, bytes, params));
+        const auto size = lit::encoded_image_size(bytes);
+        ASSERT_TRUE(size) << ext;
+        EXPECT_EQ(size->width, 37) << ext;
+        EXPECT_EQ(size->height, 23) << ext;
+        const std::vector<uint8_t> cut(bytes.begin(), bytes.begin() + 20);  // before any size
+        EXPECT_FALSE(lit::encoded_image_size(cut)) << ext;
+    }
+    const auto bomb = png_header(20000, 30000);
+    ASSERT_TRUE(lit::encoded_image_size(bomb));
+    EXPECT_EQ(lit::encoded_image_size(bomb)->height, 30000);
+    EXPECT_FALSE(lit::encoded_image_size(std::vector<uint8_t>{'G', 'I', 'F', '8', '9', 'a', 1, 0, 1, 0}));
+    EXPECT_FALSE(lit::encoded_image_size(std::vector<uint8_t>{}));
 }
 
 TEST(Tokenizer, LowerCasesSplitsTruncatesAndMapsUnknown) {

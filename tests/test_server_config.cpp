@@ -180,6 +180,14 @@ TEST(RequestLimits, EachBoundIsCheckedBeforeAnyWorkAndNamed) {
     r.images()[0].width(17), r.images()[0].height(1), r.images()[0].data(std::vector<uint8_t>(17 * 3, 0));
     EXPECT_NE(lit::wire::check_request(info, r, lim).find("raw image of 17x1, over the limit of 16 pixels a side"),
               std::string::npos);
+    // an encoded image's header size counts as a raw image's: a small PNG may decode to gigabytes
+    r = good_request();
+    r.images()[1].encoding(lit::msg::PNG), r.images()[1].width(0), r.images()[1].height(0);
+    r.images()[1].data({0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n', 0, 0, 0, 13, 'I', 'H', 'D', 'R', 0, 0, 0, 17, 0, 0, 0, 1});
+    EXPECT_NE(lit::wire::check_request(info, r, lim).find("camera 'wrist': PNG of 17x1 pixels, over the limit of 16 pixels a side"),
+              std::string::npos);
+    r.images()[1].data()[19] = 16;  // 16x1: within the bound, left to the engine's decoder
+    EXPECT_EQ(lit::wire::check_request(info, r, lim), "");
     // the built-in defaults admit the 256x256 raw images clients send and refuse a 10 MB instruction
     r = good_request();
     EXPECT_EQ(lit::wire::check_request(info, r), "");

@@ -1,6 +1,8 @@
 // wire.cpp - vendor choice, topic names and small shared helpers of the transport.
 #include "lit/wire.h"
 
+#include "lit/image.h"
+
 #include <algorithm>
 #include <chrono>
 #include <cstdlib>
@@ -99,6 +101,14 @@ std::string check_request(const msg::ModelInfo& model, const msg::Request& r, co
             return "camera '" + img.camera() + "': raw image of " + std::to_string(img.width()) + "x" +
                    std::to_string(img.height()) + ", over the limit of " + std::to_string(limits.max_image_side) +
                    " pixels a side (limits.max_image_side)";
+        // an encoded image's header says how large it decodes (a 1 MB PNG can hold 20000x20000 pixels);
+        // an unreadable header is left to the engine's decoder, which names the problem
+        if (img.encoding() != msg::RAW_RGB8)
+            if (const auto size = encoded_image_size(img.data());
+                size && (uint32_t(size->width) > limits.max_image_side || uint32_t(size->height) > limits.max_image_side))
+                return "camera '" + img.camera() + "': " + (img.encoding() == msg::PNG ? "PNG" : "JPEG") + " of " +
+                       std::to_string(size->width) + "x" + std::to_string(size->height) + " pixels, over the limit of " +
+                       std::to_string(limits.max_image_side) + " pixels a side (limits.max_image_side)";
     }
     if (r.state().size() != model.state_dim())
         return "state has " + std::to_string(r.state().size()) + " values, expected " + std::to_string(model.state_dim());

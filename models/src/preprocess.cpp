@@ -1,6 +1,8 @@
 // preprocess.cpp - OpenCV decoding and resizing, then patchification.
 #include "preprocess.h"
 
+#include "lit/image.h"
+
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -8,7 +10,7 @@ namespace lit {
 
 namespace {
 
-constexpr int max_side = 8192;  // larger images are refused before any allocation
+constexpr int max_side = 4096;  // larger images (declared, or in an encoded header) are refused before decoding
 
 bool has_magic(std::span<const uint8_t> b, std::initializer_list<uint8_t> magic) {
     if (b.size() < magic.size()) return false;
@@ -38,6 +40,13 @@ cv::Mat decode_rgb(const CameraImage& img) {
     if (jpeg ? !has_magic(img.bytes, {0xFF, 0xD8, 0xFF})
              : !has_magic(img.bytes, {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'}))
         throw Error(who + "data is not a " + (jpeg ? "JPEG" : "PNG") + " image");
+    // the header's size first: a small file may decode to gigabytes (lit/image.h)
+    const auto size = encoded_image_size(img.bytes);
+    if (!size) throw Error(who + "cannot read the " + (jpeg ? "JPEG" : "PNG") + " header's image size");
+    if (size->width > max_side || size->height > max_side)
+        throw Error(who + "the " + (jpeg ? "JPEG" : "PNG") + " declares " + std::to_string(size->width) + "x" +
+                    std::to_string(size->height) + " pixels, over the engine's limit of " + std::to_string(max_side) +
+                    " a side");
     cv::Mat decoded;
     try {
         const cv::Mat buf(1, int(img.bytes.size()), CV_8U, const_cast<uint8_t*>(img.bytes.data()));

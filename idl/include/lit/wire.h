@@ -126,7 +126,7 @@ constexpr int n_status_codes = 6;
 struct RequestLimits {
     size_t max_instruction_bytes = 1024;   // instructions are a sentence; the model reads max_lang_tokens words
     size_t max_image_bytes = 4u << 20;     // per camera, encoded or raw
-    uint32_t max_image_side = 1024;        // declared width and height of a raw image
+    uint32_t max_image_side = 1024;        // width and height of a raw image, or in an encoded image's header
     size_t max_images = 8;                 // camera images in one request
 };
 
