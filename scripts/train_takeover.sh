@@ -6,13 +6,21 @@
 # are evaluated side by side through lit-server on the decision protocol of configs/eval/protocol.md
 # ("Takeover demonstrations"). Every step resumes: run it again after an interruption.
 #   POLICY      the policy that drives (default models/default.safetensors; the config's init must match it)
-#   DEMOS       its own demonstrations (default data/sim64x50_regrasp, collected as scripts/train_default.sh does)
-#   TAKEOVER    output directory of the takeover demonstrations (default data/sim64x50_takeover)
+#   CONFIG      the candidate's training config (default configs/train/default_takeover.yaml)
+#   SEED        collection seed of this round's takeovers (default 3; layout seeds SEED * 1000003 + attempt)
+#   DEMOS       the default's demonstrations (default data/sim64x50_regrasp, collected as scripts/train_default.sh does)
+#   PRIOR       earlier rounds' takeover directories, trained on too (default none)
+#   TAKEOVER    output directory of this round's takeover demonstrations (default data/sim64x50_takeover)
 #   RUN         training run directory (default runs/default_takeover)
+# The second round: POLICY=runs/default_takeover/model.safetensors CONFIG=configs/train/default_takeover2.yaml
+#   SEED=4 PRIOR=data/sim64x50_takeover TAKEOVER=data/sim64x50_takeover2 RUN=runs/default_takeover2
 #   STOP_AFTER  stop training after global step N; NPROC, THREADS as in scripts/train_default.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
 policy=${POLICY:-models/default.safetensors}
+config=${CONFIG:-configs/train/default_takeover.yaml}
+seed=${SEED:-3}
+prior=(${PRIOR:-})
 demos=${DEMOS:-data/sim64x50_regrasp}
 takeover=${TAKEOVER:-data/sim64x50_takeover}
 run=${RUN:-runs/default_takeover}
@@ -35,15 +43,17 @@ collect_all() {  # OUT SEED [collect flags]
   done
 }
 collect_all "$demos" 0 --demos 50
-collect_all "$takeover" 3 --demos 30 --takeover "$policy" --takeover-exec 4 --takeover-horizon 0.4
+collect_all "$takeover" "$seed" --demos 30 --takeover "$policy" --takeover-exec 4 --takeover-horizon 0.4
 
-# 2. Stage 2 continued from the policy on both sets; resumable, skipped once finished
+# 2. Stage 2 continued from the policy on all the sets; resumable, skipped once finished
 if [ ! -f "$run/model.safetensors" ]; then
   resume=() stop=()
   [ -f "$run/resume/state.json" ] && resume=(--resume)
   [ -n "${STOP_AFTER:-}" ] && stop=(--stop-after "$STOP_AFTER")
   set +e
-  "$bin/models/train/lit-train" train --config configs/train/default_takeover.yaml --data "$demos"/*.hdf5 \
+  prior_files=()
+  for d in "${prior[@]}"; do prior_files+=("$d"/*.hdf5); done
+  "$bin/models/train/lit-train" train --config "$config" --data "$demos"/*.hdf5 "${prior_files[@]}" \
     "$takeover"/*.hdf5 --out "$run" --threads "${THREADS:-1}" --nproc "${NPROC:-2}" --no-progress "${resume[@]}" "${stop[@]}"
   rc=$?
   set -e
