@@ -131,12 +131,19 @@ TEST(Faults, AClientKilledMidRequestDoesNotStallTheServer) {
     EXPECT_TRUE(server.running());
 }
 
+// open-loop overload: 1,000 requests/s of 96 KiB (two 128x128 raw cameras) at the shipped policy one at a time
+// (a few hundred a second at most). Without the queue bound the excess piles up in the server (seen red with
+// --max-queue-size 100000: no BUSY, peak RSS 197 MB against 79 MB idle); with it the excess is answered BUSY at
+// once and the server holds at most 8 waiting requests and the one computing (peak 87 MB, here).
 TEST(Faults, OverloadIsAnsweredBusyWithBoundedMemoryAndRecovers) {
     constexpr int domain = 163;
     Repo repo;
-    // 8 waiting plus a batch of 4 running; 48 closed-loop senders are four times that, and BUSY comes back at once
-    ServerProcess server(server_args(Vendor::fastdds, domain, repo, {"--max-queue-size", "8", "--max-batch-size", "4"}));
-    lit::Client client(client_options(Vendor::cyclone, domain, 20000ms));
+    ServerProcess server(server_args(Vendor::fastdds, domain, repo,
+                                     {"--max-queue-size", "8", "--max-batch-size", "1", "--threads", "1", "--model",
+                                      "big=" LIT_SOURCE_DIR "/models/default.safetensors"}));
+    auto co = client_options(Vendor::fastdds, domain, 20000ms);
+    co.model = "tiny";
+    lit::Client client(co);
     ASSERT_TRUE(client.wait_for_server(20s));
     median_latency_ms(client, *repo.policy, 1);  // warm
     const long idle = rss_kib(server.pid());
@@ -145,8 +152,8 @@ TEST(Faults, OverloadIsAnsweredBusyWithBoundedMemoryAndRecovers) {
     const std::string json = repo.dir.file("overload.json");
     std::atomic<long> peak{idle};
     {
-        ServerProcess load(load_args(Vendor::cyclone, domain, {"--concurrency", "48", "--duration-s", "6", "--timeout-ms", "20000",
-                                                               "--json", json}),
+        ServerProcess load(load_args(Vendor::fastdds, domain, {"--model", "big", "--raw", "--rate", "1000", "--duration-s", "6",
+                                                               "--timeout-ms", "20000", "--json", json}),
                            LIT_LOAD_BIN);
         ThreadGroup sampler;
         sampler.add([&] {
@@ -172,7 +179,9 @@ TEST(Faults, OverloadIsAnsweredBusyWithBoundedMemoryAndRecovers) {
 #else
     constexpr long quarantine_kib = 0;
 #endif
-    EXPECT_LT(peak, 2 * idle + 128 * 1024 + quarantine_kib) << "idle " << idle << " KiB";
+    // 9 requests of 96 KiB, the reader's history (at most 256 samples) and the replies: well under 64 MiB; the
+    // unbounded queue grew past it within seconds
+    EXPECT_LT(peak, idle + 64 * 1024 + quarantine_kib) << "idle " << idle << " KiB";
     // load gone: every request is OK again
     median_latency_ms(client, *repo.policy, 200);
 }
