@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Regenerates the shipped default policy from nothing: scripted demonstrations, both LIT stages (Stage 1 +
 # Stage 2, then Stage 2 continued in five more legs: configs/train/default.yaml, default_extend.yaml,
-# default_extend2.yaml ... default_extend5.yaml, each starting from the one before's model.safetensors), and the
+# default_extend2.yaml ... default_extend5.yaml, each starting from the one before's model.safetensors), two
+# takeover rounds (scripts/train_takeover.sh: default_takeover.yaml, default_takeover2.yaml) and the
 # in-distribution evaluation, in process and through lit-server (docs/results.md, "Recipe"). Every step resumes:
 # run it again after an interruption and it goes on where it stopped (finished steps are skipped; training
 # continues from its last checkpoint with --resume; evaluations skip the episodes already in their .jsonl).
@@ -52,7 +53,13 @@ train_leg configs/train/default_extend2.yaml runs/default_extend2
 train_leg configs/train/default_extend3.yaml runs/default_extend3
 train_leg configs/train/default_extend4.yaml runs/default_extend4
 train_leg configs/train/default_extend5.yaml runs/default_extend5
-run=runs/default_extend5
+# then two takeover rounds (DAgger with the scripted expert as the teacher, docs/results.md): each policy drives,
+# the expert takes over where it is, and Stage 2 continues on all the data so far; each round ends with its
+# decision evaluation against its driver (configs/eval/protocol.md)
+POLICY=runs/default_extend5/model.safetensors DEMOS="$data" RUN=runs/default_takeover bash scripts/train_takeover.sh
+POLICY=runs/default_takeover/model.safetensors CONFIG=configs/train/default_takeover2.yaml SEED=4 DEMOS="$data" \
+  PRIOR=data/sim64x50_takeover TAKEOVER=data/sim64x50_takeover2 RUN=runs/default_takeover2 bash scripts/train_takeover.sh
+run=runs/default_takeover2
 
 # 3. evaluation on the fixed protocol of configs/eval/protocol.md: 10 held-out layouts per task (160
 # episodes), 4 of 8 actions executed per chunk; first in process, then through lit-server over DDS

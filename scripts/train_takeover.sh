@@ -5,7 +5,8 @@
 # policy on its demonstrations plus these (configs/train/default_takeover.yaml), and the candidate and the policy
 # are evaluated side by side through lit-server on the decision protocol of configs/eval/protocol.md
 # ("Takeover demonstrations"). Every step resumes: run it again after an interruption.
-#   POLICY      the policy that drives (default models/default.safetensors; the config's init must match it)
+#   POLICY      the policy that drives and that training starts from (lit-train --init; default the six-leg
+#               policy the first round started from, models/candidates/default_six_legs.safetensors)
 #   CONFIG      the candidate's training config (default configs/train/default_takeover.yaml)
 #   SEED        collection seed of this round's takeovers (default 3; layout seeds SEED * 1000003 + attempt)
 #   DEMOS       the default's demonstrations (default data/sim64x50_regrasp, collected as scripts/train_default.sh does)
@@ -17,7 +18,7 @@
 #   STOP_AFTER  stop training after global step N; NPROC, THREADS as in scripts/train_default.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
-policy=${POLICY:-models/default.safetensors}
+policy=${POLICY:-models/candidates/default_six_legs.safetensors}
 config=${CONFIG:-configs/train/default_takeover.yaml}
 seed=${SEED:-3}
 prior=(${PRIOR:-})
@@ -53,7 +54,7 @@ if [ ! -f "$run/model.safetensors" ]; then
   set +e
   prior_files=()
   for d in "${prior[@]}"; do prior_files+=("$d"/*.hdf5); done
-  "$bin/models/train/lit-train" train --config "$config" --data "$demos"/*.hdf5 "${prior_files[@]}" \
+  "$bin/models/train/lit-train" train --config "$config" --init "$policy" --data "$demos"/*.hdf5 "${prior_files[@]}" \
     "$takeover"/*.hdf5 --out "$run" --threads "${THREADS:-1}" --nproc "${NPROC:-2}" --no-progress "${resume[@]}" "${stop[@]}"
   rc=$?
   set -e

@@ -81,7 +81,7 @@ int main(int argc, char** argv) {
     app.require_subcommand(1);
 
     auto* train_cmd = app.add_subcommand("train", "train a variant (configs/train/*.yaml)");
-    std::string config_path, model_path;
+    std::string config_path, model_path, init_path;
     lit::train::TrainOptions opt;
     int64_t steps = -1, checkpoint_every = -1;
     int batch_size = -1, flow_samples = -1, log_every = -1;
@@ -91,6 +91,8 @@ int main(int argc, char** argv) {
     train_cmd->add_option("--data", opt.data_files, "HDF5 files, one per task")->required()->check(CLI::ExistingFile);
     train_cmd->add_option("--out", opt.out_dir, "run directory (checkpoints, log, loss.png)")->required();
     train_cmd->add_option("--model", model_path, "model yaml replacing the config's sizes")->check(CLI::ExistingFile);
+    train_cmd->add_option("--init", init_path, "policy checkpoint the first stage starts from (replaces the config's init)")
+        ->check(CLI::ExistingFile);
     train_cmd->add_option("--steps", steps, "total optimisation steps over all stages");
     train_cmd->add_option("--batch-size", batch_size, "observations per step");
     train_cmd->add_option("--flow-samples", flow_samples, "flow samples per observation");
@@ -171,6 +173,7 @@ int main(int argc, char** argv) {
             // keep the variant's conditioning per stage, take the sizes from the model file
             cfg.model = lit::config_from_yaml_file(model_path);
         }
+        if (!init_path.empty()) cfg.init = init_path;
         if (steps > 0) cfg.steps = steps;
         if (batch_size > 0) cfg.batch_size = batch_size;
         if (flow_samples > 0) cfg.flow_samples_per_obs = flow_samples;
