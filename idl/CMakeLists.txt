@@ -34,7 +34,7 @@ target_include_directories(lit_wire PUBLIC include ${GEN})
 target_compile_definitions(lit_wire PRIVATE LIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_link_libraries(lit_wire
   PUBLIC fastcdr
-  PRIVATE lit_engine fastrtps CycloneDDS::ddsc spdlog::spdlog)  # lit_engine: lit/image.h's header sizes
+  PRIVATE lit_image fastrtps CycloneDDS::ddsc spdlog::spdlog)
 # Cyclone loads its DDS Security plugins by path at run time; Debian puts them in a private folder.
 find_library(LIT_CYCLONE_SECURITY_AUTH dds_security_auth PATH_SUFFIXES libddsc0debian)
 if(LIT_CYCLONE_SECURITY_AUTH)

@@ -1,9 +1,13 @@
+# lit_image: image header sizes (lit/image.h), no dependencies: the engine checks them before decoding, the
+# wire's request check on arrival (clients and server), without the wire linking the engine
+add_library(lit_image src/image.cpp)
+target_include_directories(lit_image PUBLIC include)
+
 # lit_engine: checkpoint format, preprocessing and the Eigen forward pass of the LIT policy.
 add_library(lit_engine
   src/config.cpp
   src/checkpoint.cpp
   src/tokenizer.cpp
-  src/image.cpp
   src/preprocess.cpp
   src/layers.cpp
   src/weights.cpp
@@ -18,7 +22,7 @@ target_include_directories(lit_engine
   PRIVATE src)
 target_link_libraries(lit_engine
   PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json
-  PRIVATE opencv_core opencv_imgproc opencv_imgcodecs yaml-cpp)
+  PRIVATE lit_image opencv_core opencv_imgproc opencv_imgcodecs yaml-cpp)
 if(LIT_OPENMP)
   target_link_libraries(lit_engine PUBLIC OpenMP::OpenMP_CXX)
 else()

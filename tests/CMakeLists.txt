@@ -18,7 +18,7 @@ lit_add_test(test_layers SOURCES test_layers.cpp LIBS lit_engine)
 target_include_directories(test_layers PRIVATE ${PROJECT_SOURCE_DIR}/models/src)
 lit_add_test(test_checkpoint SOURCES test_checkpoint.cpp LIBS lit_engine)
 lit_add_test(test_threads SOURCES test_threads.cpp LIBS lit_engine)
-lit_add_test(test_policy SOURCES test_policy.cpp LIBS lit_engine opencv_core opencv_imgcodecs)
+lit_add_test(test_policy SOURCES test_policy.cpp LIBS lit_engine lit_cli opencv_core opencv_imgcodecs)
 # the engine's command-line tools as child processes
 lit_add_test(test_tools SOURCES test_tools.cpp LIBS lit_engine)
 target_compile_definitions(test_tools PRIVATE LIT_CKPT_BIN="$<TARGET_FILE:lit-ckpt>" LIT_INFER_BIN="$<TARGET_FILE:lit-infer>")

@@ -11,6 +11,7 @@
 #include "common.h"
 
 #include "lit/openpi_client.h"
+#include "lit/policy.h"  // --engine: the engine alone
 #include "lit/threads.h"
 
 #include <opencv2/imgcodecs.hpp>

@@ -1,7 +1,8 @@
 // lit/observation_files.h - an observation from image files + instruction + state, for command-line tools.
 #pragma once
 
-#include "lit/policy.h"
+#include "lit/error.h"
+#include "lit/observation.h"
 
 #include <fstream>
 #include <iterator>

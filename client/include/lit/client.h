@@ -12,7 +12,8 @@
 // client already has in flight there. A retry after a timeout or BUSY backs off and prefers another replica.
 #pragma once
 
-#include "lit/policy.h"
+#include "lit/error.h"
+#include "lit/observation.h"
 #include "lit/wire.h"
 
 #include <chrono>

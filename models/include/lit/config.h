@@ -1,19 +1,15 @@
 // lit/config.h - the LIT policy configuration and the tensor list it implies (docs/model.md).
 #pragma once
 
+#include "lit/error.h"
+
 #include <nlohmann/json_fwd.hpp>
 
 #include <cstdint>
-#include <stdexcept>
 #include <string>
 #include <vector>
 
 namespace lit {
-
-// every refusal (bad checkpoint, bad config) is an Error naming the problem.
-struct Error : std::runtime_error {
-    using std::runtime_error::runtime_error;
-};
 
 // what conditions expert layer l (docs/model.md, "Conditioning C_l of each variant").
 enum class Conditioning { baseline, stage1, language_state, lit, lit_direct_visual };
