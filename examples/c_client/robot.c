@@ -178,6 +178,14 @@ int main(int argc, char** argv) {
         lit_msg_Reply_free(&reply, DDS_FREE_CONTENTS);
     }
     fflush(stdout);
+    for (uint32_t c = 0; c < nc; ++c) {
+        free(images[c].data._buffer);
+        free(info.cameras._buffer[c]);
+    }
+    free(images);
+    free(info.cameras._buffer);
+    free(info.name);
+    free(state);
     dds_delete(p);
     return failures ? 1 : 0;
 }
