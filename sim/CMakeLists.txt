@@ -1,8 +1,9 @@
-# lit_sim: the MuJoCo tabletop (scene, env, tasks, expert, perturbations, dataset, episode loop); lit-sim: its tool.
+# lit_sim: the MuJoCo tabletop (scene, env, tasks, planners, expert, perturbations, dataset, episode loop); lit-sim: its tool.
 add_library(lit_sim
   scene.cpp
   env.cpp
   tasks.cpp
+  planner.cpp
   expert.cpp
   perturb.cpp
   dataset.cpp

@@ -1,5 +1,7 @@
 #include "dataset.h"
 
+#include "eval.h"
+
 #include "expert.h"
 
 #include "h5_write.h"

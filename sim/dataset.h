@@ -9,7 +9,7 @@
 #pragma once
 
 #include "env.h"
-#include "eval.h"
+#include "planner.h"
 #include "tasks.h"
 
 #include <memory>

@@ -9,7 +9,7 @@
 // first unmet goal and from whatever the gripper holds.
 #pragma once
 
-#include "eval.h"
+#include "planner.h"
 
 namespace lit::sim {
 

@@ -5,7 +5,7 @@
 //   ClientPlanner p(std::make_unique<lit::Client>(lit::ClientOptions{.dds = options, .participant = dds}));
 #pragma once
 
-#include "eval.h"
+#include "planner.h"
 #include "lit/client.h"
 #include "lit/openpi_client.h"
 
