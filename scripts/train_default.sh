@@ -21,17 +21,8 @@ nproc=${NPROC:-2}
 
 # 1. demonstrations: 50 per task (LIBERO's count), 64x64 cameras; layout seeds 0 * 1000003 + attempt; a quarter
 # of the grasps slip (collect's default --slip-prob 0.25) so the expert shows regrasping. One process
-# per task, two at a time (separate processes share nothing of Mesa); a task's file counts once it is marked done
-mkdir -p "$data"
-collect_task() {
-  [ -f "$1/$2.done" ] && return 0
-  build/sim/lit-sim collect --task "$2" --demos 50 --size 64 --jobs 1 --seed 0 --out "$1" > "$1/$2.log" 2>&1 && touch "$1/$2.done"
-}
-export -f collect_task
-build/sim/lit-sim tasks --suite all | xargs -P 2 -I{} bash -c 'collect_task "$0" "$1"' "$data" {}
-for t in $(build/sim/lit-sim tasks --suite all); do
-  [ -f "$data/$t.done" ] || { echo "collecting $t failed: $data/$t.log"; exit 1; }
-done
+# per task, two at a time (scripts/collect_all.sh); a task's file counts once it is marked done
+bash scripts/collect_all.sh "$data" 0 --demos 50
 
 # 2. training: Stage 1 + Stage 2, then Stage 2 continued five times; each leg resumable and skipped once finished
 train_leg() {  # CONFIG RUN

@@ -28,23 +28,9 @@ run=${RUN:-runs/default_takeover}
 bin=${BIN:-build}
 [ -x "$bin/models/train/lit-train" ] && [ -x "$bin/sim/lit-sim" ] || bash scripts/build.sh
 
-# 1. demonstrations, one process per task, two at a time; a task's file counts once it is marked done
-collect_task() {  # OUT SEED TASK [collect flags]
-  [ -f "$1/$3.done" ] && return 0
-  OMP_NUM_THREADS=1 "$BIN_DIR/sim/lit-sim" collect --task "$3" --size 64 --jobs 1 --seed "$2" --out "$1" "${@:4}" \
-    > "$1/$3.log" 2>&1 && touch "$1/$3.done"
-}
-export -f collect_task
-export BIN_DIR=$bin
-collect_all() {  # OUT SEED [collect flags]
-  mkdir -p "$1"
-  "$bin/sim/lit-sim" tasks --suite all | xargs -P 2 -I{} bash -c 'collect_task "$@"' _ "$1" "$2" {} "${@:3}"
-  for t in $("$bin/sim/lit-sim" tasks --suite all); do
-    [ -f "$1/$t.done" ] || { echo "collecting $t failed: $1/$t.log"; exit 1; }
-  done
-}
-collect_all "$demos" 0 --demos 50
-collect_all "$takeover" "$seed" --demos 30 --takeover "$policy" --takeover-exec 4 --takeover-horizon 0.4
+# 1. demonstrations, one process per task, two at a time (scripts/collect_all.sh; done tasks are skipped)
+BIN=$bin bash scripts/collect_all.sh "$demos" 0 --demos 50
+BIN=$bin bash scripts/collect_all.sh "$takeover" "$seed" --demos 30 --takeover "$policy" --takeover-exec 4 --takeover-horizon 0.4
 
 # 2. Stage 2 continued from the policy on all the sets; resumable, skipped once finished
 if [ ! -f "$run/model.safetensors" ]; then
