@@ -33,4 +33,4 @@ add_executable(lit-ckpt tools/lit_ckpt.cpp)
 target_link_libraries(lit-ckpt PRIVATE lit_engine lit_cli)
 
 add_executable(lit-infer tools/lit_infer.cpp)
-target_link_libraries(lit-infer PRIVATE lit_engine lit_cli)
+target_link_libraries(lit-infer PRIVATE lit_engine lit_cli opencv_core opencv_imgproc opencv_imgcodecs)

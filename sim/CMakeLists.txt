@@ -9,6 +9,7 @@ add_library(lit_sim
   dataset.cpp
   pretrain_data.cpp
   eval.cpp
+  intervene.cpp
 )
 target_include_directories(lit_sim PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${HDF5_INCLUDE_DIRS})
 target_link_libraries(lit_sim

@@ -4,11 +4,12 @@
 //   lit-sim manifest   --per-level 1 --out configs/sim_perturb.json  perturbation instances (seven dimensions)
 //   lit-sim eval-local --checkpoint m.safetensors [--manifest M]     in-process evaluation with lit::Policy
 //   lit-sim eval       --manifest M [--vendor cyclone]               the same episodes through lit-server (DDS builds)
-//   lit-sim render     --task goal_red_cube_plate --out /tmp/frames  one episode's first frames as PNG (--repeat: timing)
+//   lit-sim render     --task goal_red_cube_plate --out /tmp/frames  one episode's first frames as PNG and its state (--repeat: timing)
 #include "dataset.h"
 #include "env.h"
 #include "eval.h"
 #include "expert.h"
+#include "intervene.h"
 #include "perturb.h"
 #include "pretrain_data.h"
 #include "tasks.h"
@@ -271,6 +272,29 @@ bool eval_local(const EvalArgs& a) {
         "checkpoint " + version, a.exec);
 }
 
+// lit-sim intervene: one episode clean and under each intervention (paper Fig. 5): a table, PREFIX.json, PREFIX.png.
+void intervene_report(const std::string& task, uint64_t seed, Planner& planner, int n_exec, int size, const std::string& out) {
+    Env env(size);
+    const std::vector<Trajectory> runs = intervene(env, find_task(task), seed, planner, n_exec);
+    json j = json::array();
+    std::printf("%-11s %-8s %6s %15s  %s\n", "run", "outcome", "steps", "from clean (mm)", "instruction");
+    for (const Trajectory& r : runs) {
+        const double mm = 1000 * trajectory_distance(r, runs.front());
+        std::printf("%-11s %-8s %6d %15.1f  %s\n", r.name.c_str(), r.result.success ? "success" : "failure", r.result.steps, mm,
+                    r.instruction.c_str());
+        json path = json::array();
+        for (const auto& p : r.grip) path.push_back({p[0], p[1], p[2]});
+        j.push_back({{"intervention", r.name}, {"instruction", r.instruction}, {"success", r.result.success},
+                     {"steps", r.result.steps}, {"failure", r.result.failure}, {"distance_to_clean_m", mm / 1000},
+                     {"grip", path}});
+    }
+    if (fs::path(out).has_parent_path()) fs::create_directories(fs::path(out).parent_path());
+    std::ofstream(out + ".json") << json{{"task", task}, {"seed", seed}, {"planner", planner.version()}, {"n_exec", n_exec},
+                                         {"size", size}, {"runs", j}}.dump(1) << "\n";
+    plot_trajectories(runs, out + ".png");
+    std::printf("wrote %s.json and %s.png\n", out.c_str(), out.c_str());
+}
+
 #ifdef LIT_SIM_REMOTE
 struct RemoteArgs {
     std::string vendor = "fastdds", fastdds_profiles = "configs/qos/fastdds_loopback.xml",
@@ -341,6 +365,11 @@ void render(const std::string& task, uint64_t seed, const std::string& manifest,
         cv::cvtColor(rgb, bgr, cv::COLOR_RGB2BGR);
         cv::imwrite((fs::path(out) / (std::string(name) + ".png")).string(), bgr);
     }
+    // the robot state beside the frames, comma-separated as lit-infer --state reads it
+    std::ofstream state(fs::path(out) / "state.csv");
+    const auto st = o.state();
+    for (size_t i = 0; i < st.size(); ++i) state << (i ? "," : "") << st[i];
+    state << "\n";
     std::printf("%s\n", ep.instruction.c_str());
 }
 
@@ -408,17 +437,32 @@ int main(int argc, char** argv) {
     e->add_option("--threads", ea.threads, "engine threads: auto (the cores other processes leave free) or a count")
         ->capture_default_str();
     eval_options(e);
+    std::string iv_task = "goal_red_cube_plate", iv_checkpoint, iv_out = "intervene";
+    uint64_t iv_seed = 0;
+    int iv_exec = 4, iv_size = 64;
+    auto* iv = app.add_subcommand("intervene", "one episode clean, with a distractor, with the agentview blurred and with "
+                                               "another goal: grip-point paths and their distance to the clean one");
+    iv->add_option("--checkpoint", iv_checkpoint, "LIT checkpoint run in process; without it, the policy a lit-server serves");
+    iv->add_option("--task", iv_task)->capture_default_str();
+    iv->add_option("--seed", iv_seed, "layout seed of the episode")->capture_default_str();
+    iv->add_option("--exec", iv_exec, "actions executed from each chunk before replanning")->capture_default_str();
+    iv->add_option("--size", iv_size, "image side in pixels")->capture_default_str()->check(CLI::Range(8, 1024));
+    iv->add_option("--out", iv_out, "writes PREFIX.json and PREFIX.png")->capture_default_str();
 #ifdef LIT_SIM_REMOTE
     RemoteArgs ra;
+    auto remote_options = [&ra](CLI::App* a) {
+        a->add_option("--vendor", ra.vendor, "fastdds or cyclone")->capture_default_str();
+        a->add_option("--domain", ra.domain, "DDS domain id")->capture_default_str();
+        a->add_option("--fastdds-profiles", ra.fastdds_profiles)->capture_default_str();
+        a->add_option("--cyclone-config", ra.cyclone_config)->capture_default_str();
+        a->add_option("--model", ra.model, "model name; empty: the server's default");
+        a->add_option("--timeout-ms", ra.timeout_ms, "per request attempt")->capture_default_str();
+        a->add_option("--wait-ms", ra.wait_ms, "how long to wait for a server")->capture_default_str();
+    };
     auto* ev = app.add_subcommand("eval", "evaluate the policy a lit-server serves, one DDS client per simulated robot");
     eval_options(ev);
-    ev->add_option("--vendor", ra.vendor, "fastdds or cyclone")->capture_default_str();
-    ev->add_option("--domain", ra.domain, "DDS domain id")->capture_default_str();
-    ev->add_option("--fastdds-profiles", ra.fastdds_profiles)->capture_default_str();
-    ev->add_option("--cyclone-config", ra.cyclone_config)->capture_default_str();
-    ev->add_option("--model", ra.model, "model name; empty: the server's default");
-    ev->add_option("--timeout-ms", ra.timeout_ms, "per request attempt")->capture_default_str();
-    ev->add_option("--wait-ms", ra.wait_ms, "how long to wait for a server")->capture_default_str();
+    remote_options(ev);
+    remote_options(iv);
     ev->add_option("--protocol", ra.protocol, "dds, or openpi: openpi's WebSocket protocol to --uri")
         ->check(CLI::IsMember({"dds", "openpi"}))
         ->capture_default_str();
@@ -490,6 +534,24 @@ int main(int argc, char** argv) {
         if (ev->parsed() && !eval_remote(ea, ra)) return 130;
 #endif
         if (r->parsed()) render(r_task, r_seed, r_manifest, r_instance, r_size, r_repeat, r_out);
+        if (iv->parsed()) {
+            std::unique_ptr<Planner> planner;
+            if (!iv_checkpoint.empty()) {
+                planner = std::make_unique<PolicyPlanner>(lit::Policy::load(iv_checkpoint), lit::content_hash(iv_checkpoint));
+            } else {
+#ifdef LIT_SIM_REMOTE
+                lit::wire::Options dds{lit::wire::parse_vendor(ra.vendor), ra.domain, ra.fastdds_profiles, ra.cyclone_config};
+                auto client = std::make_unique<lit::Client>(lit::ClientOptions{
+                    .dds = dds, .participant = {}, .client_id = {}, .model = ra.model, .timeout = std::chrono::milliseconds(ra.timeout_ms)});
+                if (!client->wait_for_server(std::chrono::milliseconds(ra.wait_ms)))
+                    throw std::runtime_error("no lit-server on " + ra.vendor + " domain " + std::to_string(ra.domain));
+                planner = std::make_unique<ClientPlanner>(std::move(client));
+#else
+                throw std::runtime_error("intervene: give --checkpoint (this lit-sim is built without the DDS client)");
+#endif
+            }
+            intervene_report(iv_task, iv_seed, *planner, iv_exec, iv_size, iv_out);
+        }
     } catch (const std::exception& ex) {
         std::fprintf(stderr, "lit-sim: %s\n", ex.what());
         return 1;

@@ -181,6 +181,37 @@ TEST(Layers, AttentionPerRequestMatchesLoops) {
     expect_near(out, ref, 1e-5f);
 }
 
+// the read-out's weights: the softmax of each head averaged over heads, against the same loop reference; the
+// output is unchanged by asking for them, and a batch of several requests is refused.
+TEST(Layers, AttentionWeightsAreTheHeadMeanOfTheSoftmax) {
+    const int d = 12, heads = 3, hd = d / heads;
+    lit::Segments qs, ks;
+    qs.add(5), ks.add(7);
+    RowMat q = random_matrix(qs.total, d, 24), k = random_matrix(ks.total, d, 25), v = random_matrix(ks.total, d, 26);
+    RowMat out(qs.total, d), plain(qs.total, d), weights, ref = RowMat::Zero(5, 7);
+    lit::attention(q, qs, k, v, ks, heads, out, &weights);
+    lit::attention(q, qs, k, v, ks, heads, plain);
+    EXPECT_EQ(out, plain);
+    for (int h = 0; h < heads; ++h)
+        for (int i = 0; i < 5; ++i) {
+            std::vector<double> w(7);
+            double mx = -1e30, z = 0;
+            for (int j = 0; j < 7; ++j) {
+                double s = 0;
+                for (int c = 0; c < hd; ++c) s += q(i, h * hd + c) * k(j, h * hd + c);
+                mx = std::max(mx, w[j] = s / std::sqrt(double(hd)));
+            }
+            for (double& x : w) z += (x = std::exp(x - mx));
+            for (int j = 0; j < 7; ++j) ref(i, j) += float(w[j] / z / heads);
+        }
+    ASSERT_EQ(weights.rows(), 5);
+    ASSERT_EQ(weights.cols(), 7);
+    expect_near(weights, ref, 1e-6f);
+    qs.add(2), ks.add(3);
+    RowMat q2 = random_matrix(qs.total, d, 27), k2 = random_matrix(ks.total, d, 28), out2(qs.total, d);
+    EXPECT_THROW(lit::attention(q2, qs, k2, k2, ks, heads, out2, &weights), std::runtime_error);
+}
+
 TEST(Layers, BufferReusesMemory) {
     lit::Buffer buf;
     const float* first = buf.view(64, 32).data();

@@ -417,6 +417,87 @@ TEST_F(PolicyTest, BadObservationsAreRefusedPerRequest) {
 }
 
 // the sizes OpenCV's encoders wrote, read back from the headers alone; cut-short and foreign bytes give none
+// the attention read-out (paper Fig. 4) for every variant that reads images: each stage's weights are softmax
+// rows, the composed map is the product of the two stages computed here from them, and the pass's chunk is infer's.
+TEST_F(PolicyTest, AttentionReadOutComposesTheTwoStages) {
+    using Row = lit::AttentionReadout::Row;
+    for (auto [cond, coupling] : all_variants()) {
+        SCOPED_TRACE(lit::to_string(cond) + "/" + lit::to_string(coupling));
+        const lit::ModelConfig c = tiny_config(cond, coupling);
+        auto policy = policy_for(c);
+        OwnedObs o = make_obs(3);
+        if (!c.uses_images()) {
+            EXPECT_THROW(policy->attention(o.obs), lit::Error);
+            continue;
+        }
+        const lit::AttentionReadout r = policy->attention(o.obs);
+        expect_same_chunk(r.chunk, policy->infer(o.obs), 0.0f);
+        const int H = c.horizon, V = c.visual_tokens(), K = c.uses_interface() ? c.n_latents : 0;
+        const int T = 5;  // "pick up the red cube"
+        const int C = (cond == lit::Conditioning::baseline ? T + 1 + V : 0) + (c.uses_interface() ? K : 0) +
+                      (cond == lit::Conditioning::lit_direct_visual ? V : 0);
+        ASSERT_EQ(int(r.condition_rows.size()), C);
+        ASSERT_EQ(r.visual_tokens, V);
+        ASSERT_EQ(int(r.action_to_condition.size()), c.n_layers);
+        ASSERT_EQ(int(r.latent_to_visual.size()), K > 0 ? c.n_layers : 0);
+        // reference: per layer, the mean action row over C_l, a latent's share spread by its latent -> visual row
+        std::vector<double> want(V, 0.0);
+        double mass = 0;
+        for (int l = 0; l < c.n_layers; ++l) {
+            const auto& act = r.action_to_condition[size_t(l)];
+            ASSERT_EQ(int(act.size()), H * C);
+            double joint_share = 0;  // joint coupling: the rest of each row went to the action tokens
+            for (int h = 0; h < H; ++h) {
+                double row = 0;
+                for (int j = 0; j < C; ++j) row += act[size_t(h * C + j)];
+                if (coupling == lit::Coupling::cross) EXPECT_NEAR(row, 1.0, 1e-5);
+                else EXPECT_LT(row, 1.0);
+                joint_share += row / H;
+            }
+            if (K > 0)
+                for (int k = 0; k < K; ++k) {
+                    double row = 0;
+                    for (int v = 0; v < V; ++v) row += r.latent_to_visual[size_t(l)][size_t(k * V + v)];
+                    EXPECT_NEAR(row, 1.0, 1e-5);
+                }
+            for (int j = 0, k = 0, v = 0; j < C; ++j) {
+                double p = 0;
+                for (int h = 0; h < H; ++h) p += act[size_t(h * C + j)] / H;
+                if (r.condition_rows[size_t(j)] == Row::latent) {
+                    for (int u = 0; u < V; ++u) want[size_t(u)] += p * r.latent_to_visual[size_t(l)][size_t(k * V + u)];
+                    mass += p / c.n_layers, ++k;
+                } else if (r.condition_rows[size_t(j)] == Row::visual) {
+                    want[size_t(v++)] += p;
+                    mass += p / c.n_layers;
+                }
+            }
+            if (cond == lit::Conditioning::lit && coupling == lit::Coupling::cross) EXPECT_NEAR(joint_share, 1.0, 1e-5);
+        }
+        double total = 0;
+        for (double w : want) total += w;
+        ASSERT_EQ(int(r.visual.size()), V);
+        double sum = 0;
+        for (int v = 0; v < V; ++v) {
+            EXPECT_NEAR(r.visual[size_t(v)], want[size_t(v)] / total, 1e-5) << "visual token " << v;
+            sum += r.visual[size_t(v)];
+        }
+        EXPECT_NEAR(sum, 1.0, 1e-5);
+        EXPECT_NEAR(r.visual_mass, mass, 1e-5);
+        // LIT's expert reaches the image only through the latents: all of its attention, with cross coupling
+        if (cond == lit::Conditioning::lit && coupling == lit::Coupling::cross) EXPECT_NEAR(r.visual_mass, 1.0, 1e-5);
+        if (cond == lit::Conditioning::baseline) EXPECT_LT(r.visual_mass, 1.0);
+        // the map depends on what the cameras show
+        OwnedObs other = make_obs(4);
+        other.obs.seed = o.obs.seed, other.obs.state = o.obs.state;
+        EXPECT_NE(policy->attention(other.obs).visual, r.visual);
+    }
+    // a bad observation is refused as infer refuses it
+    auto policy = policy_for(tiny_config());
+    OwnedObs bad = make_obs(1);
+    bad.obs.state.pop_back();
+    EXPECT_THROW(policy->attention(bad.obs), lit::Error);
+}
+
 TEST(EncodedImageSize, ReadsPngAndJpegHeadersWithoutDecoding) {
     const cv::Mat m(23, 37, CV_8UC3, cv::Scalar(10, 200, 30));
     for (const auto& [ext, params] : std::vector<std::pair<std::string, std::vector<int>>>{

@@ -1,6 +1,7 @@
 // test_sim_tools: lit-sim's subcommands run as a user runs them (a child process on tiny inputs), what they print
 // and write compared with the simulator library called directly, and their errors checked.
 #include "dataset.h"
+#include "lit/policy.h"
 #include "env.h"
 #include "perturb.h"
 #include "pretrain_data.h"
@@ -15,6 +16,8 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <array>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -127,9 +130,56 @@ TEST_F(SimTools, RenderWritesTheFirstFramesAndPrintsTheInstruction) {
         cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
         EXPECT_EQ(std::vector<uint8_t>(rgb.data, rgb.data + rgb.total() * 3), *expected) << name;
     }
+    // the state beside the frames, as lit-infer --state reads it
+    std::ifstream state_file(path("frames/state.csv"));
+    std::string csv;
+    std::getline(state_file, csv);
+    std::vector<float> state;
+    std::stringstream ss(csv);
+    for (std::string item; std::getline(ss, item, ',');) state.push_back(std::stof(item));
+    const auto want = o.state();
+    ASSERT_EQ(state.size(), want.size()) << csv;
+    for (size_t i = 0; i < want.size(); ++i) EXPECT_NEAR(state[i], want[i], 1e-5f) << i;
     const ToolRun missing = run_tool(sim + " render --task " + task + " --manifest " + path("none.json") + " --instance x --out " +
                                      path("f2"));
     EXPECT_EQ(missing.status, 1) << missing.out;
+}
+
+// lit-sim intervene on a tiny random policy: one row per intervention, the same runs in PREFIX.json with their
+// paths (the distance column recomputed from them here), the plot written; an unknown task is refused.
+TEST_F(SimTools, IntervenePrintsEachRunAndWritesItsPaths) {
+    lit::ModelConfig c;
+    c.d_model = 32, c.n_layers = 2, c.n_heads = 4, c.mlp_ratio = 2, c.image_size = 16, c.patch_size = 8;
+    c.max_lang_tokens = 8, c.horizon = 4, c.n_latents = 4, c.flow_steps = 2;
+    const std::string ckpt = path("tiny.safetensors");
+    lit::write_random_checkpoint(ckpt, c, {"<unk>", "put", "the", "red", "cube", "on", "plate"}, 1);
+    const ToolRun r = run_tool("OMP_NUM_THREADS=1 " + sim + " intervene --checkpoint " + ckpt +
+                               " --task goal_red_cube_plate --seed 5 --size 16 --out " + path("iv/fig"));
+    ASSERT_EQ(r.status, 0) << r.out;
+    std::ifstream in(path("iv/fig.json"));
+    const nlohmann::json j = nlohmann::json::parse(in);
+    ASSERT_EQ(j["runs"].size(), 4u);
+    auto grip = [&](size_t k) { return j["runs"][k]["grip"].get<std::vector<std::array<float, 3>>>(); };
+    for (size_t k = 0; k < 4; ++k) {
+        const auto& run = j["runs"][k];
+        const std::string name = run["intervention"];
+        EXPECT_NE(r.out.find("\n" + name + " "), std::string::npos) << r.out;
+        EXPECT_EQ(int(grip(k).size()), run["steps"].get<int>()) << name;
+        // mean distance to the clean path, the shorter one held at its end
+        const auto a = grip(k), b = grip(0);
+        double sum = 0;
+        for (size_t s = 0; s < std::max(a.size(), b.size()); ++s) {
+            const auto& p = a[std::min(s, a.size() - 1)];
+            const auto& q = b[std::min(s, b.size() - 1)];
+            sum += std::hypot(double(p[0] - q[0]), double(p[1] - q[1]), double(p[2] - q[2]));
+        }
+        EXPECT_NEAR(run["distance_to_clean_m"].get<double>(), sum / double(std::max(a.size(), b.size())), 1e-6) << name;
+    }
+    EXPECT_EQ(j["runs"][3]["instruction"], find_task("goal_red_cube_bowl").instruction);
+    EXPECT_FALSE(cv::imread(path("iv/fig.png")).empty());
+    const ToolRun unknown = run_tool(sim + " intervene --checkpoint " + ckpt + " --task nope --out " + path("iv/x"));
+    EXPECT_EQ(unknown.status, 1) << unknown.out;
+    EXPECT_NE(unknown.out.find("unknown task nope"), std::string::npos) << unknown.out;
 }
 
 TEST_F(SimTools, ManifestWritesTheLibrarysInstancesAndRenderFindsOne) {

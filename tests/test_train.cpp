@@ -255,12 +255,31 @@ TEST(TrainConfigs, EveryVariantBuildsTheArchitectureItsNameSays) {
          {{Conditioning::language_state, PoseDecoder::none, true}, {Conditioning::baseline, PoseDecoder::none, false}}},
         {"baseline_pose", {{Conditioning::baseline, PoseDecoder::backbone, false}}},
     };
-    std::set<std::string> seen;
-    for (const auto& entry : fs::directory_iterator("configs/train")) {
-        const TrainConfig cfg = train_config_from_yaml_file(entry.path().string());
-        SCOPED_TRACE(entry.path().string());
+    std::set<std::string> seen, experiment;
+    std::vector<fs::path> files;
+    for (const char* dir : {"configs/train", "configs/experiment"})
+        for (const auto& entry : fs::directory_iterator(dir)) files.push_back(entry.path());
+    const TrainConfig recipe = train_config_from_yaml_file("configs/train/default.yaml");
+    for (const fs::path& file : files) {
+        const TrainConfig cfg = train_config_from_yaml_file(file.string());
+        SCOPED_TRACE(file.string());
         ASSERT_TRUE(expected.count(cfg.variant)) << "unknown variant " << cfg.variant;
         seen.insert(cfg.variant);
+        const bool in_experiment = file.parent_path().filename() == "experiment";
+        if (in_experiment) {
+            // the paper's experiment: every variant at the shipped recipe's budget, data and sizes
+            experiment.insert(cfg.variant);
+            EXPECT_EQ(file.stem().string(), cfg.variant);
+            EXPECT_EQ(cfg.steps, recipe.steps);
+            EXPECT_EQ(cfg.batch_size, recipe.batch_size);
+            EXPECT_EQ(cfg.flow_samples_per_obs, recipe.flow_samples_per_obs);
+            EXPECT_EQ(cfg.lr, recipe.lr);
+            EXPECT_EQ(cfg.warmup_steps, recipe.warmup_steps);
+            EXPECT_EQ(cfg.seed, recipe.seed);
+            EXPECT_EQ(cfg.data.shift_pixels, recipe.data.shift_pixels);
+            EXPECT_EQ(cfg.data.color_jitter, recipe.data.color_jitter);
+            EXPECT_EQ(to_json(cfg.model), to_json(recipe.model));
+        }
         auto want = expected.at(cfg.variant);
         // a config that continues a finished run (init) trains the last stages of its variant
         if (!cfg.init.empty()) want.erase(want.begin(), want.end() - std::ptrdiff_t(std::min(want.size(), cfg.stages.size())));
@@ -270,8 +289,8 @@ TEST(TrainConfigs, EveryVariantBuildsTheArchitectureItsNameSays) {
         if (want.size() == 2) {
             // the paper's 10K + 20K split everywhere but the shipped recipe's budget (docs/results.md: 4K + 6K),
             // which its pretrained-backbone lever keeps
-            const auto name = entry.path().filename();
-            const double first = name == "default.yaml" || name == "recipe_pretrained.yaml" ? 0.4 : 1.0 / 3.0;
+            const auto name = file.filename();
+            const double first = in_experiment || name == "default.yaml" || name == "recipe_pretrained.yaml" ? 0.4 : 1.0 / 3.0;
             EXPECT_NEAR(double(steps[0]) / double(cfg.steps), first, 1e-3);
         }
         for (size_t k = 0; k < want.size(); ++k) {
@@ -289,6 +308,37 @@ TEST(TrainConfigs, EveryVariantBuildsTheArchitectureItsNameSays) {
         }
     }
     EXPECT_EQ(seen.size(), expected.size());
+    EXPECT_EQ(experiment.size(), expected.size());  // the experiment has every variant
+}
+
+// base: a config has its base's keys, each written key replacing the base's whole; paths stay the base's; a
+// cycle of bases is refused.
+TEST(TrainConfigs, ABaseConfigIsReplacedKeyByKey) {
+    const TempDir dir;
+    const fs::path sub = dir.path / "variants";
+    fs::create_directories(sub);
+    std::ofstream(dir / "base.yaml") << "variant: lit\nstage1_fraction: 0.25\nstages:\n"
+                                        "  - {name: stage1, conditioning: stage1, pose_decoder: none, freeze_backbone: true}\n"
+                                        "  - {name: stage2, conditioning: lit, pose_decoder: latent}\n"
+                                        "model_config: configs/models/conv64.yaml\nsteps: 400\nlr: 1.0e-3\n"
+                                        "data: {shift_pixels: 2, color_jitter: 0.2}\n";
+    std::ofstream(sub / "baseline.yaml") << "base: ../base.yaml\nvariant: baseline\nsteps: 300\n"
+                                            "stages:\n  - {name: train, conditioning: baseline, pose_decoder: none}\n"
+                                            "data: {shift_pixels: 1}\n";
+    const TrainConfig c = train_config_from_yaml_file((sub / "baseline.yaml").string());
+    EXPECT_EQ(c.variant, "baseline");
+    EXPECT_EQ(c.steps, 300);
+    EXPECT_DOUBLE_EQ(c.lr, 1e-3);  // the base's
+    ASSERT_EQ(c.stages.size(), 1u);
+    EXPECT_EQ(c.stages[0].conditioning, Conditioning::baseline);
+    EXPECT_EQ(c.data.shift_pixels, 1);
+    EXPECT_DOUBLE_EQ(c.data.color_jitter, 0.0);  // the data map is replaced whole, not merged
+    EXPECT_EQ(to_json(c.model), to_json(train_config_from_yaml_file("configs/train/default.yaml").model));
+    std::ofstream(dir / "a.yaml") << "base: b.yaml\n";
+    std::ofstream(dir / "b.yaml") << "base: a.yaml\n";
+    EXPECT_THROW(train_config_from_yaml_file(dir / "a.yaml"), Error);
+    std::ofstream(dir / "missing.yaml") << "base: nowhere.yaml\n";
+    EXPECT_THROW(train_config_from_yaml_file(dir / "missing.yaml"), Error);
 }
 
 TEST(TrainConfigs, WarmupThenCosineSchedule) {

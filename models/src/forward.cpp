@@ -152,6 +152,7 @@ void Model::latent_interface(Workspace& ws) const {
     for (int b = 0; b < B; ++b) z.middleRows(b * K, K) = ConstMatMap(w_.latents, K, d);
 
     ws.z_layers.resize(config_.n_layers);
+    if (ws.probe) ws.probe->latent_to_visual.resize(config_.n_layers);
     for (int l = 0; l < config_.n_layers; ++l) {
         const InterfaceBlock& I = w_.interface[l / config_.interface_share];  // q(l) = ceil(l / m), 1-based
         MatMap h = ws.h.view(BK, d), qkv = ws.qkv.view(BK, 3 * d), att = ws.att.view(BK, d);
@@ -163,19 +164,19 @@ void Model::latent_interface(Workspace& ws) const {
         z += h;
         // Z = Z + CA(LN_q(Z); LN_kv(H)): latents are queries, backbone rows keys and values
         auto cross = [&](const Norm& ln_q, const Norm& ln_kv, const CrossAttention& ca, Buffer& src_buf,
-                         const Segments& src) {
+                         const Segments& src, RowMat* weights) {
             MatMap src_rows = src_buf.view(src.total, d), src_norm = ws.mlp.view(src.total, d);
             MatMap kv = ws.kv.view(src.total, 2 * d), q = ws.qkv.view(BK, d);
             layer_norm(ln_kv, src_rows, src_norm);
             linear(ca.kv, src_norm, kv);
             layer_norm(ln_q, z, h);
             linear(ca.q, h, q);
-            attention(q, ws.lat, kv.leftCols(d), kv.rightCols(d), src, config_.n_heads, att);
+            attention(q, ws.lat, kv.leftCols(d), kv.rightCols(d), src, config_.n_heads, att, weights);
             linear(ca.out, att, h);
             z += h;
         };
-        cross(I.ln_sem_q, I.ln_sem_kv, I.ca_sem, ws.h_sem[l], ws.sem);
-        cross(I.ln_vis_q, I.ln_vis_kv, I.ca_vis, ws.h_vis[l], ws.vis);
+        cross(I.ln_sem_q, I.ln_sem_kv, I.ca_sem, ws.h_sem[l], ws.sem, nullptr);
+        cross(I.ln_vis_q, I.ln_vis_kv, I.ca_vis, ws.h_vis[l], ws.vis, ws.probe ? &ws.probe->latent_to_visual[l] : nullptr);
         Segments unused;
         gather({{z, ws.lat}}, ws.z_layers[l], unused, d);
     }
@@ -252,6 +253,7 @@ MatMap Model::sample(std::span<const Prepared> batch, Workspace& ws) const {
         ws.joint_seg.clear();
         for (int b = 0; b < B; ++b) ws.joint_seg.add(ws.cond_seg.length[b] + H);
     }
+    if (ws.probe) ws.probe->action_to_condition.assign(config_.n_layers, RowMat::Zero(H, ws.cond_seg.length[0]));
     // Euler from tau = 0 (noise) to tau = 1 (data): A <- A + v(A, tau_i) / N
     for (int i = 0; i < config_.flow_steps; ++i) expert_step(float(i) / float(config_.flow_steps), ws);
     return a;
@@ -262,6 +264,11 @@ void Model::expert_step(float tau, Workspace& ws) const {
     const int M = config_.mlp_ratio * d;
     const bool cross = config_.coupling == Coupling::cross;
     MatMap a = ws.a.view(BH, A);
+    // the read-out averages this step's action -> C_l weights (the C_l columns of them) over the N steps
+    RowMat* weights = ws.probe ? &ws.probe->step : nullptr;
+    auto record = [&](int l) {
+        if (weights) ws.probe->action_to_condition[l] += weights->leftCols(ws.cond_seg.length[0]) / float(config_.flow_steps);
+    };
 
     // time embedding, one row for the whole batch (every request is at the same tau): SiLU(t) feeds adaLN
     MatMap t_in = ws.small_in.view(1, d), t_hidden = ws.small_out.view(1, d), t = ws.temb.view(1, d);
@@ -306,7 +313,8 @@ void Model::expert_step(float tau, Workspace& ws) const {
             modulate(h, mod + 3 * d, mod + 4 * d);
             MatMap q = ws.qkv.view(BH, d);
             linear(E.ca.q, h, q);
-            attention(q, ws.act, cond_kv.leftCols(d), cond_kv.rightCols(d), ws.cond_seg, config_.n_heads, att);
+            attention(q, ws.act, cond_kv.leftCols(d), cond_kv.rightCols(d), ws.cond_seg, config_.n_heads, att, weights);
+            record(l);
             linear(E.ca.out, att, h);
             add_gated(x, h, mod + 5 * d);
             mlp_block(E.mlp, mod + 6 * d, mod + 7 * d, mod + 8 * d);
@@ -320,7 +328,8 @@ void Model::expert_step(float tau, Workspace& ws) const {
                 joint.middleRows(off + nc, H) = qkv.block(b * H, d, H, 2 * d);
             }
             attention(qkv.leftCols(d), ws.act, joint.leftCols(d), joint.rightCols(d), ws.joint_seg, config_.n_heads,
-                      att);
+                      att, weights);
+            record(l);  // keys [C_l; actions]: the C_l part
             linear(E.attn_out, att, h);
             add_gated(x, h, mod + 2 * d);
             mlp_block(E.mlp, mod + 3 * d, mod + 4 * d, mod + 5 * d);

@@ -18,6 +18,13 @@ struct Prepared {
     RowMat noise;              // (H, A) eps
 };
 
+// what the attention read-out (Policy::attention) keeps of one request's pass, heads averaged.
+struct AttentionProbe {
+    std::vector<RowMat> latent_to_visual;     // per layer l: (K, V), latent queries over H_l^vis
+    std::vector<RowMat> action_to_condition;  // per layer l: (H, C_l rows), averaged over the N Euler steps
+    RowMat step;                              // one attention call's weights
+};
+
 // scratch and results of one batch; reused across batches so steady-state serving does not allocate.
 struct Workspace {
     // backbone
@@ -37,6 +44,8 @@ struct Workspace {
     // expert
     Segments act, joint_seg;
     Buffer a, xa, ha, qkva, atta, mlpa, joint_kv, velocity, temb, mods;
+    // set only by the read-out, for a batch of one; serving leaves it null
+    AttentionProbe* probe = nullptr;
 };
 
 class Model {

@@ -1,6 +1,8 @@
 // layers.cpp - numeric kernels. The large products go to Eigen's GEMM; the rest are plain row loops.
 #include "layers.h"
 
+#include "lit/error.h"
+
 #include <unsupported/Eigen/SpecialFunctions>
 
 #include <algorithm>
@@ -98,8 +100,12 @@ void sincos_embedding(float tau, int dim, float* out) {
 }
 
 void attention(const ConstMatRef& q, const Segments& q_seg, const ConstMatRef& k, const ConstMatRef& v,
-               const Segments& kv_seg, int n_heads, MatRef out) {
+               const Segments& kv_seg, int n_heads, MatRef out, RowMat* weights) {
     const int hd = int(q.cols()) / n_heads;
+    if (weights) {
+        if (q_seg.size() != 1) throw Error("attention weights are read for one request at a time");
+        weights->setZero(q_seg.length[0], kv_seg.length[0]);
+    }
     const float scale = 1.0f / std::sqrt(float(hd));
     const int jobs = q_seg.size() * n_heads;
     // one job per (request, head); each job writes its own block of out, so jobs run in parallel.
@@ -115,6 +121,10 @@ void attention(const ConstMatRef& q, const Segments& q_seg, const ConstMatRef& k
             scores.resize(q_seg.length[b], kv_seg.length[b]);
             scores.noalias() = (qh * kh.transpose()) * scale;  // (nq, hd) @ (hd, nk) -> (nq, nk)
             softmax_rows(scores);
+            if (weights) {
+#pragma omp critical(lit_attention_weights)
+                *weights += scores / float(n_heads);
+            }
             out.block(q_seg.offset[b], h * hd, q_seg.length[b], hd).noalias() = scores * vh;  // (nq, nk) @ (nk, hd)
         }
     }

@@ -72,7 +72,9 @@ void conv3x3_s2(const Linear& conv, const ConstMatRef& x, int n, int h, int w, M
 
 // multi-head attention of every request's queries over that request's keys and values:
 // for request b, q rows q_seg[b], k/v rows kv_seg[b]; out (q rows, d) = softmax(q k^T / sqrt(hd)) v per head.
+// weights, when given (one request only; the attention read-out), receives the softmax averaged over heads,
+// (q rows, kv rows); serving passes none and pays nothing for it.
 void attention(const ConstMatRef& q, const Segments& q_seg, const ConstMatRef& k, const ConstMatRef& v,
-               const Segments& kv_seg, int n_heads, MatRef out);
+               const Segments& kv_seg, int n_heads, MatRef out, RowMat* weights = nullptr);
 
 }  // namespace lit

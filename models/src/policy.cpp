@@ -136,6 +136,20 @@ struct Policy::Impl {
         }
     }
 
+    // request k's chunk of a batch of B in robot units: actions (B H, A) and the pose decoder's g_hat
+    void unnormalise(const MatMap& actions, Workspace& ws, int k, int B, ActionChunk& r) const {
+        const int H = config.horizon, A = config.action_dim, S = config.state_dim;
+        r.horizon = H, r.action_dim = A;
+        r.actions.resize(size_t(H) * A);
+        for (int h = 0; h < H; ++h)
+            for (int a = 0; a < A; ++a) r.actions[h * A + a] = actions(k * H + h, a) * norm.action_std[a] + norm.action_mean[a];
+        if (config.pose_decoder != PoseDecoder::none) {
+            const MatMap g = ws.goal_hat.view(B, S);
+            r.goal_pose.resize(S);
+            for (int s = 0; s < S; ++s) r.goal_pose[s] = g(k, s) * norm.state_std[s] + norm.state_mean[s];
+        }
+    }
+
     std::unique_ptr<Workspace> acquire() const {
         std::lock_guard lock(pool_mutex);
         if (pool.empty()) return std::make_unique<Workspace>();
@@ -185,8 +199,6 @@ std::string Policy::check(const Observation& obs) const {
 ActionChunk Policy::infer(const Observation& obs) const { return std::move(infer(std::span(&obs, 1))[0]); }
 
 std::vector<ActionChunk> Policy::infer(std::span<const Observation> batch) const {
-    const ModelConfig& c = impl_->config;
-    const Normalization& n = impl_->norm;
     std::vector<ActionChunk> results(batch.size());
     std::vector<Prepared> prepared;
     std::vector<size_t> index;  // prepared[k] answers batch[index[k]]
@@ -211,23 +223,65 @@ std::vector<ActionChunk> Policy::infer(std::span<const Observation> batch) const
     auto ws = impl_->acquire();
     impl_->model.encode(prepared, *ws);
     const MatMap actions = impl_->model.sample(prepared, *ws);
-    const int H = c.horizon, A = c.action_dim, S = c.state_dim;
     const double inference_ms = ms_since(t0);
     for (size_t k = 0; k < prepared.size(); ++k) {
         ActionChunk& r = results[index[k]];
-        r.horizon = H, r.action_dim = A, r.inference_ms = inference_ms;
-        r.actions.resize(size_t(H) * A);
-        for (int h = 0; h < H; ++h)
-            for (int a = 0; a < A; ++a)
-                r.actions[h * A + a] = actions(int(k) * H + h, a) * n.action_std[a] + n.action_mean[a];
-        if (c.pose_decoder != PoseDecoder::none) {
-            const MatMap g = ws->goal_hat.view(int(prepared.size()), S);
-            r.goal_pose.resize(S);
-            for (int s = 0; s < S; ++s) r.goal_pose[s] = g(int(k), s) * n.state_std[s] + n.state_mean[s];
-        }
+        impl_->unnormalise(actions, *ws, int(k), int(prepared.size()), r);
+        r.inference_ms = inference_ms;
     }
     impl_->release(std::move(ws));
     return results;
+}
+
+AttentionReadout Policy::attention(const Observation& obs) const {
+    const ModelConfig& c = impl_->config;
+    if (!c.uses_images()) throw Error("the attention read-out needs a model that reads images (conditioning " +
+                                      to_string(c.conditioning) + " reads none)");
+    AttentionReadout out;
+    const Prepared p = impl_->prepare(obs, &out.chunk.unknown_words);
+    Workspace ws;
+    AttentionProbe probe;
+    ws.probe = &probe;
+    const auto t0 = std::chrono::steady_clock::now();
+    impl_->model.encode(std::span(&p, 1), ws);
+    impl_->unnormalise(impl_->model.sample(std::span(&p, 1), ws), ws, 0, 1, out.chunk);
+    out.chunk.inference_ms = ms_since(t0);
+
+    // the rows of C_l in the order build_conditioning gathers them
+    using Row = AttentionReadout::Row;
+    const int T = int(p.tokens.size()), K = c.uses_interface() ? c.n_latents : 0, V = c.visual_tokens();
+    auto add = [&](Row kind, int n) { out.condition_rows.insert(out.condition_rows.end(), size_t(n), kind); };
+    switch (c.conditioning) {
+        case Conditioning::baseline: add(Row::language_state, T + 1), add(Row::visual, V); break;
+        case Conditioning::stage1: add(Row::language_state, T + 1), add(Row::goal, c.n_goal_tokens); break;
+        case Conditioning::language_state: add(Row::language_state, T + 1); break;
+        case Conditioning::lit: add(Row::latent, K); break;
+        case Conditioning::lit_direct_visual: add(Row::latent, K), add(Row::visual, V); break;
+    }
+    out.horizon = c.horizon, out.latents = K, out.visual_tokens = V;
+
+    RowVec total = RowVec::Zero(V);
+    float mass = 0;
+    for (int l = 0; l < c.n_layers; ++l) {
+        const RowMat& act = probe.action_to_condition[size_t(l)];  // (H, C)
+        out.action_to_condition.emplace_back(act.data(), act.data() + act.size());
+        if (K > 0) {
+            const RowMat& lat = probe.latent_to_visual[size_t(l)];  // (K, V)
+            out.latent_to_visual.emplace_back(lat.data(), lat.data() + lat.size());
+        }
+        const RowVec per_row = act.colwise().mean();  // (C): the mean action row
+        RowVec routed = RowVec::Zero(V);
+        for (int r = 0, k = 0, v = 0; r < int(per_row.size()); ++r) {
+            if (out.condition_rows[size_t(r)] == Row::latent) routed += per_row(r) * probe.latent_to_visual[size_t(l)].row(k++);
+            if (out.condition_rows[size_t(r)] == Row::visual) routed(v++) += per_row(r);
+        }
+        total += routed;
+        mass += routed.sum();
+    }
+    out.visual_mass = mass / float(c.n_layers);
+    total /= total.sum();
+    out.visual.assign(total.data(), total.data() + V);
+    return out;
 }
 
 }  // namespace lit

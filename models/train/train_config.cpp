@@ -103,13 +103,35 @@ void TrainConfig::validate() const {
     require(init.empty() || backbone_init.empty(), "init and backbone_init exclude each other (init loads the backbone too)");
 }
 
-TrainConfig train_config_from_yaml_file(const std::string& path) {
+namespace {
+
+// a config may name another as its base ("base: ../train/default.yaml"): it has the base's keys, each replaced
+// whole by the one written here (a stages list or a data map is replaced, not merged), so a variant of a recipe
+// states only what differs. The base's file paths are resolved next to the base.
+YAML::Node load_with_base(const std::string& path, int depth = 0) {
     YAML::Node root;
     try {
         root = YAML::LoadFile(path);
     } catch (const YAML::Exception& e) {
         throw Error("train config " + path + ": " + e.what());
     }
+    if (!root.IsMap() || !root["base"]) return root;
+    if (depth >= 8) throw Error("train config " + path + ": bases nest more than 8 deep (a cycle?)");
+    const fs::path dir = fs::path(path).parent_path();
+    const std::string base_path = resolve(root["base"].as<std::string>(), dir);
+    YAML::Node merged = load_with_base(base_path, depth + 1);
+    const YAML::Node& read = merged;  // a const lookup adds no key
+    for (const char* key : {"model_config", "backbone_init", "init"})
+        if (read[key]) merged[key] = resolve_if_present(read[key].as<std::string>(), fs::path(base_path).parent_path());
+    for (const auto& kv : root)
+        if (kv.first.as<std::string>() != "base") merged[kv.first.as<std::string>()] = kv.second;
+    return merged;
+}
+
+}  // namespace
+
+TrainConfig train_config_from_yaml_file(const std::string& path) {
+    const YAML::Node root = load_with_base(path);
     const fs::path dir = fs::path(path).parent_path();
     const std::set<std::string> known = {"variant", "model_config", "model", "stages", "stage1_fraction", "data",
                                          "steps", "batch_size", "flow_samples_per_obs", "lr", "weight_decay",

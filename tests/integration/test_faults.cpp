@@ -6,6 +6,7 @@
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
+#include <cstdlib>
 #include <set>
 
 namespace {
@@ -138,6 +139,15 @@ TEST(Faults, AClientKilledMidRequestDoesNotStallTheServer) {
 TEST(Faults, OverloadIsAnsweredBusyWithBoundedMemoryAndRecovers) {
     constexpr int domain = 163;
     Repo repo;
+#if defined(__SANITIZE_ADDRESS__)
+    // under ASan freed memory waits in a quarantine (256 MiB by default) before reuse, so the server's RSS
+    // follows the 570 MB this load allocates until it is full; a 16 MiB quarantine keeps the bound meaningful
+    constexpr long quarantine_kib = 16 * 1024;
+    const std::string asan = std::getenv("ASAN_OPTIONS") ? std::getenv("ASAN_OPTIONS") : "";
+    setenv("ASAN_OPTIONS", (asan + (asan.empty() ? "" : ":") + "quarantine_size_mb=16").c_str(), 1);
+#else
+    constexpr long quarantine_kib = 0;
+#endif
     ServerProcess server(server_args(Vendor::fastdds, domain, repo,
                                      {"--max-queue-size", "8", "--max-batch-size", "1", "--threads", "1", "--model",
                                       "big=" LIT_SOURCE_DIR "/models/default.safetensors"}));
@@ -173,12 +183,6 @@ TEST(Faults, OverloadIsAnsweredBusyWithBoundedMemoryAndRecovers) {
     EXPECT_GT(busy, 0u);
     EXPECT_GT(ok, 0u);
     EXPECT_EQ(ok + busy, requests);  // every request answered, none timed out
-    // under ASan freed memory waits in its quarantine (256 MiB by default) before reuse: a bound still, but larger
-#if defined(__SANITIZE_ADDRESS__)
-    constexpr long quarantine_kib = 256 * 1024;
-#else
-    constexpr long quarantine_kib = 0;
-#endif
     // 9 requests of 96 KiB, the reader's history (at most 256 samples) and the replies: well under 64 MiB; the
     // unbounded queue grew past it within seconds
     EXPECT_LT(peak, idle + 64 * 1024 + quarantine_kib) << "idle " << idle << " KiB";

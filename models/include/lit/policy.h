@@ -16,6 +16,22 @@
 
 namespace lit {
 
+// where the expert looks for one observation (paper Fig. 4; docs/model.md, "Attention read-out"). Weights are
+// softmax weights averaged over heads; the expert's are also averaged over its N Euler steps.
+struct AttentionReadout {
+    enum class Row { language_state, goal, latent, visual };
+    std::vector<Row> condition_rows;  // what each row of the expert's conditioning C_l is (the same every layer)
+    int horizon = 0, latents = 0, visual_tokens = 0;  // visual tokens: camera-major, each a row-major patch grid
+    std::vector<std::vector<float>> action_to_condition;  // per layer: (horizon, C_l rows), row-major
+    std::vector<std::vector<float>> latent_to_visual;     // per layer: (latents, visual tokens); none without LIT's interface
+    // per layer, the action rows' mean attention routed to the visual tokens: a visual row keeps its weight, a
+    // latent spreads its weight by that layer's latent -> visual attention, language, state and goal rows reach
+    // none. visual is the layers' mean normalised to sum to one; visual_mass the share that reached them.
+    std::vector<float> visual;
+    float visual_mass = 0;
+    ActionChunk chunk;  // this pass's chunk, the same infer() returns for the observation
+};
+
 class Policy {
 public:
     // maps and validates the checkpoint; throws Error naming the problem.
@@ -27,6 +43,10 @@ public:
     // affect the others. Thread-safe: concurrent calls use separate scratch buffers.
     std::vector<ActionChunk> infer(std::span<const Observation> batch) const;
     ActionChunk infer(const Observation& obs) const;
+
+    // the attention read-out of one observation; throws Error for an observation infer() refuses or a model that
+    // reads no image. Slower than infer() (it keeps every weight): for debugging, not serving.
+    AttentionReadout attention(const Observation& obs) const;
 
     // checks one observation without running the model; returns the error message or empty.
     std::string check(const Observation& obs) const;
