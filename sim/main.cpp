@@ -302,6 +302,11 @@ struct RemoteArgs {
     int domain = 0, timeout_ms = 2000, wait_ms = 10000;
 };
 
+lit::wire::Options dds_options(const RemoteArgs& r) {
+    return {.vendor = lit::wire::parse_vendor(r.vendor), .domain = r.domain, .fastdds_profiles = r.fastdds_profiles,
+            .cyclone_config = r.cyclone_config};
+}
+
 // every simulated robot is its own lit::Client (own id, own requests); they share one DDS participant.
 bool eval_remote(const EvalArgs& a, const RemoteArgs& r) {
     if (a.size == 0) throw std::runtime_error("the served policy needs images: --size 0 is for the scripted expert");
@@ -318,7 +323,7 @@ bool eval_remote(const EvalArgs& a, const RemoteArgs& r) {
             a, [&](const Env&) { return std::make_unique<ClientPlanner>(connect(), &latency); },
             "lit-server over openpi's WebSocket protocol, model " + model, a.exec, [&] { return latency.summary(); });
     }
-    lit::wire::Options dds{lit::wire::parse_vendor(r.vendor), r.domain, r.fastdds_profiles, r.cyclone_config};
+    const lit::wire::Options dds = dds_options(r);
     auto participant = lit::wire::Participant::create(dds);
     auto client = [&] {
         return std::make_unique<lit::Client>(lit::ClientOptions{
@@ -540,9 +545,8 @@ int main(int argc, char** argv) {
                 planner = std::make_unique<PolicyPlanner>(lit::Policy::load(iv_checkpoint), lit::content_hash(iv_checkpoint));
             } else {
 #ifdef LIT_SIM_REMOTE
-                lit::wire::Options dds{lit::wire::parse_vendor(ra.vendor), ra.domain, ra.fastdds_profiles, ra.cyclone_config};
                 auto client = std::make_unique<lit::Client>(lit::ClientOptions{
-                    .dds = dds, .participant = {}, .client_id = {}, .model = ra.model, .timeout = std::chrono::milliseconds(ra.timeout_ms)});
+                    .dds = dds_options(ra), .participant = {}, .client_id = {}, .model = ra.model, .timeout = std::chrono::milliseconds(ra.timeout_ms)});
                 if (!client->wait_for_server(std::chrono::milliseconds(ra.wait_ms)))
                     throw std::runtime_error("no lit-server on " + ra.vendor + " domain " + std::to_string(ra.domain));
                 planner = std::make_unique<ClientPlanner>(std::move(client));
