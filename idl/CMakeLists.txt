@@ -29,9 +29,12 @@ add_library(lit_wire
   ${GEN_FAST} ${GEN_CYC})
 # generated code is not ours to warn about
 set_source_files_properties(${GEN_FAST} ${GEN_CYC} PROPERTIES COMPILE_OPTIONS "-w")
-target_include_directories(lit_wire PUBLIC include ${GEN})
-# shipped configs (QoS profiles) are found from any working directory (resolve_shipped_path)
-target_compile_definitions(lit_wire PRIVATE LIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_include_directories(lit_wire PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<BUILD_INTERFACE:${GEN}>
+  $<INSTALL_INTERFACE:include>)
+# shipped configs (QoS profiles) are found from any working directory (resolve_shipped_path): the source tree,
+# then the installed share folder (cmake --install)
+target_compile_definitions(lit_wire PRIVATE LIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  LIT_INSTALL_SHARE_DIR="${CMAKE_INSTALL_FULL_DATADIR}/lit-serve")
 target_link_libraries(lit_wire
   PUBLIC fastcdr
   PRIVATE lit_image fastrtps CycloneDDS::ddsc spdlog::spdlog)
@@ -49,5 +52,5 @@ set_source_files_properties(src/cyclone_transport.cpp PROPERTIES
 # lit_openpi: openpi's WebSocket policy protocol as data (msgpack frames <-> Request / Reply), both directions:
 # the server's front end (server/websocket.h) and the client (lit/openpi_client.h)
 add_library(lit_openpi src/openpi.cpp)
-target_include_directories(lit_openpi PUBLIC include)
+target_include_directories(lit_openpi PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>)
 target_link_libraries(lit_openpi PUBLIC lit_wire PRIVATE msgpackc-cxx)

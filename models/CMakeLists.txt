@@ -1,7 +1,12 @@
 # lit_image: image header sizes (lit/image.h), no dependencies: the engine checks them before decoding, the
 # wire's request check on arrival (clients and server), without the wire linking the engine
 add_library(lit_image src/image.cpp)
-target_include_directories(lit_image PUBLIC include)
+target_include_directories(lit_image PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>)
+
+# lit_types: what a robot sends and gets back (lit/observation.h) and the one exception type (lit/error.h),
+# header-only, shared by the engine, the client library and the server: a client needs no engine header
+add_library(lit_types INTERFACE)
+target_include_directories(lit_types INTERFACE $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>)
 
 # lit_engine: checkpoint format, preprocessing and the Eigen forward pass of the LIT policy.
 add_library(lit_engine

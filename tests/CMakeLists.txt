@@ -110,6 +110,12 @@ if(LIT_WITH_DDS)
   # discovery server, a partition and heal, a bandwidth-limited link; skipped (77) where netns is not permitted
   add_test(NAME NetworkPath COMMAND bash ${PROJECT_SOURCE_DIR}/tests/network_path.sh ${CMAKE_BINARY_DIR} 151)
   set_tests_properties(NetworkPath PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 240)
+  # the installed package: cmake --install, an out-of-tree robot built against it (CMake and pkg-config), run
+  # against the installed lit-server (tests/install_package.sh)
+  # (skipped in sanitizer builds: their static libraries need the sanitizer runtime in the robot's link too)
+  add_test(NAME InstallPackage COMMAND bash ${PROJECT_SOURCE_DIR}/tests/install_package.sh ${CMAKE_BINARY_DIR}
+    ${PROJECT_SOURCE_DIR} 176 "${LIT_SANITIZE}")
+  set_tests_properties(InstallPackage PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
   if(LIT_WITH_TORCH AND NOT LIT_SANITIZE)
     # README.md's "first hour" block, run as written (it names build/..., the folder scripts/build.sh uses,
     # so a sanitizer build would only run the Release binaries again)

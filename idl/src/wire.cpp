@@ -60,6 +60,9 @@ std::string resolve_shipped_path(const std::string& path) {
 #ifdef LIT_SOURCE_DIR
     roots.emplace_back(LIT_SOURCE_DIR);
 #endif
+#ifdef LIT_INSTALL_SHARE_DIR
+    roots.emplace_back(LIT_INSTALL_SHARE_DIR);
+#endif
     for (const auto& root : roots)
         if (fs::exists(root / path, ec)) return (root / path).string();
     return path;
