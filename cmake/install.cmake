@@ -1,29 +1,58 @@
 # cmake --install: the client library and its headers (find_package(lit_serve COMPONENTS client) and the
 # pkg-config file lit-serve-client.pc), the IDL, the shipped QoS profiles and server config, lit-server and the
 # client tools. examples/robot/ is an out-of-tree project built against the installed tree (tests/install_package.sh).
+# Three install components, one Debian package each (cpack -G DEB, tests/debian_packages.sh):
+#   client  lit-client, lit-load, lit-admin, the IDL and the QoS profiles      -> lit-serve-client
+#   server  lit-server and its config                                           -> lit-serve-server
+#   dev     headers, static libraries, CMake package and pkg-config file        -> lit-serve-dev
 include(CMakePackageConfigHelpers)
 set(LIT_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/lit_serve)
 
 # the client and what it links (static libraries: their private dependencies are the user's link line too)
 install(TARGETS lit_client lit_wire lit_openpi lit_image lit_types EXPORT lit_serve_targets
-  ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR} INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+  ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR} COMPONENT dev INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
 install(FILES client/include/lit/client.h client/include/lit/broker.h client/include/lit/openpi_client.h
   idl/include/lit/wire.h idl/include/lit/openpi.h models/include/lit/observation.h models/include/lit/error.h
-  DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/lit)
+  DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/lit COMPONENT dev)
 # lit/wire.h names the messages by their fastddsgen classes
-install(FILES ${PROJECT_BINARY_DIR}/idl/gen/fastdds/lit.h DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/fastdds)
-install(EXPORT lit_serve_targets NAMESPACE lit_serve:: DESTINATION ${LIT_CMAKE_DIR})
+install(FILES ${PROJECT_BINARY_DIR}/idl/gen/fastdds/lit.h DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/fastdds COMPONENT dev)
+install(EXPORT lit_serve_targets NAMESPACE lit_serve:: DESTINATION ${LIT_CMAKE_DIR} COMPONENT dev)
 configure_package_config_file(cmake/lit_serveConfig.cmake.in ${PROJECT_BINARY_DIR}/lit_serveConfig.cmake
   INSTALL_DESTINATION ${LIT_CMAKE_DIR})
 write_basic_package_version_file(${PROJECT_BINARY_DIR}/lit_serveConfigVersion.cmake COMPATIBILITY SameMinorVersion)
 install(FILES ${PROJECT_BINARY_DIR}/lit_serveConfig.cmake ${PROJECT_BINARY_DIR}/lit_serveConfigVersion.cmake
-  DESTINATION ${LIT_CMAKE_DIR})
+  DESTINATION ${LIT_CMAKE_DIR} COMPONENT dev)
 file(RELATIVE_PATH LIT_PC_TO_PREFIX /prefix/${CMAKE_INSTALL_LIBDIR}/pkgconfig /prefix)  # ../.. (relocatable .pc)
 configure_file(cmake/lit-serve-client.pc.in ${PROJECT_BINARY_DIR}/lit-serve-client.pc @ONLY)
-install(FILES ${PROJECT_BINARY_DIR}/lit-serve-client.pc DESTINATION ${CMAKE_INSTALL_LIBDIR}/pkgconfig)
+install(FILES ${PROJECT_BINARY_DIR}/lit-serve-client.pc DESTINATION ${CMAKE_INSTALL_LIBDIR}/pkgconfig COMPONENT dev)
 
 # the wire contract and the configs the tools find by their shipped relative paths (resolve_shipped_path)
-install(FILES idl/lit.idl DESTINATION ${CMAKE_INSTALL_DATADIR}/lit-serve/idl)
-install(DIRECTORY configs/qos DESTINATION ${CMAKE_INSTALL_DATADIR}/lit-serve/configs)
-install(FILES configs/server.yaml DESTINATION ${CMAKE_INSTALL_DATADIR}/lit-serve/configs)
-install(TARGETS lit-server lit-client lit-load lit-admin RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(FILES idl/lit.idl DESTINATION ${CMAKE_INSTALL_DATADIR}/lit-serve/idl COMPONENT client)
+install(DIRECTORY configs/qos DESTINATION ${CMAKE_INSTALL_DATADIR}/lit-serve/configs COMPONENT client)
+install(TARGETS lit-client lit-load lit-admin RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR} COMPONENT client)
+install(FILES configs/server.yaml DESTINATION ${CMAKE_INSTALL_DATADIR}/lit-serve/configs COMPONENT server)
+install(TARGETS lit-server RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR} COMPONENT server)
+
+# Debian packages: dpkg-shlibdeps derives the binaries' library dependencies; the -dev package names the
+# development packages its CMake config finds
+set(CPACK_GENERATOR DEB)
+set(CPACK_PACKAGE_NAME lit-serve)
+set(CPACK_PACKAGE_VENDOR "lit-serve")
+set(CPACK_PACKAGE_CONTACT "lit-serve maintainers <lit-serve@localhost>")
+set(CPACK_PACKAGE_DESCRIPTION_SUMMARY "robot policies (Latent Interface Training) served over DDS")
+set(CPACK_PACKAGING_INSTALL_PREFIX /usr)
+set(CPACK_DEB_COMPONENT_INSTALL ON)
+set(CPACK_COMPONENTS_ALL client server dev)
+set(CPACK_DEBIAN_FILE_NAME DEB-DEFAULT)
+set(CPACK_DEBIAN_PACKAGE_SHLIBDEPS ON)
+set(CPACK_DEBIAN_PACKAGE_SECTION science)
+set(CPACK_DEBIAN_CLIENT_PACKAGE_NAME lit-serve-client)
+set(CPACK_DEBIAN_SERVER_PACKAGE_NAME lit-serve-server)
+set(CPACK_DEBIAN_DEV_PACKAGE_NAME lit-serve-dev)
+set(CPACK_COMPONENT_CLIENT_DESCRIPTION "lit-serve client tools (lit-client, lit-load, lit-admin), the wire IDL and QoS profiles")
+set(CPACK_COMPONENT_SERVER_DESCRIPTION "lit-server: LIT policies to robots over DDS, batched, hot-swapped")
+set(CPACK_COMPONENT_DEV_DESCRIPTION "lit-serve client library: headers, static libraries, CMake package, pkg-config file")
+# the server reads the QoS profiles the client package ships; -dev builds against both vendors' development files
+set(CPACK_DEBIAN_SERVER_PACKAGE_DEPENDS "lit-serve-client (= ${PROJECT_VERSION})")
+set(CPACK_DEBIAN_DEV_PACKAGE_DEPENDS "lit-serve-client (= ${PROJECT_VERSION}), libfastrtps-dev, libfastcdr-dev, cyclonedds-dev, libspdlog-dev, nlohmann-json3-dev, libmsgpack-cxx-dev, libboost-dev")
+include(CPack)

@@ -32,9 +32,8 @@ set_source_files_properties(${GEN_FAST} ${GEN_CYC} PROPERTIES COMPILE_OPTIONS "-
 target_include_directories(lit_wire PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<BUILD_INTERFACE:${GEN}>
   $<INSTALL_INTERFACE:include>)
 # shipped configs (QoS profiles) are found from any working directory (resolve_shipped_path): the source tree,
-# then the installed share folder (cmake --install)
-target_compile_definitions(lit_wire PRIVATE LIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-  LIT_INSTALL_SHARE_DIR="${CMAKE_INSTALL_FULL_DATADIR}/lit-serve")
+# then the share folder of the prefix the executable is installed in (cmake --install, the .debs)
+target_compile_definitions(lit_wire PRIVATE LIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_link_libraries(lit_wire
   PUBLIC fastcdr
   PRIVATE lit_image fastrtps CycloneDDS::ddsc spdlog::spdlog)

@@ -116,6 +116,9 @@ if(LIT_WITH_DDS)
   add_test(NAME InstallPackage COMMAND bash ${PROJECT_SOURCE_DIR}/tests/install_package.sh ${CMAKE_BINARY_DIR}
     ${PROJECT_SOURCE_DIR} 176 "${LIT_SANITIZE}")
   set_tests_properties(InstallPackage PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
+  add_test(NAME DebianPackages COMMAND bash ${PROJECT_SOURCE_DIR}/tests/debian_packages.sh ${CMAKE_BINARY_DIR}
+    ${PROJECT_SOURCE_DIR} 177 "${LIT_SANITIZE}")
+  set_tests_properties(DebianPackages PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
   if(LIT_WITH_TORCH AND NOT LIT_SANITIZE)
     # README.md's "first hour" block, run as written (it names build/..., the folder scripts/build.sh uses,
     # so a sanitizer build would only run the Release binaries again)

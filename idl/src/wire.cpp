@@ -60,9 +60,9 @@ std::string resolve_shipped_path(const std::string& path) {
 #ifdef LIT_SOURCE_DIR
     roots.emplace_back(LIT_SOURCE_DIR);
 #endif
-#ifdef LIT_INSTALL_SHARE_DIR
-    roots.emplace_back(LIT_INSTALL_SHARE_DIR);
-#endif
+    // an installed tool: <prefix>/bin/tool -> <prefix>/share/lit-serve, whatever the prefix (cmake --install, .debs)
+    if (const fs::path exe = fs::read_symlink("/proc/self/exe", ec); !ec)
+        roots.push_back(exe.parent_path().parent_path() / "share" / "lit-serve");
     for (const auto& root : roots)
         if (fs::exists(root / path, ec)) return (root / path).string();
     return path;
