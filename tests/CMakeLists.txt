@@ -119,6 +119,13 @@ if(LIT_WITH_DDS)
   add_test(NAME DebianPackages COMMAND bash ${PROJECT_SOURCE_DIR}/tests/debian_packages.sh ${CMAKE_BINARY_DIR}
     ${PROJECT_SOURCE_DIR} 177 "${LIT_SANITIZE}")
   set_tests_properties(DebianPackages PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
+  # the Python binding against a real lit-server (not in sanitizer builds: python itself is not instrumented)
+  if(LIT_WITH_PYTHON AND NOT LIT_SANITIZE)
+    add_test(NAME PythonClient COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/tests/python/test_client.py
+      WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+    set_tests_properties(PythonClient PROPERTIES TIMEOUT 300 ENVIRONMENT
+      "PYTHONPATH=${PROJECT_BINARY_DIR}/python;LIT_SERVER_BIN=$<TARGET_FILE:lit-server>;LIT_INFER_BIN=$<TARGET_FILE:lit-infer>")
+  endif()
   if(LIT_WITH_TORCH AND NOT LIT_SANITIZE)
     # README.md's "first hour" block, run as written (it names build/..., the folder scripts/build.sh uses,
     # so a sanitizer build would only run the Release binaries again)
