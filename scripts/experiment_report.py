@@ -45,7 +45,7 @@ def load_runs(eval_dir):
     """{variant: {seed: {"indist": {id: r}, "perturb": {id: r}}}}"""
     runs = {}
     for path in sorted(glob.glob(os.path.join(eval_dir, "*_s*_*.jsonl"))):
-        m = re.match(r"(.+)_s(\d+)_(indist|perturb)(_\dof\d)?\.jsonl$", os.path.basename(path))
+        m = re.match(r"(.+)_s(\d+)_(indist|perturb)(_[A-Za-z0-9]+)?\.jsonl$", os.path.basename(path))
         if not m:
             continue
         variant, seed, kind = m.group(1), int(m.group(2)), m.group(3)
