@@ -7,8 +7,8 @@
 # perturbed instance (lighting level 3 of configs/sim_perturb.json) are fixed here, not picked from results.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-baseline=${1:-runs/experiment/baseline_s0/model.safetensors}
-lit=${2:-runs/experiment/lit_s0/model.safetensors}
+baseline=${1:-models/experiment/baseline_s0.safetensors}
+lit=${2:-models/experiment/lit_s0.safetensors}
 out=${3:-docs/behaviour}
 bin=${BIN:-build}
 task=goal_red_cube_plate seed=1099511627776 instance=lighting/goal_red_cube_plate/3/0

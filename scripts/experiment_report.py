@@ -38,7 +38,7 @@ def wilson(k, n, z=1.96):
     p = k / n
     centre = (p + z * z / (2 * n)) / (1 + z * z / n)
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return centre - half, centre + half
+    return max(0.0, centre - half), min(1.0, centre + half)
 
 
 def load_runs(eval_dir):
@@ -110,7 +110,7 @@ def spread(runs, variant, kind, ids, dimension=None):
 
 
 def pct(x):
-    return f"{100 * x:.1f}"
+    return f"{100 * x + 0.0:.1f}"  # + 0.0: no "-0.0"
 
 
 def cell(runs, variant, kind, ids, dimension=None):
