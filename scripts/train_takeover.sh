@@ -16,6 +16,7 @@
 # The second round: POLICY=runs/default_takeover/model.safetensors CONFIG=configs/train/default_takeover2.yaml
 #   SEED=4 PRIOR=data/sim64x50_takeover TAKEOVER=data/sim64x50_takeover2 RUN=runs/default_takeover2
 #   STOP_AFTER  stop training after global step N; NPROC, THREADS as in scripts/train_default.sh
+#   DECIDE      0 skips the decision evaluation (a recipe that runs its rounds without deciding between them)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 policy=${POLICY:-models/candidates/default_six_legs.safetensors}
@@ -49,6 +50,7 @@ if [ ! -f "$run/model.safetensors" ]; then
 fi
 
 # 3. the decision protocol: candidate and policy on the same 80 episodes through one lit-server
+[ "${DECIDE:-1}" = 0 ] && exit 0
 domain=${DOMAIN:-77}
 repo=$(mktemp -d)
 OMP_NUM_THREADS=1 "$bin/server/lit-server" --config configs/server.yaml --domain "$domain" --repository "$repo" \
