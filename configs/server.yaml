@@ -18,10 +18,14 @@ models:
 batching:                     # Triton's dynamic batcher semantics
   max_batch_size: 16
   max_queue_delay_us: 100     # a lone request waits this long for company; under load batches form anyway
-  max_queue_size: 256         # BUSY beyond this
+  max_queue_size: 256         # BUSY beyond this many waiting for a batch (and as many waiting to be prepared)
   instances: 1                # batch worker threads; the engine already uses every core in one batch
   engine_threads: auto        # OpenMP threads per batch: auto = the cores other processes leave free (re-measured
                               # every second); a count fixes it, as OMP_NUM_THREADS does
+preparing:                    # decoding, resizing, tokenising, before a request joins the batch queue
+  threads: 2                  # the clients are served round-robin, one request of a client at a time, so one
+                              # client's slow-to-decode flood holds one thread and the others get the rest
+  max_per_client: 32          # requests of one client waiting to be prepared; BUSY beyond
 limits:                       # checked on arrival, before any decoding: INVALID_ARGUMENT naming the bound
   max_instruction_bytes: 1024
   max_image_bytes: 4194304      # per camera, encoded or raw

@@ -63,7 +63,8 @@ ServerOptions load_server_options(const std::string& path, const std::vector<std
         if (root.IsNull()) root = YAML::Node(YAML::NodeType::Map);  // an empty file
         for (const auto& kv : overrides) apply_override(root, kv);
         const YAML::Node y = root;  // read through const: a missing key must not be created by looking
-        refuse_unknown(y, where, {"server_id", "dds", "models", "batching", "limits", "duplicates", "http", "websocket", "status_period_ms"});
+        refuse_unknown(y, where, {"server_id", "dds", "models", "batching", "preparing", "limits", "duplicates", "http", "websocket",
+                                  "status_period_ms"});
         o.server_id = value_or(y, "server_id", o.server_id);
         if (const auto d = y["dds"]) {
             refuse_unknown(d, where + ": dds", {"vendor", "domain", "fastdds_profiles", "cyclone_config", "security_enclave"});
@@ -95,6 +96,11 @@ ServerOptions load_server_options(const std::string& path, const std::vector<std
             if (b["engine_threads"])
                 o.engine_threads = parse_threads(value_or<std::string>(b, "engine_threads", "auto"),
                                                  where + ": batching.engine_threads");
+        }
+        if (const auto p = y["preparing"]) {
+            refuse_unknown(p, where + ": preparing", {"threads", "max_per_client"});
+            o.preparing.threads = value_or(p, "threads", o.preparing.threads);
+            o.preparing.max_per_client = value_or(p, "max_per_client", o.preparing.max_per_client);
         }
         if (const auto h = y["http"]) {
             refuse_unknown(h, where + ": http", {"address", "port"});
@@ -141,6 +147,8 @@ ServerOptions load_server_options(const std::string& path, const std::vector<std
     }
     if (o.batching.max_batch_size < 1) throw Error(where + ": batching.max_batch_size must be at least 1");
     if (o.batching.max_queue_size < 1) throw Error(where + ": batching.max_queue_size must be at least 1");
+    if (o.preparing.threads < 1) throw Error(where + ": preparing.threads must be at least 1");
+    if (o.preparing.max_per_client < 1) throw Error(where + ": preparing.max_per_client must be at least 1");
     return o;
 }
 

@@ -4,11 +4,12 @@
 //                                                     answered ("" when none did) and the status; openpi frames
 //                                                     refused before decoding count as INVALID_ARGUMENT
 //   lit_request_duration_seconds{model}              arrival -> reply written, every reply
-//   lit_queue_duration_seconds{model}                arrival -> its batch started, computed requests
+//   lit_queue_duration_seconds{model}                waiting to be prepared and for its batch, computed requests
 //   lit_preprocess_duration_seconds{model}           decoding, resizing, tokenising of one request
 //   lit_inference_duration_seconds{model}            the forward pass of the request's batch
 //   lit_batch_size{model}                            requests per engine pass (a histogram)
-//   lit_queue_depth, lit_in_flight                   requests waiting, and being computed, at the scrape
+//   lit_queue_depth, lit_in_flight                   requests waiting (to be prepared or for a batch), and being
+//                                                     computed, at the scrape
 //   lit_model_loads_total{model}, lit_model_swaps_total{model}, lit_model_load_failures_total{model}
 //   lit_model_version_info{model, version} 1         the version serving now, one series per model
 //   lit_dds_matched_requesters                       client reply readers matched by the reply writer

@@ -68,6 +68,9 @@ Server::Server(ServerOptions options) : o_(std::move(options)) {
                             " ms in the queue",
                         i.arrival, i.model);
         });
+    PreparePoolOptions preparing = o_.preparing;
+    preparing.max_waiting = o_.batching.max_queue_size;
+    preparing_ = std::make_unique<PreparePool<Queue::Item>>(preparing, [this](Queue::Item&& i) { prepare(std::move(i)); });
     publish_metadata();
     control_thread_ = std::thread([this] { control_loop(); });
     status_thread_ = std::thread([this] { status_loop(); });
@@ -78,9 +81,10 @@ Server::Server(ServerOptions options) : o_(std::move(options)) {
         cv_.notify_all();
     });
     requests_ = dds_->reader<msg::Request>([this](const msg::Request& r) { on_request(r, {}); });
-    spdlog::info("{} ready on {} domain {}: max_batch_size {}, max_queue_delay {} us, max_queue_size {}", o_.server_id,
-                 wire::to_string(o_.dds.vendor), o_.dds.domain, o_.batching.max_batch_size,
-                 o_.batching.max_queue_delay.count(), o_.batching.max_queue_size);
+    spdlog::info("{} ready on {} domain {}: max_batch_size {}, max_queue_delay {} us, max_queue_size {}, {} preparing "
+                 "threads, {} waiting per client", o_.server_id, wire::to_string(o_.dds.vendor), o_.dds.domain,
+                 o_.batching.max_batch_size, o_.batching.max_queue_delay.count(), o_.batching.max_queue_size,
+                 o_.preparing.threads, o_.preparing.max_per_client);
     if (o_.http_port > 0) {
         http_ = std::make_unique<HttpEndpoints>(
             o_.http_address, o_.http_port,
@@ -106,8 +110,9 @@ Server::~Server() { shutdown(); }
 
 void Server::shutdown() {
     std::call_once(shutdown_once_, [this] {
-        spdlog::info("{} shutting down: finishing {} queued requests", o_.server_id, queue_->depth());
+        spdlog::info("{} shutting down: finishing {} queued requests", o_.server_id, preparing_->depth() + queue_->depth());
         closed_ = true;
+        preparing_->drain();  // every waiting request prepared and queued (or answered) first
         queue_->drain();
         {
             std::lock_guard lock(mutex_);
@@ -169,15 +174,37 @@ void Server::on_request(msg::Request r, ReplySink reply_to) {
     }
     if (auto problem = wire::check_request(model->info, r, o_.limits); !problem.empty())
         return reply_error(r, reply_to, msg::INVALID_ARGUMENT, std::move(problem), arrival, model->name);
-    Queue::Item item{model->name, arrival, deadline, {std::move(r), std::move(reply_to)}};
-    if (!queue_->submit(item))  // refused: the item is left as it was
+    const std::string client = r.client_id();
+    Queue::Item item{model->name, arrival, deadline, {std::move(r), std::move(reply_to), model, {}}};
+    if (!preparing_->submit(client, item))  // refused: the item is left as it was
         reply_error(item.job.request, item.job.reply_to, msg::BUSY,
                     closed_ ? "server is shutting down"
-                            : "queue full (" + std::to_string(o_.batching.max_queue_size) + " requests waiting)",
+                            : "queue full (at most " + std::to_string(o_.preparing.max_per_client) + " requests of a client and " +
+                                  std::to_string(o_.batching.max_queue_size) + " in all wait to be prepared)",
                     arrival, model->name);
 }
 
-// batch worker: one engine pass; the version taken here answers the whole batch, even if swapped meanwhile.
+// prepare pool worker: the request's own work (decoding, resizing, tokenising), then into the batch queue.
+void Server::prepare(Queue::Item&& item) {
+    Pending& p = item.job;
+    if (Clock::now() >= item.deadline)
+        return reply_error(p.request, p.reply_to, msg::DEADLINE_EXCEEDED,
+                           "deadline passed after " + std::to_string(ms_between(item.arrival, Clock::now())) +
+                               " ms waiting to be prepared",
+                           item.arrival, item.model);
+    p.prepared = p.model->policy->prepare(observation_of(p.request));
+    p.request.images().clear();  // decoded into the prepared input: the bytes can go
+    if (!p.prepared.ok())
+        return reply_error(p.request, p.reply_to, code_of(p.prepared.result.status), std::move(p.prepared.result.error),
+                           item.arrival, item.model);
+    if (!queue_->submit(item))  // refused: the item is left as it was
+        reply_error(p.request, p.reply_to, msg::BUSY,
+                    closed_ ? "server is shutting down"
+                            : "queue full (" + std::to_string(o_.batching.max_queue_size) + " requests wait for a batch)",
+                    item.arrival, item.model);
+}
+
+// batch worker: one engine pass per model version among the batch (a swap between arrivals makes two).
 void Server::run_batch(std::vector<Queue::Item>&& batch) {
     const auto start = Clock::now();
     in_flight_ += batch.size();
@@ -186,48 +213,55 @@ void Server::run_batch(std::vector<Queue::Item>&& batch) {
         size_t k;
         ~Leave() { n -= k; }
     } leave{in_flight_, batch.size()};
-    const auto model = registry_.get(batch.front().model);
-    if (!model) {
-        for (auto& i : batch)
-            reply_error(i.job.request, i.job.reply_to, msg::UNKNOWN_MODEL, "model '" + i.model + "' was unloaded",
-                        i.arrival, i.model);
-        return;
+    std::vector<bool> done(batch.size(), false);
+    for (size_t first = 0; first < batch.size(); ++first) {
+        if (done[first]) continue;
+        const Model& model = *batch[first].job.model;
+        std::vector<Queue::Item*> items;
+        for (size_t k = first; k < batch.size(); ++k)
+            if (!done[k] && batch[k].job.model.get() == &model) items.push_back(&batch[k]), done[k] = true;
+        run_pass(model, items, start);
     }
-    std::vector<Observation> obs;
-    obs.reserve(batch.size());
-    for (const auto& i : batch) obs.push_back(observation_of(i.job.request));
+}
+
+void Server::run_pass(const Model& model, std::vector<Queue::Item*>& items, Clock::time_point start) {
+    std::vector<PreparedObservation> prepared;
+    prepared.reserve(items.size());
+    for (auto* i : items) prepared.push_back(std::move(i->job.prepared));
     std::vector<ActionChunk> results;
     threads_->apply(o_.batching.instances);
     try {
-        results = model->policy->infer(obs);
+        results = model.policy->infer(std::span(prepared));
     } catch (const std::exception& e) {
-        for (auto& i : batch)
-            reply_error(i.job.request, i.job.reply_to, msg::INTERNAL, std::string("inference failed: ") + e.what(),
-                        i.arrival, i.model);
+        for (auto* i : items)
+            reply_error(i->job.request, i->job.reply_to, msg::INTERNAL, std::string("inference failed: ") + e.what(),
+                        i->arrival, i->model);
         return;
     }
-    stats_.record_batch(batch.size());
-    metrics_.batch(model->name, batch.size());
-    for (size_t k = 0; k < batch.size(); ++k) {
-        const msg::Request& rq = batch[k].job.request;
+    stats_.record_batch(items.size());
+    metrics_.batch(model.name, items.size());
+    for (size_t k = 0; k < items.size(); ++k) {
+        const Queue::Item& item = *items[k];
+        const msg::Request& rq = item.job.request;
         ActionChunk& res = results[k];
         msg::Reply r;
         r.client_id(rq.client_id());
         r.request_id(rq.request_id());
         r.status(code_of(res.status));
-        r.message(res.ok() ? unknown_words_warning(model->name, res.unknown_words) : std::move(res.error));
-        r.model(model->name);
-        r.version(model->version);
+        r.message(res.ok() ? unknown_words_warning(model.name, res.unknown_words) : std::move(res.error));
+        r.model(model.name);
+        r.version(model.version);
         r.horizon(uint32_t(res.horizon));
         r.action_dim(uint32_t(res.action_dim));
         r.actions(std::move(res.actions));
         r.goal_pose(std::move(res.goal_pose));
-        r.timings().queue_ms(ms_between(batch[k].arrival, start));
+        // waiting (to be prepared, then for a batch) = arrival -> batch start, less the preparation itself
+        r.timings().queue_ms(std::max(0.0, ms_between(item.arrival, start) - res.preprocess_ms));
         r.timings().preprocess_ms(res.preprocess_ms);
         r.timings().inference_ms(res.inference_ms);
-        r.timings().batch_size(uint32_t(batch.size()));
-        metrics_.computed(model->name, r.timings().queue_ms() / 1e3, res.preprocess_ms / 1e3, res.inference_ms / 1e3);
-        write_reply(r, batch[k].job.reply_to, batch[k].arrival);
+        r.timings().batch_size(uint32_t(items.size()));
+        metrics_.computed(model.name, r.timings().queue_ms() / 1e3, res.preprocess_ms / 1e3, res.inference_ms / 1e3);
+        write_reply(r, item.job.reply_to, item.arrival);
     }
 }
 
@@ -279,7 +313,9 @@ std::string Server::not_ready() const {
     return "";
 }
 
-std::string Server::metrics_text() { return metrics_.scrape(queue_->depth(), in_flight_, size_t(replies_->matched())); }
+std::string Server::metrics_text() {
+    return metrics_.scrape(preparing_->depth() + queue_->depth(), in_flight_, size_t(replies_->matched()));
+}
 
 std::string Server::models_json() const {
     nlohmann::json models = nlohmann::json::array();

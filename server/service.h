@@ -1,15 +1,19 @@
 // service.h - lit-server: requests from DDS (and openpi WebSocket clients) -> validation -> batcher -> engine ->
 // one reply per request, written back the way the request came.
 //
-// Threads: the vendor's listener thread (and the WebSocket I/O thread) validates each request and queues it (bad
-// ones are answered at once); `instances` batch workers run the engine and write each reply as soon as its batch finishes;
-// one control thread loads and swaps models (commands and repository watching); one status thread.
+// Threads: the vendor's listener thread (and the WebSocket I/O thread) checks each request without decoding it and
+// hands it to the prepare pool (bad ones are answered at once); the pool's workers decode, resize and tokenise it
+// against the model version it resolved to, fairly across clients (prepare_pool.h), and queue it for a batch;
+// `instances` batch workers run the engine and write each reply as soon as its batch finishes; one control thread
+// loads and swaps models (commands and repository watching); one status thread. A request is answered by the
+// version it was prepared with, even if that version was swapped out or unloaded meanwhile.
 #pragma once
 
 #include "batcher.h"
 #include "dedup.h"
 #include "http.h"
 #include "metrics.h"
+#include "prepare_pool.h"
 #include "registry.h"
 #include "stats.h"
 #include "websocket.h"
@@ -41,6 +45,7 @@ struct ServerOptions {
     CheckpointStorage checkpoint_storage = CheckpointStorage::copied;
     std::chrono::milliseconds watch_interval{1000};
     BatcherOptions batching;
+    PreparePoolOptions preparing;  // max_waiting is batching.max_queue_size
     int engine_threads = EngineThreads::automatic;  // OpenMP threads per batch, shared by the batch workers
     wire::RequestLimits limits;  // refused on arrival with INVALID_ARGUMENT naming the bound
     DedupOptions duplicates;     // resent DDS requests answered from the first copy's result (dedup.h)
@@ -73,13 +78,18 @@ public:
 
 private:
     struct Pending {
-        msg::Request request;
-        ReplySink reply_to;  // empty: the DDS reply topic
+        msg::Request request;  // its images are dropped once prepared
+        ReplySink reply_to;    // empty: the DDS reply topic
+        std::shared_ptr<const Model> model;  // the version it resolved to on arrival
+        PreparedObservation prepared;
     };
     using Queue = Batcher<Pending>;
 
     void on_request(msg::Request r, ReplySink reply_to);
+    void prepare(Queue::Item&& item);
     void run_batch(std::vector<Queue::Item>&& batch);
+    // one engine pass over items prepared by the same model version
+    void run_pass(const Model& model, std::vector<Queue::Item*>& items, Clock::time_point start);
     // model: the model the request resolved to, when it did ("": the name the request gave)
     void reply_error(const msg::Request& r, const ReplySink& reply_to, msg::StatusCode status, std::string message,
                      Clock::time_point arrival, const std::string& model = "");
@@ -105,6 +115,7 @@ private:
     std::unique_ptr<wire::Writer<msg::ControlReply>> control_replies_;
     std::unique_ptr<EngineThreads> threads_;
     std::unique_ptr<Queue> queue_;
+    std::unique_ptr<PreparePool<Queue::Item>> preparing_;
     std::unique_ptr<wire::RawReader> requests_, control_requests_;
     std::unique_ptr<HttpEndpoints> http_;
     std::unique_ptr<WebsocketServer> websocket_;

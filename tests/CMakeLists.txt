@@ -1,15 +1,22 @@
 # One test file per component, each its own executable registered with ctest.
 include(GoogleTest)
 
-# lit_add_test(NAME SOURCES... [LIBS libs...] [TIMEOUT s]): builds tests/NAME and registers its tests with ctest
-# (TIMEOUT: a per-test limit above ctest's --timeout, for tests that train).
+# lit_add_test(NAME SOURCES... [LIBS libs...] [TIMEOUT s] [SERIAL]): builds tests/NAME and registers its tests
+# with ctest (TIMEOUT: a per-test limit above ctest's --timeout, for tests that train; SERIAL: each runs alone
+# under ctest -j, for tests that compare latencies).
 function(lit_add_test name)
-  cmake_parse_arguments(T "" "TIMEOUT" "SOURCES;LIBS" ${ARGN})
+  cmake_parse_arguments(T "SERIAL" "TIMEOUT" "SOURCES;LIBS" ${ARGN})
   add_executable(${name} ${T_SOURCES})
   target_link_libraries(${name} PRIVATE GTest::gtest_main ${T_LIBS})
   set(properties)
   if(T_TIMEOUT)
-    set(properties PROPERTIES TIMEOUT ${T_TIMEOUT})
+    list(APPEND properties TIMEOUT ${T_TIMEOUT})
+  endif()
+  if(T_SERIAL)
+    list(APPEND properties RUN_SERIAL TRUE)
+  endif()
+  if(properties)
+    set(properties PROPERTIES ${properties})
   endif()
   gtest_discover_tests(${name} WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} DISCOVERY_TIMEOUT 60 ${properties})
 endfunction()
@@ -70,6 +77,7 @@ if(LIT_WITH_DDS)
 endif()
 if(LIT_WITH_DDS)
   lit_add_test(test_batcher SOURCES test_batcher.cpp LIBS lit_server)
+  lit_add_test(test_prepare_pool SOURCES test_prepare_pool.cpp LIBS lit_server)
   lit_add_test(test_dedup SOURCES test_dedup.cpp LIBS lit_server)
   lit_add_test(test_registry SOURCES test_registry.cpp LIBS lit_server)
   lit_add_test(test_server_config SOURCES test_server_config.cpp LIBS lit_server)
@@ -80,14 +88,19 @@ if(LIT_WITH_DDS)
   # from scripts/make_keystore.sh, and `stranger`, a participant outside it
   add_executable(stranger integration/stranger.cpp)
   target_link_libraries(stranger PRIVATE lit_wire)
-  foreach(t test_server_loopback test_faults test_security test_metrics test_c_client)
-    lit_add_test(${t} SOURCES integration/${t}.cpp LIBS lit_server lit_client fastrtps)
+  foreach(t test_server_loopback test_faults test_fairness test_security test_metrics test_c_client)
+    set(serial)
+    if(t STREQUAL test_fairness)
+      set(serial SERIAL)
+    endif()
+    lit_add_test(${t} SOURCES integration/${t}.cpp LIBS lit_server lit_client fastrtps ${serial})
     target_compile_definitions(${t} PRIVATE LIT_SERVER_BIN="$<TARGET_FILE:lit-server>"
       LIT_LOAD_BIN="$<TARGET_FILE:lit-load>" LIT_CLIENT_BIN="$<TARGET_FILE:lit-client>" LIT_ADMIN_BIN="$<TARGET_FILE:lit-admin>"
       LIT_ECHO_BIN="$<TARGET_FILE:lit-echo>" LIT_STRANGER_BIN="$<TARGET_FILE:stranger>" LIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
     add_dependencies(${t} lit-server lit-load lit-client lit-admin lit-echo stranger)
   endforeach()
   target_link_libraries(test_metrics PRIVATE PkgConfig::HTTPLIB)  # the test's own HTTP client
+  target_link_libraries(test_fairness PRIVATE opencv_core opencv_imgcodecs)
   # the C robot of examples/c_client, which shares no code with the server
   target_compile_definitions(test_c_client PRIVATE LIT_C_ROBOT_BIN="$<TARGET_FILE:lit-c-robot>")
   add_dependencies(test_c_client lit-c-robot)

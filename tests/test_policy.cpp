@@ -166,6 +166,41 @@ TEST_F(PolicyTest, ConcurrentCallersGetTheSequentialResults) {
     for (int i = 0; i < 8; ++i) expect_same_chunk(got[i], want[i], 0.0f);
 }
 
+// prepare() on other threads, then one batched infer() of the prepared inputs: the chunks infer(observations)
+// gives, the observations' bytes no longer needed; a refused one keeps its error, another policy's is refused.
+TEST_F(PolicyTest, PreparedOnOtherThreadsEqualsInferAndNeedsNoBytes) {
+    auto policy = policy_for(tiny_config()), other = policy_for(tiny_config(), 8);
+    std::vector<OwnedObs> owned;
+    for (unsigned i = 0; i < 4; ++i) owned.push_back(make_obs(i, i == 2 ? "grab the kiwi" : "pick up the red cube"));
+    for (auto& o : owned) rebind(o);
+    owned[1].obs.state.pop_back();  // refused when prepared
+    std::vector<lit::Observation> observations;
+    for (auto& o : owned) observations.push_back(o.obs);
+    const auto want = policy->infer(observations);
+
+    std::vector<lit::PreparedObservation> prepared(5);
+    std::vector<std::thread> threads;
+    for (int i = 0; i < 4; ++i) threads.emplace_back([&, i] { prepared[i] = policy->prepare(owned[i].obs); });
+    threads.emplace_back([&] { prepared[4] = other->prepare(owned[0].obs); });
+    for (auto& t : threads) t.join();
+    for (auto& o : owned)
+        for (auto& b : o.bytes) std::fill(b.begin(), b.end(), uint8_t(0));  // the bytes are gone
+    EXPECT_TRUE(prepared[0].ok());
+    EXPECT_FALSE(prepared[1].ok());
+    EXPECT_NE(prepared[1].result.error.find("state has 7 values"), std::string::npos) << prepared[1].result.error;
+
+    const auto got = policy->infer(std::span(prepared));
+    ASSERT_EQ(got.size(), 5u);
+    for (int i : {0, 2, 3}) expect_same_chunk(got[i], want[i], 0.0f);
+    EXPECT_EQ(got[2].unknown_words, (std::vector<std::string>{"grab", "kiwi"}));
+    EXPECT_EQ(got[1].status, lit::Status::invalid_argument);
+    EXPECT_EQ(got[1].error, want[1].error);
+    EXPECT_EQ(got[4].status, lit::Status::internal);
+    EXPECT_NE(got[4].error.find("another policy"), std::string::npos) << got[4].error;
+    // consumed: the same prepared inputs do not run twice
+    for (const auto& p : prepared) EXPECT_FALSE(p.ok());
+}
+
 // the rows of C_l for each variant, and what they are made of.
 TEST_F(PolicyTest, ConditioningShapeOfEveryVariant) {
     for (auto [cond, coupling] : all_variants()) {

@@ -65,6 +65,7 @@ batching:
   max_queue_size: 77
   instances: 3
   engine_threads: 2
+preparing: {threads: 4, max_per_client: 9}
 limits:
   max_instruction_bytes: 64
   max_image_bytes: 1000
@@ -105,6 +106,8 @@ status_period_ms: 4321
     EXPECT_EQ(o.batching.max_queue_size, 77u);
     EXPECT_EQ(o.batching.instances, 3);
     EXPECT_EQ(o.engine_threads, 2);
+    EXPECT_EQ(o.preparing.threads, 4);
+    EXPECT_EQ(o.preparing.max_per_client, 9u);
     EXPECT_EQ(o.limits.max_instruction_bytes, 64u);
     EXPECT_EQ(o.limits.max_image_bytes, 1000u);
     EXPECT_EQ(o.limits.max_image_side, 20u);
@@ -207,6 +210,8 @@ TEST_F(ServerConfig, AbsentKeysKeepTheBuiltInDefaults) {
     EXPECT_EQ(o.batching.max_queue_delay, d.batching.max_queue_delay);
     EXPECT_EQ(o.batching.max_queue_size, d.batching.max_queue_size);
     EXPECT_EQ(o.batching.instances, d.batching.instances);
+    EXPECT_EQ(o.preparing.threads, d.preparing.threads);
+    EXPECT_EQ(o.preparing.max_per_client, d.preparing.max_per_client);
     EXPECT_EQ(o.status_period, d.status_period);
 }
 
@@ -250,6 +255,10 @@ TEST_F(ServerConfig, UnknownKeysAndBadValuesAreNamed) {
     EXPECT_NE(error_of("dds: {vendor: opendds}\n").find("opendds"), std::string::npos);
     EXPECT_NE(error_of("batching: {max_batch_size: 0}\n").find("max_batch_size must be at least 1"), std::string::npos);
     EXPECT_NE(error_of("batching: {max_queue_size: 0}\n").find("max_queue_size must be at least 1"), std::string::npos);
+    EXPECT_NE(error_of("preparing: {threads: 0}\n").find("preparing.threads must be at least 1"), std::string::npos);
+    EXPECT_NE(error_of("preparing: {max_per_client: 0}\n").find("preparing.max_per_client must be at least 1"),
+              std::string::npos);
+    EXPECT_NE(error_of("preparing: {workers: 2}\n").find("preparing: unknown key 'workers'"), std::string::npos);
     EXPECT_NE(error_of("http: {port: 70000}\n").find("http.port must be 0 (off) to 65535"), std::string::npos);
     EXPECT_NE(error_of("http: {adress: x}\n").find("http: unknown key 'adress'"), std::string::npos);
     EXPECT_NE(error_of("batching: {engine_threads: many}\n").find("batching.engine_threads must be auto or"),
@@ -318,6 +327,8 @@ TEST_F(ServerConfig, TheShippedConfigsLoad) {
     EXPECT_EQ(o.batching.max_batch_size, 16);
     EXPECT_EQ(o.batching.max_queue_delay, std::chrono::microseconds(100));
     EXPECT_EQ(o.batching.max_queue_size, 256u);
+    EXPECT_EQ(o.preparing.threads, 2);
+    EXPECT_EQ(o.preparing.max_per_client, 32u);
 }
 
 }  // namespace

@@ -198,35 +198,57 @@ std::string Policy::check(const Observation& obs) const {
 
 ActionChunk Policy::infer(const Observation& obs) const { return std::move(infer(std::span(&obs, 1))[0]); }
 
-std::vector<ActionChunk> Policy::infer(std::span<const Observation> batch) const {
-    std::vector<ActionChunk> results(batch.size());
-    std::vector<Prepared> prepared;
-    std::vector<size_t> index;  // prepared[k] answers batch[index[k]]
-    prepared.reserve(batch.size());
-    for (size_t i = 0; i < batch.size(); ++i) {
-        const auto t0 = std::chrono::steady_clock::now();
-        try {
-            prepared.push_back(impl_->prepare(batch[i], &results[i].unknown_words));
-            index.push_back(i);
-        } catch (const Error& e) {
-            results[i].status = Status::invalid_argument;
-            results[i].error = e.what();
-        } catch (const std::exception& e) {
-            results[i].status = Status::internal;
-            results[i].error = std::string("preprocessing failed: ") + e.what();
-        }
-        results[i].preprocess_ms = ms_since(t0);
+PreparedObservation Policy::prepare(const Observation& obs) const {
+    PreparedObservation p;
+    p.prepared_by = this;
+    const auto t0 = std::chrono::steady_clock::now();
+    try {
+        p.input = std::make_shared<Prepared>(impl_->prepare(obs, &p.result.unknown_words));
+    } catch (const Error& e) {
+        p.result.status = Status::invalid_argument;
+        p.result.error = e.what();
+    } catch (const std::exception& e) {
+        p.result.status = Status::internal;
+        p.result.error = std::string("preprocessing failed: ") + e.what();
     }
-    if (prepared.empty()) return results;
+    p.result.preprocess_ms = ms_since(t0);
+    return p;
+}
+
+std::vector<ActionChunk> Policy::infer(std::span<const Observation> batch) const {
+    std::vector<PreparedObservation> prepared;
+    prepared.reserve(batch.size());
+    for (const auto& obs : batch) prepared.push_back(prepare(obs));
+    return infer(std::span(prepared));
+}
+
+std::vector<ActionChunk> Policy::infer(std::span<PreparedObservation> batch) const {
+    std::vector<ActionChunk> results(batch.size());
+    std::vector<Prepared> inputs;
+    std::vector<size_t> index;  // inputs[k] answers batch[index[k]]
+    inputs.reserve(batch.size());
+    for (size_t i = 0; i < batch.size(); ++i) {
+        results[i] = std::move(batch[i].result);
+        if (!batch[i].input) continue;  // refused when prepared
+        if (batch[i].prepared_by != this) {
+            results[i].status = Status::internal;
+            results[i].error = "observation prepared by another policy (a model swapped in between?)";
+        } else {
+            inputs.push_back(std::move(*batch[i].input));
+            index.push_back(i);
+        }
+        batch[i].input.reset();
+    }
+    if (inputs.empty()) return results;
 
     const auto t0 = std::chrono::steady_clock::now();
     auto ws = impl_->acquire();
-    impl_->model.encode(prepared, *ws);
-    const MatMap actions = impl_->model.sample(prepared, *ws);
+    impl_->model.encode(inputs, *ws);
+    const MatMap actions = impl_->model.sample(inputs, *ws);
     const double inference_ms = ms_since(t0);
-    for (size_t k = 0; k < prepared.size(); ++k) {
+    for (size_t k = 0; k < inputs.size(); ++k) {
         ActionChunk& r = results[index[k]];
-        impl_->unnormalise(actions, *ws, int(k), int(prepared.size()), r);
+        impl_->unnormalise(actions, *ws, int(k), int(inputs.size()), r);
         r.inference_ms = inference_ms;
     }
     impl_->release(std::move(ws));

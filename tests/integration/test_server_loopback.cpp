@@ -360,17 +360,21 @@ TEST(Server, EveryBadRequestGetsItsOwnError) {
         EXPECT_EQ(r.reply.status(), msg::UNKNOWN_MODEL);
         EXPECT_NE(r.reply.message().find("unknown model 'nope' (serving: tiny)"), std::string::npos) << r.reply.message();
     }
-    // an undecodable PNG passes the cheap checks and fails in the engine, inside a batch with a good request
-    Obs good = make_obs(7), bad = make_obs(8);
+    // an undecodable PNG passes the cheap checks and is refused when prepared, between two good requests that
+    // then make a batch of two without it
+    Obs good = make_obs(7), bad = make_obs(8), good2 = make_obs(9);
     const std::vector<uint8_t> junk = {0x89, 'P', 'N', 'G', 1, 2, 3};
     bad.obs.images[0] = {"agentview", lit::ImageEncoding::png, 0, 0, junk};
-    auto fb = client.infer_async(bad.obs);
     auto fg = client.infer_async(good.obs);
-    const auto rb = fb.get(), rg = fg.get();
+    auto fb = client.infer_async(bad.obs);
+    auto fg2 = client.infer_async(good2.obs);
+    const auto rb = fb.get(), rg = fg.get(), rg2 = fg2.get();
     EXPECT_EQ(rb.reply.status(), msg::INVALID_ARGUMENT);
     EXPECT_NE(rb.reply.message().find("agentview"), std::string::npos) << rb.reply.message();
     expect_same_chunk(rg.reply, repo.policy->infer(good.obs));
+    expect_same_chunk(rg2.reply, repo.policy->infer(good2.obs));
     EXPECT_EQ(rg.reply.timings().batch_size(), 2u);
+    EXPECT_EQ(rg2.reply.timings().batch_size(), 2u);
 }
 
 TEST(Server, BusyDeadlineExceededAndGracefulDrain) {

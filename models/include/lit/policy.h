@@ -3,6 +3,9 @@
 //   auto policy = lit::Policy::load("models/default.safetensors");
 //   lit::Observation obs{...};
 //   lit::ActionChunk chunk = policy->infer(obs);          // or infer(batch) for B observations in one pass
+//   // a server prepares each request on its own thread, then runs the batch:
+//   std::vector<lit::PreparedObservation> batch = {policy->prepare(a), policy->prepare(b)};
+//   std::vector<lit::ActionChunk> chunks = policy->infer(std::span(batch));
 #pragma once
 
 #include "lit/checkpoint.h"
@@ -15,6 +18,18 @@
 #include <vector>
 
 namespace lit {
+
+struct Prepared;  // one observation in the model's units (forward.h)
+
+// an observation checked and turned into the model's units by Policy::prepare (images decoded, resized and cut
+// into patches, instruction tokenised, state normalised, noise drawn): its bytes are no longer needed. Consumed
+// by the infer() of the policy that prepared it.
+struct PreparedObservation {
+    ActionChunk result;  // refused: its status and error; else unknown_words and preprocess_ms so far
+    std::shared_ptr<Prepared> input;  // null when refused
+    const void* prepared_by = nullptr;  // the policy's identity, checked by infer()
+    bool ok() const { return input != nullptr; }
+};
 
 // where the expert looks for one observation (paper Fig. 4; docs/model.md, "Attention read-out"). Weights are
 // softmax weights averaged over heads; the expert's are also averaged over its N Euler steps.
@@ -43,6 +58,11 @@ public:
     // affect the others. Thread-safe: concurrent calls use separate scratch buffers.
     std::vector<ActionChunk> infer(std::span<const Observation> batch) const;
     ActionChunk infer(const Observation& obs) const;
+    // the same in two steps: prepare() does the per-request work (decoding, resizing, tokenising; refusals), and
+    // is thread-safe and independent of any batch; infer() consumes the prepared inputs (moved out, so each
+    // runs once) in one batched pass. An observation prepared by another policy gets an internal error result.
+    PreparedObservation prepare(const Observation& obs) const;
+    std::vector<ActionChunk> infer(std::span<PreparedObservation> batch) const;
 
     // the attention read-out of one observation; throws Error for an observation infer() refuses or a model that
     // reads no image. Slower than infer() (it keeps every weight): for debugging, not serving.

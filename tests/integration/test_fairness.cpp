@@ -1,0 +1,97 @@
+// test_fairness: one client cannot stall the others. A robot's latency alone and while another client floods
+// lit-server with slow-to-decode and oversized requests (server/prepare_pool.h). Runs alone (RUN_SERIAL): it
+// compares two latencies, and other tests on the same two cores would decide it. Domain 166.
+#include "loopback.h"
+
+#include <opencv2/imgcodecs.hpp>
+
+#include <algorithm>
+#include <cstdlib>
+
+namespace {
+
+using namespace lit::test;
+namespace msg = lit::msg;
+
+[[maybe_unused]] const bool omp_one = setenv("OMP_NUM_THREADS", "1", 1) == 0;
+
+// p-th percentile (0..1) of the latencies, nearest rank
+double percentile(std::vector<double> ms, double p) {
+    std::sort(ms.begin(), ms.end());
+    return ms[std::min(ms.size() - 1, size_t(p * double(ms.size())))];
+}
+
+// a robot's request p99, alone and while another client floods the server with requests that each take many
+// milliseconds to decode (two 1024x1024 PNGs, the largest the limits allow) and with oversized ones (refused on
+// arrival): the flood's preparation holds one preparing thread, never a batch, so the robot's p99 stays within 2x.
+TEST(Fairness, AFloodOfSlowToDecodeRequestsDoesNotHoldUpAnotherClient) {
+    constexpr int domain = 166, n = 200;
+    Repo repo;
+    const std::string big = LIT_SOURCE_DIR "/models/default.safetensors";
+    const auto engine = lit::Policy::load(big);
+    ServerProcess server(server_args(Vendor::fastdds, domain, repo, {"--threads", "1", "--model", "big=" + big}));
+    auto co = client_options(Vendor::fastdds, domain, 20000ms);
+    co.model = "big";
+    lit::Client robot(co);
+    ASSERT_TRUE(robot.wait_for_server(20s));
+    auto robot_p99 = [&](unsigned first_seed) {
+        std::vector<double> ms;
+        for (int i = 0; i < n; ++i) {
+            const Obs o = make_obs(first_seed + unsigned(i), 64);
+            const auto r = robot.infer(o.obs);
+            EXPECT_EQ(r.reply.status(), msg::OK) << r.reply.message();
+            if (!r.ok()) return 1e9;
+            if (i % 20 == 0) expect_same_chunk(r.reply, engine->infer(o.obs));
+            ms.push_back(r.latency_ms);
+        }
+        return percentile(ms, 0.99);
+    };
+    robot_p99(1);  // warm
+    const double alone = robot_p99(1000);
+
+    // the flood: a smooth 1024x1024 PNG is a few KB on the wire and megabytes to inflate
+    cv::Mat m(1024, 1024, CV_8UC3);
+    for (int y = 0; y < m.rows; ++y)
+        for (int x = 0; x < m.cols; ++x) m.at<cv::Vec3b>(y, x) = cv::Vec3b(uchar(x), uchar(y), uchar(x ^ y));
+    std::vector<uint8_t> png;
+    ASSERT_TRUE(cv::imencode(".png", m, png));
+    auto flood_dds = lit::wire::Participant::create(loopback(Vendor::fastdds, domain));
+    RawPeer flood(flood_dds, "flood");
+    ASSERT_TRUE(flood.matched());
+    std::atomic<uint64_t> sent{0};
+    ThreadGroup flooding;
+    flooding.add([&] {
+        for (uint64_t id = 1; !flooding.stop; ++id) {
+            msg::Request r;
+            r.client_id("flood"), r.request_id(id), r.model("big"), r.seed(id);
+            for (const char* cam : {"agentview", "wrist"}) {
+                msg::Image img;
+                img.camera(cam), img.encoding(msg::PNG), img.data(png);
+                r.images().push_back(img);
+            }
+            r.state(std::vector<float>(8, 0.1f));
+            r.instruction(id % 4 == 0 ? std::string(4096, 'a') : "pick up the red cube");  // a quarter oversized
+            flood.writer->write(r);
+            ++sent;
+            std::this_thread::sleep_for(5ms);  // 200 requests/s: far more than one thread decodes
+        }
+    });
+    ASSERT_TRUE(eventually([&] { return flood.wait_count(20, 1s); }, 20s));
+    const double flooded = robot_p99(5000);
+    flooding.join();
+    ASSERT_TRUE(flood.wait_count(size_t(sent.load()), 30s)) << "every flood request is answered";
+    std::map<msg::StatusCode, int> flood_status;
+    {
+        std::lock_guard lock(flood.mutex);
+        for (const auto& [id, r] : flood.replies) ++flood_status[r.status()];
+    }
+    std::printf("robot p99 %.2f ms alone, %.2f ms under a flood of %llu requests (%d OK, %d BUSY, %d INVALID_ARGUMENT)\n",
+                alone, flooded, (unsigned long long)sent.load(), flood_status[msg::OK], flood_status[msg::BUSY],
+                flood_status[msg::INVALID_ARGUMENT]);
+    EXPECT_GT(flood_status[msg::OK], 0);  // the flood was computed too, only not ahead of the robot
+    EXPECT_GT(flood_status[msg::BUSY], 0);  // and more than its share was refused
+    EXPECT_EQ(flood_status[msg::INVALID_ARGUMENT], int(sent.load() / 4));
+    EXPECT_LE(flooded, 2 * alone) << "alone " << alone << " ms";
+}
+
+}  // namespace
