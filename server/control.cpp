@@ -1,48 +1,9 @@
-// control.cpp - model-control commands.
+// control.cpp - model-control commands, their replies for resent copies, and the repository watch.
 #include "control.h"
 
-#include <filesystem>
+#include <spdlog/spdlog.h>
 
 namespace lit::server {
-
-namespace fs = std::filesystem;
-
-namespace {
-
-// what a LOAD opens: the model's own file again (no path, or that same file), which may be an operator-configured
-// checkpoint outside the repository; anything else only from inside the repository (docs/serving.md).
-std::string checkpoint_to_load(const std::string& repository, const std::string& name, const Model* old,
-                               const std::string& path) {
-    std::error_code ec;
-    if (old && (path.empty() || fs::equivalent(path, old->path, ec))) {
-        // a repository file is checked again: it may have been replaced by a symlink pointing out
-        const fs::path root = repository.empty() ? fs::path() : fs::canonical(repository, ec);
-        return !repository.empty() && !ec && path_inside(root, old->path) ? path_in_repository(repository, old->path)
-                                                                          : old->path;
-    }
-    const std::string own = name + ".safetensors";
-    std::string real;
-    try {
-        real = path_in_repository(repository, path.empty() ? own : path);
-    } catch (const Error& e) {
-        if (repository.empty() || path.empty()) throw;
-        // say how to serve it: the repository only takes files under the model's own name
-        throw Error(std::string(e.what()) + "; copy it in under the model's name first (cp " + path + " " +
-                    repository + "/." + own + ".part && mv " + repository + "/." + own + ".part " + repository + "/" +
-                    own + "), then load " + name + " without --path");
-    }
-    // the repository serves each of its top-level .safetensors files as the model of that file's name: loading
-    // one under another name would serve it twice (files in subfolders, or of other extensions, are not scanned)
-    const fs::path root = fs::canonical(repository);
-    for (fs::path p : {fs::path(real), (fs::path(path).is_absolute() ? fs::path(path) : root / path).lexically_normal()})
-        if (p.parent_path() == root && p.extension() == ".safetensors" && p.filename() != own)
-            throw Error(path + " is served by the repository as model '" + p.stem().string() + "'; to serve it as '" +
-                        name + "', move it to " + repository + "/" + own + " (mv is atomic), or load it as '" +
-                        p.stem().string() + "'");
-    return real;
-}
-
-}  // namespace
 
 msg::ControlReply handle_control(Registry& registry, const std::string& repository, const msg::ControlRequest& rq,
                                  bool& changed) {
@@ -83,5 +44,39 @@ msg::ControlReply handle_control(Registry& registry, const std::string& reposito
     r.models(registry.infos());
     return r;
 }
+
+Controller::Controller(Registry& registry, const std::string& repository, bool watch)
+    : registry_(registry), repository_(repository), watch_(watch && !repository.empty()) {}
+
+msg::ControlReply Controller::run(const msg::ControlRequest& c, bool& changed) {
+    changed = false;
+    // clients resend a command until it is answered: a copy already run gets the same reply again, so a resent
+    // unload or swap is not run twice (a second unload would answer UNKNOWN_MODEL)
+    const auto key = std::make_pair(c.client_id(), c.request_id());
+    if (auto done = answered_.find(key); done != answered_.end()) return done->second;
+    msg::ControlReply r = handle_control(registry_, repository_.dir(), c, changed);
+    answered_.emplace(key, r);
+    answered_order_.push_back(key);
+    if (answered_order_.size() > max_answered) {
+        answered_.erase(answered_order_.front());
+        answered_order_.pop_front();
+    }
+    // clients ping with LIST while they connect: only changes are worth an info line
+    if (c.op() == msg::LIST) spdlog::debug("control from {}: list", c.client_id());
+    else spdlog::info("control from {}: {}", c.client_id(), r.message());
+    return r;
+}
+
+bool Controller::scan(const char* refused_prefix) {
+    if (repository_.dir().empty()) return false;
+    const auto scan = repository_.scan(registry_);
+    for (const auto& e : scan.errors) spdlog::error("{}: {}", refused_prefix, e);
+    for (const auto& name : scan.loaded) spdlog::info("watch: now serving {} version {}", name, registry_.get(name)->version);
+    return !scan.loaded.empty();
+}
+
+bool Controller::load_repository() { return scan("model refused"); }
+
+bool Controller::watch() { return watch_ && scan("changed checkpoint refused, old version keeps serving"); }
 
 }  // namespace lit::server

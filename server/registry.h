@@ -1,4 +1,5 @@
-// registry.h - the models a server hosts: name -> the current version of its policy, swapped atomically.
+// registry.h - the models a server hosts: name -> the current version of its policy, swapped atomically (which
+// files may be served, and scanning a folder of them: repository.h).
 // Loading happens off the hot path (control thread); readers take a shared_ptr and keep the version they
 // got for as long as they use it, so a swap never disturbs a batch in flight.
 #pragma once
@@ -7,7 +8,6 @@
 #include "lit/wire.h"
 
 #include <chrono>
-#include <filesystem>
 #include <functional>
 #include <map>
 #include <memory>
@@ -19,7 +19,7 @@ namespace lit::server {
 
 struct Model {
     std::string name;
-    std::string version;  // content hash of the checkpoint file
+    std::string version;  // content hash of the checkpoint's bytes as loaded
     std::string path;
     std::shared_ptr<const Policy> policy;
     msg::ModelInfo info;  // what clients see in the metadata
@@ -27,17 +27,6 @@ struct Model {
 };
 
 using lit::content_hash;  // the model version clients see (lit/checkpoint.h)
-
-// model names are used in file names and logs: 1-64 of [A-Za-z0-9_.-], not starting with '.', no '..'.
-// Empty when fine, else the problem.
-std::string model_name_problem(const std::string& name);
-
-// p lies strictly below root, compared component by component (pass canonical paths).
-bool path_inside(const std::filesystem::path& root, const std::filesystem::path& p);
-
-// the canonical path of path (a relative one is taken from the repository) when it resolves, every symlink
-// followed, to a file inside the repository; throws lit::Error saying why not. Open the path it returns.
-std::string path_in_repository(const std::string& repository, const std::string& path);
 
 class Registry {
 public:
@@ -60,23 +49,12 @@ public:
     void set_default(const std::string& name);
     std::string default_name() const;  // the configured default, else the first model by name
 
-    // loads every <name>.safetensors in dir that is new or whose file changed (size or mtime, then content).
-    // a symlink is followed only when its target is inside dir (path_in_repository); others are refused.
-    struct ScanResult {
-        std::vector<std::string> loaded;
-        std::vector<std::string> errors;
-    };
-    ScanResult scan(const std::string& dir);
-
 private:
-    std::string list_problem_;  // the last scan's listing error, reported once
     const CheckpointLimits limits_;
     const CheckpointStorage storage_;
     mutable std::mutex mutex_;
     std::map<std::string, std::shared_ptr<const Model>> models_;
     std::string default_;
-    using Stamp = std::pair<std::filesystem::file_time_type, uintmax_t>;  // mtime, size
-    std::map<std::string, Stamp> seen_;  // scan() only (control thread)
     Observer observer_;
     void tell(const std::string& name, Event e, const std::string& version) const {
         if (observer_) observer_(name, e, version);

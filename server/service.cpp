@@ -1,7 +1,6 @@
 // service.cpp - the request path, control and status of lit-server.
 #include "service.h"
 
-#include "control.h"
 #include "request.h"
 
 #include <nlohmann/json.hpp>
@@ -44,8 +43,7 @@ Server::Server(ServerOptions options) : o_(std::move(options)) {
             case Registry::Event::unloaded: return metrics_.unloaded(name);
         }
     });
-    if (!o_.repository.empty())
-        for (const auto& e : registry_.scan(o_.repository).errors) spdlog::error("model refused: {}", e);
+    controller_.load_repository();
     for (const auto& [name, path] : o_.models) registry_.load(name, path);  // a named checkpoint must load
     registry_.set_default(o_.default_model);
     if (registry_.list().empty()) throw Error("no model to serve (repository '" + o_.repository + "', no --model)");
@@ -348,7 +346,7 @@ void Server::publish_metadata() {
 void Server::control_loop() {
     std::unique_lock lock(mutex_);
     for (;;) {
-        const auto wait = o_.watch && !o_.repository.empty() ? o_.watch_interval : std::chrono::milliseconds(3600000);
+        const auto wait = controller_.watching() ? o_.watch_interval : std::chrono::milliseconds(3600000);
         cv_.wait_for(lock, wait, [this] { return stopping_ || !commands_.empty(); });
         if (stopping_) return;
         std::deque<msg::ControlRequest> todo;
@@ -356,35 +354,13 @@ void Server::control_loop() {
         lock.unlock();
         bool changed_any = false;
         for (const auto& c : todo) {
-            // clients resend a command until it is answered: a copy already run gets the same reply again,
-            // so a resent unload or swap is not run twice (a second unload would answer UNKNOWN_MODEL)
-            const auto key = std::make_pair(c.client_id(), c.request_id());
-            if (auto done = answered_controls_.find(key); done != answered_controls_.end()) {
-                control_replies_->write(done->second);
-                continue;
-            }
             bool changed = false;
-            msg::ControlReply r = handle_control(registry_, o_.repository, c, changed);
+            msg::ControlReply r = controller_.run(c, changed);
             r.server_id(o_.server_id);
-            answered_controls_.emplace(key, r);
-            answered_order_.push_back(key);
-            if (answered_order_.size() > max_answered_controls) {
-                answered_controls_.erase(answered_order_.front());
-                answered_order_.pop_front();
-            }
-            // clients ping with LIST while they connect: only changes are worth an info line
-            if (c.op() == msg::LIST) spdlog::debug("control from {}: list", c.client_id());
-            else spdlog::info("control from {}: {}", c.client_id(), r.message());
             control_replies_->write(r);
             changed_any |= changed;
         }
-        if (o_.watch && !o_.repository.empty()) {
-            const auto scan = registry_.scan(o_.repository);
-            for (const auto& e : scan.errors) spdlog::error("changed checkpoint refused, old version keeps serving: {}", e);
-            for (const auto& name : scan.loaded)
-                spdlog::info("watch: now serving {} version {}", name, registry_.get(name)->version);
-            changed_any |= !scan.loaded.empty();
-        }
+        changed_any |= controller_.watch();
         if (changed_any) publish_metadata();
         lock.lock();
     }
@@ -397,7 +373,7 @@ void Server::status_loop() {
         msg::ServerStatus s;
         s.server_id(o_.server_id);
         s.stamp_ns(uint64_t(wire::now_ns()));
-        s.queue_depth(uint32_t(queue_->depth()));
+        s.queue_depth(uint32_t(preparing_->depth() + queue_->depth()));
         s.max_queue_size(uint32_t(o_.batching.max_queue_size));
         stats_.publish_into(s);
         s.models(registry_.infos());

@@ -10,6 +10,7 @@
 #pragma once
 
 #include "batcher.h"
+#include "control.h"
 #include "dedup.h"
 #include "http.h"
 #include "metrics.h"
@@ -128,10 +129,7 @@ private:
     std::set<std::pair<std::string, std::string>> warned_words_;  // (model, word) already logged as unknown
     bool stopping_ = false;
     std::thread control_thread_, status_thread_;
-    // replies of recent control commands by (client id, request id), for resent copies; control thread only
-    static constexpr size_t max_answered_controls = 256;
-    std::map<std::pair<std::string, uint64_t>, msg::ControlReply> answered_controls_;
-    std::deque<std::pair<std::string, uint64_t>> answered_order_;
+    Controller controller_{registry_, o_.repository, o_.watch};  // control thread only (after start-up)
     std::once_flag shutdown_once_;
 };
 

@@ -74,8 +74,10 @@ TEST_F(CheckpointTest, RoundTripKeepsValuesShapesAndMetadata) {
 TEST_F(CheckpointTest, ACopiedCheckpointIsImmuneToItsFileBeingRewrittenInPlace) {
     const std::vector<float> a = {1.0f, 2.0f, 3.0f, 4.0f};
     lit::write_checkpoint(path("x.safetensors"), {{"a", {4}, a}}, {});
+    const std::string version = lit::content_hash(path("x.safetensors"));
     const auto mapped = lit::Checkpoint::open(path("x.safetensors"), {}, lit::CheckpointStorage::mapped);
     const auto copied = lit::Checkpoint::open(path("x.safetensors"), {}, lit::CheckpointStorage::copied);
+    EXPECT_EQ(lit::content_hash_of(copied.bytes()), version);  // what a server's version is computed from
     EXPECT_EQ(std::vector<float>(copied.tensor("a").data, copied.tensor("a").data + 4), a);
     EXPECT_EQ(std::vector<float>(mapped.tensor("a").data, mapped.tensor("a").data + 4), a);
     // overwrite the tensor's bytes in place (same inode, as `cp` over a file does, without the truncation that
@@ -88,6 +90,8 @@ TEST_F(CheckpointTest, ACopiedCheckpointIsImmuneToItsFileBeingRewrittenInPlace) 
         f.write(zeros.data(), std::streamsize(zeros.size()));
     }
     EXPECT_EQ(std::vector<float>(copied.tensor("a").data, copied.tensor("a").data + 4), a);  // unchanged
+    EXPECT_EQ(lit::content_hash_of(copied.bytes()), version);  // still the version it serves
+    EXPECT_NE(lit::content_hash(path("x.safetensors")), version);  // the file's hash moved on
     EXPECT_EQ(mapped.tensor("a").data[0], 0.0f);  // Linux: a private mapping shows the file's new bytes
 }
 

@@ -1,6 +1,7 @@
 // test_registry: versioned models, atomic swap, refused loads, repository scan, control commands.
 #include "control.h"
 #include "registry.h"
+#include "repository.h"
 
 #include <gtest/gtest.h>
 #include <unistd.h>
@@ -130,25 +131,26 @@ TEST_F(RegistryTest, ScanLoadsNewAndChangedFilesAndReportsBrokenOnesOnce) {
     Registry r;
     ckpt("a", 1);
     ckpt("b", 2);
-    auto s = r.scan(dir_.string());
+    lit::server::Repository repository(dir_.string());
+    auto s = repository.scan(r);
     EXPECT_EQ(s.loaded.size(), 2u);
     EXPECT_TRUE(s.errors.empty());
     const auto a1 = r.get("a")->version;
-    EXPECT_TRUE(r.scan(dir_.string()).loaded.empty());  // nothing changed
+    EXPECT_TRUE(repository.scan(r).loaded.empty());  // nothing changed
 
     ckpt("a", 3);  // written atomically (rename), new content
-    s = r.scan(dir_.string());
+    s = repository.scan(r);
     ASSERT_EQ(s.loaded, std::vector<std::string>{"a"});
     EXPECT_NE(r.get("a")->version, a1);
 
     const auto a3 = r.get("a")->version;
     { std::ofstream(dir_ / "a.safetensors.tmp") << "garbage"; }
     fs::rename(dir_ / "a.safetensors.tmp", dir_ / "a.safetensors");
-    s = r.scan(dir_.string());
+    s = repository.scan(r);
     EXPECT_TRUE(s.loaded.empty());
     ASSERT_EQ(s.errors.size(), 1u);
     EXPECT_EQ(r.get("a")->version, a3);  // the old version keeps serving
-    EXPECT_TRUE(r.scan(dir_.string()).errors.empty());  // reported once
+    EXPECT_TRUE(repository.scan(r).errors.empty());  // reported once
 }
 
 // configs/server.yaml names its repository relative to the working directory (models/repo)
@@ -158,7 +160,8 @@ TEST_F(RegistryTest, ARelativeRepositoryIsScanned) {
     const fs::path here = fs::current_path();
     fs::current_path(dir_);
     Registry r;
-    const auto s = r.scan("repo");
+    lit::server::Repository repository("repo");
+    const auto s = repository.scan(r);
     fs::current_path(here);
     EXPECT_TRUE(s.errors.empty()) << s.errors.front();
     EXPECT_EQ(s.loaded, std::vector<std::string>{"m"});
@@ -167,14 +170,15 @@ TEST_F(RegistryTest, ARelativeRepositoryIsScanned) {
 TEST_F(RegistryTest, AMissingRepositoryIsReportedOnceUntilItAppears) {
     Registry r;
     const std::string missing = (dir_ / "not-yet").string();
-    auto s = r.scan(missing);
+    lit::server::Repository repository(missing);
+    auto s = repository.scan(r);
     ASSERT_EQ(s.errors.size(), 1u);
     EXPECT_NE(s.errors[0].find("cannot list " + missing), std::string::npos);
-    EXPECT_TRUE(r.scan(missing).errors.empty());  // the watch loop scans every second: no error per scan
+    EXPECT_TRUE(repository.scan(r).errors.empty());  // the watch loop scans every second: no error per scan
     fs::create_directories(missing);
-    EXPECT_TRUE(r.scan(missing).errors.empty());
+    EXPECT_TRUE(repository.scan(r).errors.empty());
     fs::remove(missing);
-    EXPECT_EQ(r.scan(missing).errors.size(), 1u);  // gone again: a new problem, reported again
+    EXPECT_EQ(repository.scan(r).errors.size(), 1u);  // gone again: a new problem, reported again
 }
 
 TEST_F(RegistryTest, ModelNamesAreASafeCharset) {
@@ -284,7 +288,8 @@ TEST_F(RegistryTest, ScanServesNoSymlinkOutOfTheRepository) {
     fs::create_symlink(outside, repo / "escape.safetensors");
     fs::create_symlink("a.safetensors", repo / "alias.safetensors");
     Registry r;
-    const auto s = r.scan(repo.string());
+    lit::server::Repository repository(repo.string());
+    const auto s = repository.scan(r);
     EXPECT_EQ(std::set<std::string>(s.loaded.begin(), s.loaded.end()), (std::set<std::string>{"a", "alias"}));
     ASSERT_EQ(s.errors.size(), 1u);
     EXPECT_NE(s.errors[0].find("outside the repository"), std::string::npos) << s.errors[0];
@@ -332,6 +337,37 @@ TEST_F(RegistryTest, ControlCommands) {
     EXPECT_EQ(lit::server::handle_control(r, dir_.string(), c, changed).status(), lit::msg::OK);
     EXPECT_EQ(r.get("m"), nullptr);
     EXPECT_EQ(lit::server::handle_control(r, dir_.string(), c, changed).status(), lit::msg::UNKNOWN_MODEL);
+}
+
+// a resent command (same client and request id) gets its first reply again and runs nothing: a resent unload
+// does not answer UNKNOWN_MODEL, a resent load does not load the file again; another id runs again
+TEST_F(RegistryTest, TheControllerAnswersAResentCommandFromItsFirstReply) {
+    Registry r;
+    lit::server::Controller controller(r, dir_.string(), false);
+    ckpt("m", 1);
+    EXPECT_TRUE(controller.load_repository());
+    lit::msg::ControlRequest c;
+    c.client_id("admin"), c.request_id(1), c.op(lit::msg::UNLOAD), c.model("m");
+    bool changed = false;
+    const auto first = controller.run(c, changed);
+    EXPECT_EQ(first.status(), lit::msg::OK);
+    EXPECT_TRUE(changed);
+    ckpt("m", 2);
+    EXPECT_FALSE(controller.watch());  // watching is off: the new file is not picked up
+    const auto again = controller.run(c, changed);
+    EXPECT_FALSE(changed);
+    EXPECT_EQ(again.status(), lit::msg::OK);
+    EXPECT_EQ(again.message(), first.message());
+    c.request_id(2);  // a new command: runs, and m is gone
+    EXPECT_EQ(controller.run(c, changed).status(), lit::msg::UNKNOWN_MODEL);
+
+    c.request_id(3), c.op(lit::msg::LOAD), c.path("");
+    const auto loaded = controller.run(c, changed);
+    ASSERT_EQ(loaded.status(), lit::msg::OK) << loaded.message();
+    const auto version = r.get("m")->version;
+    ckpt("m", 3);
+    EXPECT_EQ(controller.run(c, changed).message(), loaded.message());  // resent: not loaded again
+    EXPECT_EQ(r.get("m")->version, version);
 }
 
 }  // namespace

@@ -34,6 +34,10 @@ struct Checkpoint::Mapping {
 
 size_t Checkpoint::file_size() const { return mapping_ ? mapping_->size : 0; }
 
+std::string_view Checkpoint::bytes() const {
+    return mapping_ ? std::string_view(reinterpret_cast<const char*>(mapping_->bytes), mapping_->size) : std::string_view();
+}
+
 const TensorView& Checkpoint::tensor(const std::string& name) const {
     auto it = tensors_.find(name);
     if (it == tensors_.end()) throw Error(path_ + ": tensor '" + name + "' is missing");

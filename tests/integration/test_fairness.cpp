@@ -34,8 +34,9 @@ TEST(Fairness, AFloodOfSlowToDecodeRequestsDoesNotHoldUpAnotherClient) {
     co.model = "big";
     lit::Client robot(co);
     ASSERT_TRUE(robot.wait_for_server(20s));
+    // the robot's p99 as it saw it; also printed: the server's part (waiting, preparing, inference)
     auto robot_p99 = [&](unsigned first_seed) {
-        std::vector<double> ms;
+        std::vector<double> ms, wait, prep, infer;
         for (int i = 0; i < n; ++i) {
             const Obs o = make_obs(first_seed + unsigned(i), 64);
             const auto r = robot.infer(o.obs);
@@ -43,18 +44,24 @@ TEST(Fairness, AFloodOfSlowToDecodeRequestsDoesNotHoldUpAnotherClient) {
             if (!r.ok()) return 1e9;
             if (i % 20 == 0) expect_same_chunk(r.reply, engine->infer(o.obs));
             ms.push_back(r.latency_ms);
+            wait.push_back(r.reply.timings().queue_ms());
+            prep.push_back(r.reply.timings().preprocess_ms());
+            infer.push_back(r.reply.timings().inference_ms());
         }
+        std::printf("robot p50/p99 ms: round trip %.2f/%.2f, waiting %.2f/%.2f, preparing %.2f/%.2f, inference %.2f/%.2f\n",
+                    percentile(ms, 0.5), percentile(ms, 0.99), percentile(wait, 0.5), percentile(wait, 0.99),
+                    percentile(prep, 0.5), percentile(prep, 0.99), percentile(infer, 0.5), percentile(infer, 0.99));
         return percentile(ms, 0.99);
     };
     robot_p99(1);  // warm
     const double alone = robot_p99(1000);
 
-    // the flood: a smooth 1024x1024 PNG is a few KB on the wire and megabytes to inflate
-    cv::Mat m(1024, 1024, CV_8UC3);
-    for (int y = 0; y < m.rows; ++y)
-        for (int x = 0; x < m.cols; ++x) m.at<cv::Vec3b>(y, x) = cv::Vec3b(uchar(x), uchar(y), uchar(x ^ y));
+    // the flood: a flat 1024x1024 PNG is a few KB on the wire and 3 MB to inflate
+    cv::Mat m(1024, 1024, CV_8UC3, cv::Scalar(40, 90, 160));
+    for (int y = 0; y < m.rows; y += 64) m.row(y).setTo(cv::Scalar(200, 20, 20));  // stripes, as a scene has edges
     std::vector<uint8_t> png;
-    ASSERT_TRUE(cv::imencode(".png", m, png));
+    ASSERT_TRUE(cv::imencode(".png", m, png, {cv::IMWRITE_PNG_COMPRESSION, 9}));
+    ASSERT_LT(png.size(), 64u * 1024) << "the flood's cost is its decoding, not its bytes on the wire";
     auto flood_dds = lit::wire::Participant::create(loopback(Vendor::fastdds, domain));
     RawPeer flood(flood_dds, "flood");
     ASSERT_TRUE(flood.matched());
@@ -85,13 +92,19 @@ TEST(Fairness, AFloodOfSlowToDecodeRequestsDoesNotHoldUpAnotherClient) {
         std::lock_guard lock(flood.mutex);
         for (const auto& [id, r] : flood.replies) ++flood_status[r.status()];
     }
-    std::printf("robot p99 %.2f ms alone, %.2f ms under a flood of %llu requests (%d OK, %d BUSY, %d INVALID_ARGUMENT)\n",
-                alone, flooded, (unsigned long long)sent.load(), flood_status[msg::OK], flood_status[msg::BUSY],
+    std::printf("robot p99 %.2f ms alone, %.2f ms under a flood of %llu requests of %zu bytes of PNG each (%d OK, %d BUSY, "
+                "%d INVALID_ARGUMENT)\n", alone, flooded, (unsigned long long)sent.load(), 2 * png.size(), flood_status[msg::OK], flood_status[msg::BUSY],
                 flood_status[msg::INVALID_ARGUMENT]);
     EXPECT_GT(flood_status[msg::OK], 0);  // the flood was computed too, only not ahead of the robot
     EXPECT_GT(flood_status[msg::BUSY], 0);  // and more than its share was refused
     EXPECT_EQ(flood_status[msg::INVALID_ARGUMENT], int(sent.load() / 4));
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+    // instrumented builds slow the flood's decoding and the robot's inference unevenly: the ratio is the Release
+    // suite's to assert; here the run checks memory and threads under the flood
+    std::printf("sanitizer build: the 2x bound is asserted in the Release suite only\n");
+#else
     EXPECT_LE(flooded, 2 * alone) << "alone " << alone << " ms";
+#endif
 }
 
 }  // namespace

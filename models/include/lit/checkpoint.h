@@ -42,6 +42,9 @@ public:
     const std::map<std::string, std::string>& metadata() const { return metadata_; }
     const std::string& path() const { return path_; }
     size_t file_size() const;
+    // the file's bytes as this checkpoint holds them (mapped or copied), so a version can be the hash of what is
+    // served even if the file was replaced after it was read
+    std::string_view bytes() const;
 
 private:
     struct Mapping;
@@ -65,7 +68,7 @@ void write_checkpoint(const std::string& path, const std::vector<TensorData>& te
 // 64-bit FNV-1a of a file's bytes as 16 hex digits: a checkpoint's version (served models, evaluation records).
 // Throws Error when unreadable.
 std::string content_hash(const std::string& path);
-// the same hash of bytes in memory (e.g. a description of an evaluation's episodes)
+// the same hash of bytes in memory (a loaded checkpoint's bytes(), a description of an evaluation's episodes)
 std::string content_hash_of(std::string_view bytes);
 
 // the metadata a policy checkpoint carries (format, config, normalization, vocabulary, plus any extra keys).

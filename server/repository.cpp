@@ -1,0 +1,103 @@
+// repository.cpp - names, path confinement, what a LOAD may open, and the scan of a repository folder.
+#include "repository.h"
+
+#include <algorithm>
+#include <cctype>
+
+namespace lit::server {
+
+namespace fs = std::filesystem;
+
+bool path_inside(const fs::path& root, const fs::path& p) {
+    // component-wise, so /repo-old is not inside /repo
+    const auto [r, q] = std::mismatch(root.begin(), root.end(), p.begin(), p.end());
+    return r == root.end() && q != p.end();
+}
+
+std::string model_name_problem(const std::string& name) {
+    if (name.empty()) return "a model needs a name";
+    if (name.size() > 64) return "model name is longer than 64 characters";
+    // the name is not echoed: it may hold anything
+    for (char c : name)
+        if (!std::isalnum(static_cast<unsigned char>(c)) && c != '_' && c != '-' && c != '.')
+            return "model name has a character outside [A-Za-z0-9_.-]";
+    if (name[0] == '.' || name.find("..") != std::string::npos) return "model name '" + name + "' starts with '.' or holds '..'";
+    return "";
+}
+
+std::string path_in_repository(const std::string& repository, const std::string& path) {
+    if (repository.empty()) throw Error("no model repository is configured: only the configured checkpoints can be reloaded");
+    std::error_code ec;
+    const fs::path root = fs::canonical(repository, ec);
+    if (ec) throw Error("cannot resolve the repository " + repository + ": " + ec.message());
+    const fs::path real = fs::canonical(fs::path(path).is_absolute() ? fs::path(path) : root / path, ec);
+    if (ec) throw Error("cannot resolve " + path + ": " + ec.message());
+    if (!path_inside(root, real))
+        throw Error(path + " resolves to " + real.string() + ", outside the repository " + root.string());
+    if (!fs::is_regular_file(real, ec)) throw Error(path + " is not a regular file");
+    return real.string();
+}
+
+std::string checkpoint_to_load(const std::string& repository, const std::string& name, const Model* old,
+                               const std::string& path) {
+    std::error_code ec;
+    if (old && (path.empty() || fs::equivalent(path, old->path, ec))) {
+        // a repository file is checked again: it may have been replaced by a symlink pointing out
+        const fs::path root = repository.empty() ? fs::path() : fs::canonical(repository, ec);
+        return !repository.empty() && !ec && path_inside(root, old->path) ? path_in_repository(repository, old->path)
+                                                                          : old->path;
+    }
+    const std::string own = name + ".safetensors";
+    std::string real;
+    try {
+        real = path_in_repository(repository, path.empty() ? own : path);
+    } catch (const Error& e) {
+        if (repository.empty() || path.empty()) throw;
+        // say how to serve it: the repository only takes files under the model's own name
+        throw Error(std::string(e.what()) + "; copy it in under the model's name first (cp " + path + " " +
+                    repository + "/." + own + ".part && mv " + repository + "/." + own + ".part " + repository + "/" +
+                    own + "), then load " + name + " without --path");
+    }
+    // the repository serves each of its top-level .safetensors files as the model of that file's name: loading
+    // one under another name would serve it twice (files in subfolders, or of other extensions, are not scanned)
+    const fs::path root = fs::canonical(repository);
+    for (fs::path p : {fs::path(real), (fs::path(path).is_absolute() ? fs::path(path) : root / path).lexically_normal()})
+        if (p.parent_path() == root && p.extension() == ".safetensors" && p.filename() != own)
+            throw Error(path + " is served by the repository as model '" + p.stem().string() + "'; to serve it as '" +
+                        name + "', move it to " + repository + "/" + own + " (mv is atomic), or load it as '" +
+                        p.stem().string() + "'");
+    return real;
+}
+
+
+Repository::ScanResult Repository::scan(Registry& registry) {
+    const std::string& dir = dir_;
+    ScanResult r;
+    std::error_code ec;
+    for (const auto& entry : fs::directory_iterator(dir, ec)) {
+        if (entry.path().extension() != ".safetensors" || !entry.is_regular_file()) continue;
+        // absolute: path_in_repository takes a relative path from the repository, and entry paths of a relative
+        // repository (models/repo) already start with it
+        const std::string name = entry.path().stem().string(), path = fs::absolute(entry.path()).string();
+        // each file state is tried once: a broken file is reported once, not every scan
+        const Stamp stamp{entry.last_write_time(ec), entry.file_size(ec)};
+        if (ec || seen_[path] == stamp) continue;
+        seen_[path] = stamp;
+        try {
+            const std::string real = path_in_repository(dir, path);  // a symlink out of the repository is not served
+            const auto old = registry.get(name);
+            if (old && old->path == real && old->version == content_hash(real)) continue;
+            registry.load(name, real);
+            r.loaded.push_back(name);
+        } catch (const std::exception& e) {
+            r.errors.push_back(e.what());
+        }
+    }
+    // a repository that cannot be listed (missing, unreadable) is reported once, and again only when that changes
+    const std::string problem = ec ? "cannot list " + dir + ": " + ec.message() : "";
+    if (problem != list_problem_ && !problem.empty()) r.errors.push_back(problem + " (reported again only if this changes)");
+    list_problem_ = problem;
+    return r;
+}
+
+}  // namespace lit::server
