@@ -14,18 +14,15 @@
         <!-- unicast discovery probes this many participant ids per host -->
         <maxInitialPeersRange>32</maxInitialPeersRange>
       </transport_descriptor>
-      <!-- between Fast DDS processes on one host -->
-      <transport_descriptor>
-        <transport_id>lit_shm</transport_id>
-        <type>SHM</type>
-        <segment_size>4194304</segment_size>
-      </transport_descriptor>
     </transport_descriptors>
     <participant profile_name="lit_participant">
       <rtps>
+        <!-- UDP only, no shared memory: with Fast DDS 2.9's SHM transport, a client that outlived a SIGKILLed
+             server never reached the server started in its place (1 of 6 runs of
+             Faults.ServerKilledUnderLoad...: both Fast DDS clients "no live server" for 60 s, Cyclone's fine; 0 of 8
+             over UDP). Upstream: eProsima/Fast-DDS#5053, #2811; zombie-port clean-up, PR #4728. -->
         <useBuiltinTransports>false</useBuiltinTransports>
         <userTransports>
-          <transport_id>lit_shm</transport_id>
           <transport_id>lit_udp</transport_id>
         </userTransports>
         <builtin>

@@ -21,11 +21,12 @@ double percentile(std::vector<double> ms, double p) {
     return ms[std::min(ms.size() - 1, size_t(p * double(ms.size())))];
 }
 
-// a robot's request p99, alone and while another client floods the server with requests that each take many
-// milliseconds to decode (two 1024x1024 PNGs, the largest the limits allow) and with oversized ones (refused on
-// arrival): the flood's preparation holds one preparing thread, never a batch, so the robot's p99 stays within 2x.
+// a robot's request p99 alone (before and after) and while another client floods the server with requests that
+// each take many milliseconds to decode (two 1024x1024 PNGs, the largest the limits allow) and with oversized ones
+// (refused on arrival): the flood's preparation holds one preparing thread, never a batch, so the robot's p99 stays
+// within 2x.
 TEST(Fairness, AFloodOfSlowToDecodeRequestsDoesNotHoldUpAnotherClient) {
-    constexpr int domain = 166, n = 200;
+    constexpr int domain = 166, n = 300;
     Repo repo;
     const std::string big = LIT_SOURCE_DIR "/models/default.safetensors";
     const auto engine = lit::Policy::load(big);
@@ -54,7 +55,7 @@ TEST(Fairness, AFloodOfSlowToDecodeRequestsDoesNotHoldUpAnotherClient) {
         return percentile(ms, 0.99);
     };
     robot_p99(1);  // warm
-    const double alone = robot_p99(1000);
+    const double alone_before = robot_p99(1000);
 
     // the flood: a flat 1024x1024 PNG is a few KB on the wire and 3 MB to inflate
     cv::Mat m(1024, 1024, CV_8UC3, cv::Scalar(40, 90, 160));
@@ -87,13 +88,16 @@ TEST(Fairness, AFloodOfSlowToDecodeRequestsDoesNotHoldUpAnotherClient) {
     const double flooded = robot_p99(5000);
     flooding.join();
     ASSERT_TRUE(flood.wait_count(size_t(sent.load()), 30s)) << "every flood request is answered";
+    // alone again, after: the reference is the mean of before and after, so a machine whose other load drifts
+    // during the test (a shared CI host) does not decide the ratio
+    const double alone_after = robot_p99(9000), alone = (alone_before + alone_after) / 2;
     std::map<msg::StatusCode, int> flood_status;
     {
         std::lock_guard lock(flood.mutex);
         for (const auto& [id, r] : flood.replies) ++flood_status[r.status()];
     }
-    std::printf("robot p99 %.2f ms alone, %.2f ms under a flood of %llu requests of %zu bytes of PNG each (%d OK, %d BUSY, "
-                "%d INVALID_ARGUMENT)\n", alone, flooded, (unsigned long long)sent.load(), 2 * png.size(), flood_status[msg::OK], flood_status[msg::BUSY],
+    std::printf("robot p99 %.2f ms alone (%.2f before, %.2f after), %.2f ms under a flood of %llu requests of %zu bytes of PNG each (%d OK, %d BUSY, "
+                "%d INVALID_ARGUMENT)\n", alone, alone_before, alone_after, flooded, (unsigned long long)sent.load(), 2 * png.size(), flood_status[msg::OK], flood_status[msg::BUSY],
                 flood_status[msg::INVALID_ARGUMENT]);
     EXPECT_GT(flood_status[msg::OK], 0);  // the flood was computed too, only not ahead of the robot
     EXPECT_GT(flood_status[msg::BUSY], 0);  // and more than its share was refused

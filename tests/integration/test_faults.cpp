@@ -57,6 +57,7 @@ TEST(Faults, ServerKilledUnderLoadThenRestartedClientsRecoverWithTheirOwnReplies
     };
     std::vector<Tally> tally(n_clients);
     std::vector<std::vector<Seen>> seen(n_clients);
+    std::vector<std::string> last_error(n_clients);  // each client thread writes only its own
     std::atomic<int> phase{0}, ready{0};  // phase 0: first server, 1: killed, 2: restarted
     ThreadGroup group;
     for (int t = 0; t < n_clients; ++t)
@@ -72,6 +73,7 @@ TEST(Faults, ServerKilledUnderLoadThenRestartedClientsRecoverWithTheirOwnReplies
                 const auto r = c.infer(o.obs);
                 Tally& n = tally[size_t(t)];
                 if (!r.ok()) {
+                    if (phase == 2) last_error[size_t(t)] = r.reply.message();
                     ++n.failed;
                     std::this_thread::sleep_for(20ms);
                     continue;
@@ -91,7 +93,14 @@ TEST(Faults, ServerKilledUnderLoadThenRestartedClientsRecoverWithTheirOwnReplies
     ASSERT_TRUE(all(&Tally::failed, 1));  // each client sees the outage as timeouts, none hangs
     phase = 2;
     server = std::make_unique<ServerProcess>(server_args(Vendor::fastdds, domain, repo, {"--max-batch-size", "4"}));
-    ASSERT_TRUE(all(&Tally::ok_restarted, 5));  // the same clients, not restarted, are answered again
+    // the same clients, not restarted, are answered again; when not, say which (vendor, counts, last error)
+    const bool recovered = all(&Tally::ok_restarted, 5);
+    if (!recovered) group.join();  // the clients stop before their errors are read
+    for (int t = 0; t < n_clients && !recovered; ++t)
+        ADD_FAILURE() << "client " << t << " (" << (t % 2 ? "cyclone" : "fastdds") << "): ok before the kill "
+                      << tally[size_t(t)].ok_first << ", failed " << tally[size_t(t)].failed << ", ok after the restart "
+                      << tally[size_t(t)].ok_restarted << "; last error: " << last_error[size_t(t)];
+    ASSERT_TRUE(recovered);
     group.join();
 
     std::set<std::string> servers;
