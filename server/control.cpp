@@ -67,16 +67,18 @@ msg::ControlReply Controller::run(const msg::ControlRequest& c, bool& changed) {
     return r;
 }
 
-bool Controller::scan(const char* refused_prefix) {
+bool Controller::scan(const char* refused_prefix, bool log_loaded) {
     if (repository_.dir().empty()) return false;
     const auto scan = repository_.scan(registry_);
     for (const auto& e : scan.errors) spdlog::error("{}: {}", refused_prefix, e);
-    for (const auto& name : scan.loaded) spdlog::info("watch: now serving {} version {}", name, registry_.get(name)->version);
+    if (log_loaded)
+        for (const auto& name : scan.loaded) spdlog::info("watch: now serving {} version {}", name, registry_.get(name)->version);
     return !scan.loaded.empty();
 }
 
-bool Controller::load_repository() { return scan("model refused"); }
+// start-up: the server logs what it serves once everything is loaded
+bool Controller::load_repository() { return scan("model refused", false); }
 
-bool Controller::watch() { return watch_ && scan("changed checkpoint refused, old version keeps serving"); }
+bool Controller::watch() { return watch_ && scan("changed checkpoint refused, old version keeps serving", true); }
 
 }  // namespace lit::server

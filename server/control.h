@@ -31,7 +31,7 @@ public:
     bool watching() const { return watch_; }
 
 private:
-    bool scan(const char* refused_prefix);
+    bool scan(const char* refused_prefix, bool log_loaded);
 
     Registry& registry_;
     Repository repository_;
