@@ -24,7 +24,6 @@
 #include <atomic>
 #include <condition_variable>
 #include <deque>
-#include <map>
 #include <set>
 #include <memory>
 #include <string>
