@@ -5,6 +5,7 @@
 #   client  lit-client, lit-load, lit-admin, the IDL and the QoS profiles      -> lit-serve-client
 #   server  lit-server and its config                                           -> lit-serve-server
 #   dev     headers, static libraries, CMake package and pkg-config file        -> lit-serve-dev
+#   python  the Python binding (import lit_serve), where LIT_WITH_PYTHON         -> python3-lit-serve
 include(CMakePackageConfigHelpers)
 set(LIT_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/lit_serve)
 
@@ -12,10 +13,23 @@ set(LIT_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/lit_serve)
 install(TARGETS lit_client lit_wire lit_openpi lit_image lit_types EXPORT lit_serve_targets
   ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR} COMPONENT dev INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
 install(FILES client/include/lit/client.h client/include/lit/broker.h client/include/lit/openpi_client.h
-  idl/include/lit/wire.h idl/include/lit/openpi.h models/include/lit/observation.h models/include/lit/error.h
-  DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/lit COMPONENT dev)
-# lit/wire.h names the messages by their fastddsgen classes
-install(FILES ${PROJECT_BINARY_DIR}/idl/gen/fastdds/lit.h DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/fastdds COMPONENT dev)
+  idl/include/lit/wire.h idl/include/lit/msg.h idl/include/lit/openpi.h models/include/lit/observation.h
+  models/include/lit/error.h DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/lit COMPONENT dev)
+# the vendors this build has: what the CMake config finds, the .pc file requires and the -dev package depends on
+set(LIT_FIND_VENDORS)
+set(LIT_PC_REQUIRES)
+set(LIT_PC_VENDOR_LIBS)
+set(LIT_DEB_VENDOR_DEV)
+if(LIT_WITH_FASTDDS)
+  string(APPEND LIT_FIND_VENDORS "find_dependency(fastcdr)\nfind_dependency(fastrtps)\n")
+  string(APPEND LIT_PC_VENDOR_LIBS " -lfastrtps -lfastcdr")
+  string(APPEND LIT_DEB_VENDOR_DEV ", libfastrtps-dev, libfastcdr-dev")
+endif()
+if(LIT_WITH_CYCLONE)
+  string(APPEND LIT_FIND_VENDORS "find_dependency(CycloneDDS)\n")
+  string(APPEND LIT_PC_REQUIRES " CycloneDDS")
+  string(APPEND LIT_DEB_VENDOR_DEV ", cyclonedds-dev")
+endif()
 install(EXPORT lit_serve_targets NAMESPACE lit_serve:: DESTINATION ${LIT_CMAKE_DIR} COMPONENT dev)
 configure_package_config_file(cmake/lit_serveConfig.cmake.in ${PROJECT_BINARY_DIR}/lit_serveConfig.cmake
   INSTALL_DESTINATION ${LIT_CMAKE_DIR})
@@ -43,6 +57,14 @@ set(CPACK_PACKAGE_DESCRIPTION_SUMMARY "robot policies (Latent Interface Training
 set(CPACK_PACKAGING_INSTALL_PREFIX /usr)
 set(CPACK_DEB_COMPONENT_INSTALL ON)
 set(CPACK_COMPONENTS_ALL client server dev)
+if(LIT_WITH_PYTHON)
+  list(APPEND CPACK_COMPONENTS_ALL python)  # python/CMakeLists.txt installs the module
+  set(CPACK_DEBIAN_PYTHON_PACKAGE_NAME python3-lit-serve)
+  set(CPACK_COMPONENT_PYTHON_DESCRIPTION "lit-serve's Python client (import lit_serve): action chunks as numpy arrays")
+  # the module is built for one interpreter version (its ABI tag); the shipped QoS profiles come with the client
+  math(EXPR lit_python_next "${Python3_VERSION_MINOR} + 1")
+  set(CPACK_DEBIAN_PYTHON_PACKAGE_DEPENDS "python3 (>= 3.${Python3_VERSION_MINOR}), python3 (<< 3.${lit_python_next}), python3-numpy, lit-serve-client (= ${PROJECT_VERSION})")
+endif()
 set(CPACK_DEBIAN_FILE_NAME DEB-DEFAULT)
 set(CPACK_DEBIAN_PACKAGE_SHLIBDEPS ON)
 set(CPACK_DEBIAN_PACKAGE_SECTION science)
@@ -52,7 +74,7 @@ set(CPACK_DEBIAN_DEV_PACKAGE_NAME lit-serve-dev)
 set(CPACK_COMPONENT_CLIENT_DESCRIPTION "lit-serve client tools (lit-client, lit-load, lit-admin), the wire IDL and QoS profiles")
 set(CPACK_COMPONENT_SERVER_DESCRIPTION "lit-server: LIT policies to robots over DDS, batched, hot-swapped")
 set(CPACK_COMPONENT_DEV_DESCRIPTION "lit-serve client library: headers, static libraries, CMake package, pkg-config file")
-# the server reads the QoS profiles the client package ships; -dev builds against both vendors' development files
+# the server reads the QoS profiles the client package ships; -dev builds against the vendors' development files
 set(CPACK_DEBIAN_SERVER_PACKAGE_DEPENDS "lit-serve-client (= ${PROJECT_VERSION})")
-set(CPACK_DEBIAN_DEV_PACKAGE_DEPENDS "lit-serve-client (= ${PROJECT_VERSION}), libfastrtps-dev, libfastcdr-dev, cyclonedds-dev, libspdlog-dev, nlohmann-json3-dev, libmsgpack-cxx-dev, libboost-dev")
+set(CPACK_DEBIAN_DEV_PACKAGE_DEPENDS "lit-serve-client (= ${PROJECT_VERSION})${LIT_DEB_VENDOR_DEV}, libspdlog-dev, nlohmann-json3-dev, libmsgpack-cxx-dev, libboost-dev")
 include(CPack)

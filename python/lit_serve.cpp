@@ -109,7 +109,7 @@ PYBIND11_MODULE(lit_serve, m) {
                          const std::string& fastdds_profiles, const std::string& cyclone_config) {
                  return std::make_unique<lit::Client>(options(model, vendor, domain, timeout_s, fastdds_profiles, cyclone_config));
              }),
-             py::arg("model") = "", py::arg("vendor") = "fastdds", py::arg("domain") = 0, py::arg("timeout_s") = 2.0,
+             py::arg("model") = "", py::arg("vendor") = lit::wire::to_string(lit::wire::default_vendor()), py::arg("domain") = 0, py::arg("timeout_s") = 2.0,
              py::arg("fastdds_profiles") = "", py::arg("cyclone_config") = "",
              "model '' is the server's default; profiles as lit-server takes them (shipped relative paths work)")
         .def("wait_for_server",

@@ -9,7 +9,7 @@ packages=(
   # training
   libtorch-dev libhdf5-dev libgloo-dev  # libgloo-dev: the headers of c10d's ProcessGroupGloo (data-parallel lit-train)
   # DDS, both vendors (with their DDS Security plugins: built into libfastrtps, libddsc0debian for Cyclone)
-  libfastrtps-dev libfastcdr-dev fastddsgen fastdds-tools cyclonedds-dev cyclonedds-tools
+  libfastrtps-dev libfastcdr-dev fastdds-tools cyclonedds-dev cyclonedds-tools
   # the server's HTTP endpoints (health, Prometheus metrics); prometheus itself for promtool and the scrape test
   prometheus-cpp-dev libcpp-httplib-dev prometheus
   # the openpi WebSocket front end (Boost.Beast, msgpack-cxx) and its Python test client

@@ -297,7 +297,7 @@ void intervene_report(const std::string& task, uint64_t seed, Planner& planner, 
 
 #ifdef LIT_SIM_REMOTE
 struct RemoteArgs {
-    std::string vendor = "fastdds", fastdds_profiles = "configs/qos/fastdds_loopback.xml",
+    std::string vendor = lit::wire::to_string(lit::wire::default_vendor()), fastdds_profiles = "configs/qos/fastdds_loopback.xml",
                 cyclone_config = "configs/qos/cyclone_loopback.xml", model, protocol = "dds", uri = "ws://127.0.0.1:8000";
     int domain = 0, timeout_ms = 2000, wait_ms = 10000;
 };

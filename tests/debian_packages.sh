@@ -36,13 +36,25 @@ has lit-serve-client usr/share/lit-serve/configs/qos/fastdds_loopback.xml
 has lit-serve-server usr/bin/lit-server
 has lit-serve-dev usr/include/lit/client.h
 has lit-serve-dev usr/lib/cmake/lit_serve/lit_serveConfig.cmake
+packages=(lit-serve-client lit-serve-server lit-serve-dev)
+python_deb=$(ls "$tmp"/debs/python3-lit-serve_*.deb 2>/dev/null || true)  # a build with the Python binding
+if [ -n "$python_deb" ]; then
+  packages+=(python3-lit-serve)
+  depends_on python3-lit-serve python3-numpy
+  depends_on python3-lit-serve "lit-serve-client (= "
+  has python3-lit-serve "$(dpkg-deb -c "$python_deb" | awk '{print $6}' | grep -o 'usr/lib/python3/dist-packages/lit_serve\..*\.so')"
+fi
 # no file in two packages
-dups=$(for p in lit-serve-client lit-serve-server lit-serve-dev; do dpkg-deb -c "$(deb $p)" | awk '$1 !~ /^d/ {print $6}'; done | sort | uniq -d)
+dups=$(for p in "${packages[@]}"; do dpkg-deb -c "$(deb $p)" | awk '$1 !~ /^d/ {print $6}'; done | sort | uniq -d)
 [ -z "$dups" ] || { echo "files in two packages: $dups"; exit 1; }
 
 root=$tmp/root
 for p in lit-serve-client lit-serve-server; do dpkg-deb -x "$(deb $p)" "$root"; done
 "$root/usr/bin/lit-client" --help > /dev/null
+if [ -n "$python_deb" ]; then
+  dpkg-deb -x "$python_deb" "$root"
+  PYTHONPATH=$root/usr/lib/python3/dist-packages /usr/bin/python3 -c "import lit_serve; print('import lit_serve:', lit_serve.__file__)"
+fi
 cd "$tmp"  # not the source tree: what the tools read must come from the unpacked root
 unset LIT_SHARE_DIR
 cp "$src/models/default.safetensors" "$tmp/shipped.safetensors"

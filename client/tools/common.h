@@ -10,7 +10,7 @@ namespace lit::tools {
 
 // --vendor, --domain, each vendor's config file and the security enclave; defaults stay on loopback (one host).
 struct DdsFlags {
-    std::string vendor = "fastdds";
+    std::string vendor = wire::to_string(wire::default_vendor());
     wire::Options options{.fastdds_profiles = "configs/qos/fastdds_loopback.xml",
                           .cyclone_config = "configs/qos/cyclone_loopback.xml"};
     void add(CLI::App& app) {

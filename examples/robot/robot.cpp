@@ -14,7 +14,7 @@
 
 int main(int argc, char** argv) {
     int domain = 0, steps = 10, size = 64;
-    std::string vendor = "fastdds", fastdds_profiles, cyclone_config;
+    std::string vendor = lit::wire::to_string(lit::wire::default_vendor()), fastdds_profiles, cyclone_config;
     for (int i = 1; i + 1 < argc; i += 2) {
         const std::string flag = argv[i], value = argv[i + 1];
         if (flag == "--domain") domain = std::stoi(value);

@@ -1,6 +1,5 @@
 // fastdds_transport.cpp - the Fast DDS adapter: QoS comes from the XML profiles (configs/qos/fastdds*.xml):
 // participant "lit_participant", data_writer "<topic>_writer", data_reader "<topic>_reader".
-#include "fastdds/litPubSubTypes.h"
 #include "fastdds_types.h"
 #include "lit/wire.h"
 
@@ -239,6 +238,6 @@ std::shared_ptr<Participant> make_fastdds_participant(const Options& options) {
     return std::make_shared<FastParticipant>(options);
 }
 
-void flush_vendor_logs() { dds::Log::Flush(); }
+void flush_fastdds_logs() { dds::Log::Flush(); }
 
 }  // namespace lit::wire

@@ -11,11 +11,10 @@ class TopicDataType;
 
 namespace lit::wire {
 
-// a new TopicDataType for the topic's samples (the caller owns it). Its deserialize() returns false for
-// any payload that is not a valid sample. fastddsgen's own deserialize() only catches Fast CDR's
-// NotEnoughMemoryException: a payload whose encapsulation header Fast CDR refuses (a non-zero first byte)
-// throws BadParamException out of it, through Fast DDS's take() and the reader's listener thread, and
-// terminates the process - one malformed DATA packet from anyone on the domain would stop lit-server.
+// a new TopicDataType for the topic's samples, lit/msg.h's classes (the caller owns it). Its deserialize()
+// returns false for any payload that is not a valid sample and throws nothing: an exception out of it would
+// cross Fast DDS's take() and the reader's listener thread and terminate the process, so that one malformed
+// DATA packet from anyone on the domain would stop lit-server.
 eprosima::fastdds::dds::TopicDataType* make_fastdds_type(Topic t);
 
 }  // namespace lit::wire

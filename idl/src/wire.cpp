@@ -19,6 +19,16 @@ Vendor parse_vendor(const std::string& name) {
 
 std::string to_string(Vendor v) { return v == Vendor::fastdds ? "fastdds" : "cyclone"; }
 
+bool vendor_built(Vendor v) { return v == Vendor::fastdds ? LIT_WITH_FASTDDS : LIT_WITH_CYCLONE; }
+
+Vendor default_vendor() { return vendor_built(Vendor::fastdds) ? Vendor::fastdds : Vendor::cyclone; }
+
+void flush_vendor_logs() {
+#if LIT_WITH_FASTDDS
+    flush_fastdds_logs();  // Cyclone writes its log synchronously
+#endif
+}
+
 const char* topic_name(Topic t) {
     switch (t) {
         case Topic::policy_request: return "rq/lit/policyRequest";
@@ -73,7 +83,17 @@ std::shared_ptr<Participant> Participant::create(const Options& options) {
     o.fastdds_profiles = resolve_shipped_path(o.fastdds_profiles);
     o.cyclone_config = resolve_shipped_path(o.cyclone_config);
     o.security_enclave = resolve_shipped_path(o.security_enclave);
-    return o.vendor == Vendor::fastdds ? make_fastdds_participant(o) : make_cyclone_participant(o);
+    if (!vendor_built(o.vendor))
+        throw std::runtime_error("this build of lit-serve has no " + to_string(o.vendor) + " adapter (configured with " +
+                                 (o.vendor == Vendor::fastdds ? "LIT_WITH_FASTDDS" : "LIT_WITH_CYCLONE") +
+                                 "=OFF): use the vendor " + to_string(default_vendor()));
+#if LIT_WITH_FASTDDS
+    if (o.vendor == Vendor::fastdds) return make_fastdds_participant(o);
+#endif
+#if LIT_WITH_CYCLONE
+    if (o.vendor == Vendor::cyclone) return make_cyclone_participant(o);
+#endif
+    return nullptr;  // unreachable: vendor_built() refused it
 }
 
 const char* to_string(msg::StatusCode s) {

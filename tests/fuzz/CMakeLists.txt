@@ -6,7 +6,7 @@ foreach(target fuzz_checkpoint fuzz_image)
   target_compile_options(${target} PRIVATE -fsanitize=fuzzer)
   target_link_options(${target} PRIVATE -fsanitize=fuzzer)
 endforeach()
-if(LIT_WITH_DDS)
+if(LIT_WITH_DDS AND LIT_WITH_FASTDDS)
   # the request path of lit-server: CDR bytes -> Fast DDS TopicDataType -> check_request -> Observation -> batch
   add_executable(fuzz_request fuzz_request.cpp)
   target_include_directories(fuzz_request PRIVATE ${PROJECT_SOURCE_DIR}/idl/src)

@@ -12,7 +12,6 @@
 // field by field (cameras, encodings, sizes, image bytes, state, instruction) so that most get past the
 // CDR layer and reach the validation and the engine.
 // LIT_FUZZ_WRITE_SEEDS=<dir> writes a seed corpus there and exits (scripts/fuzz.sh).
-#include "fastdds/litPubSubTypes.h"
 #include "fastdds_types.h"
 #include "lit/policy.h"
 #include "lit/wire.h"

@@ -4,12 +4,13 @@
 //   auto requests = dds->writer<lit::msg::Request>();
 //   auto replies = dds->reader<lit::msg::Reply>([](const lit::msg::Reply& r) { ... });
 //
-// Samples are the IDL's C++ mapping (fastddsgen, lit::msg::*). Each type travels on exactly one topic
-// with one QoS (configs/qos/), so the type alone picks both. Callbacks run on the vendor's listener thread:
-// keep them short and never block in them.
+// Samples are the IDL's C++ mapping (lit/msg.h, lit::msg::*), whichever vendor carries them. Each type travels
+// on exactly one topic with one QoS (configs/qos/), so the type alone picks both. Callbacks run on the vendor's
+// listener thread: keep them short and never block in them. A build has one or both vendors (LIT_WITH_FASTDDS,
+// LIT_WITH_CYCLONE); asking for one it lacks is an error that says so.
 #pragma once
 
-#include "fastdds/lit.h"
+#include "lit/msg.h"
 
 #include <functional>
 #include <memory>
@@ -20,15 +21,17 @@ namespace lit::wire {
 enum class Vendor { fastdds, cyclone };
 Vendor parse_vendor(const std::string& name);  // "fastdds" | "cyclone"; throws std::invalid_argument
 std::string to_string(Vendor v);
+bool vendor_built(Vendor v);  // whether this build has the vendor's adapter
+Vendor default_vendor();      // Fast DDS where built, else Cyclone: every tool's default
 
 struct Options {
-    Vendor vendor = Vendor::fastdds;
+    Vendor vendor = default_vendor();
     int domain = 0;
     // each vendor reads its own; empty: that vendor's defaults (Cyclone then honours CYCLONEDDS_URI).
     std::string fastdds_profiles;  // XML profiles: participant "lit_participant", "<topic>_writer"/"_reader"
     std::string cyclone_config;    // a Cyclone config file or inline XML
     // DDS Security: a keystore enclave of scripts/make_keystore.sh (docs/serving.md); empty: security off.
-    std::string security_enclave;
+    std::string security_enclave{};
 };
 
 // Fast DDS logs (routed to spdlog) are written by a thread of its own: this waits until what was logged is out.
@@ -95,7 +98,7 @@ private:
 
 class Participant {
 public:
-    // throws std::runtime_error naming what failed (bad config file, no participant).
+    // throws std::runtime_error naming what failed (a vendor not built, bad config file, no participant).
     static std::shared_ptr<Participant> create(const Options& options);
     virtual ~Participant() = default;
     virtual Vendor vendor() const = 0;
@@ -113,9 +116,10 @@ public:
     virtual std::unique_ptr<RawReader> raw_reader(Topic topic, RawCallback on_sample) = 0;
 };
 
-// the two adapters (wire.cpp's create() picks one).
+// the adapters (wire.cpp's create() picks one; each exists where its vendor is built).
 std::shared_ptr<Participant> make_fastdds_participant(const Options& options);
 std::shared_ptr<Participant> make_cyclone_participant(const Options& options);
+void flush_fastdds_logs();
 
 // the status code's IDL name ("OK", "BUSY", ...).
 const char* to_string(msg::StatusCode s);
