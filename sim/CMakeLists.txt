@@ -7,8 +7,10 @@ add_library(lit_sim
   expert.cpp
   perturb.cpp
   dataset.cpp
+  collect.cpp
   pretrain_data.cpp
   eval.cpp
+  report.cpp
   intervene.cpp
 )
 target_include_directories(lit_sim PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${HDF5_INCLUDE_DIRS})

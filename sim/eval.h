@@ -1,4 +1,5 @@
-// eval.h - the one episode loop (collection, in-process evaluation, evaluation through lit-server) and reports.
+// eval.h - the one episode loop (collection, in-process evaluation, evaluation through lit-server), the evaluation
+// of many jobs and its resumable record; what the outcomes say is report.h.
 //
 //   ExpertPlanner expert(env, seed);
 //   EpisodeResult r = run_episode(env, episode, expert, /*n_exec=*/1, on_step);
@@ -107,15 +108,5 @@ private:
     int sharers_ = 1;
     uint64_t seed_ = 0, calls_ = 0;
 };
-
-// the 95% Wilson score interval of k successes in n trials, as [low, high].
-std::pair<double, double> wilson95(int k, int n);
-
-// success per task, per suite and per perturbation dimension, each with its 95% Wilson interval;
-// Overall = unweighted mean of the dimensions; per suite, the failures counted by stage (GoalProgress).
-nlohmann::json summarize(const std::vector<Outcome>& outcomes);
-std::string to_markdown(const nlohmann::json& summary);
-// a bar chart of success per suite and per dimension (PNG).
-void write_success_chart(const nlohmann::json& summary, const std::string& path);
 
 }  // namespace lit::sim

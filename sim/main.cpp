@@ -5,9 +5,11 @@
 //   lit-sim eval-local --checkpoint m.safetensors [--manifest M]     in-process evaluation with lit::Policy
 //   lit-sim eval       --manifest M [--vendor cyclone]               the same episodes through lit-server (DDS builds)
 //   lit-sim render     --task goal_red_cube_plate --out /tmp/frames  one episode's first frames as PNG and its state (--repeat: timing)
+#include "collect.h"
 #include "dataset.h"
 #include "env.h"
 #include "eval.h"
+#include "report.h"
 #include "expert.h"
 #include "intervene.h"
 #include "perturb.h"

@@ -1,5 +1,6 @@
 // test_sim_dataset: collected demonstrations read back with HDF5 in LIBERO's layout (keys, shapes, types,
 // attributes), and only successful ones are kept.
+#include "collect.h"
 #include "dataset.h"
 #include "tasks.h"
 

@@ -1,6 +1,7 @@
 // test_sim_eval: the shared episode loop replans every n_exec actions, a checkpoint drives it in-process, and
 // the report's Overall is the unweighted mean of the perturbation dimensions.
 #include "eval.h"
+#include "report.h"
 #include "tasks.h"
 
 #include <gtest/gtest.h>

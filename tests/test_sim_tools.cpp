@@ -1,5 +1,6 @@
 // test_sim_tools: lit-sim's subcommands run as a user runs them (a child process on tiny inputs), what they print
 // and write compared with the simulator library called directly, and their errors checked.
+#include "collect.h"
 #include "dataset.h"
 #include "lit/policy.h"
 #include "env.h"
