@@ -2,6 +2,7 @@
 // Writes borrow the C++ buffers (no copy of images); reads take loaned samples and copy them out once.
 // Cyclone 0.10 has no XML QoS, so the topic QoS comes from topic_qos() (wire.h); the network settings come
 // from the Cyclone config (configs/qos/cyclone*.xml).
+#include "adapters.h"
 #include "cyclone/lit.h"
 #include "lit/wire.h"
 

@@ -1,5 +1,6 @@
 // fastdds_transport.cpp - the Fast DDS adapter: QoS comes from the XML profiles (configs/qos/fastdds*.xml):
 // participant "lit_participant", data_writer "<topic>_writer", data_reader "<topic>_reader".
+#include "adapters.h"
 #include "fastdds_types.h"
 #include "lit/wire.h"
 

@@ -1,6 +1,8 @@
 // wire.cpp - vendor choice, topic names and small shared helpers of the transport.
 #include "lit/wire.h"
 
+#include "adapters.h"
+
 #include "lit/image.h"
 
 #include <algorithm>

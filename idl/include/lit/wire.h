@@ -116,11 +116,6 @@ public:
     virtual std::unique_ptr<RawReader> raw_reader(Topic topic, RawCallback on_sample) = 0;
 };
 
-// the adapters (wire.cpp's create() picks one; each exists where its vendor is built).
-std::shared_ptr<Participant> make_fastdds_participant(const Options& options);
-std::shared_ptr<Participant> make_cyclone_participant(const Options& options);
-void flush_fastdds_logs();
-
 // the status code's IDL name ("OK", "BUSY", ...).
 const char* to_string(msg::StatusCode s);
 constexpr int n_status_codes = 6;
