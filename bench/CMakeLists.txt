@@ -1,7 +1,13 @@
-# bench_engine: engine ms/request and GFLOP/s beside OpenBLAS sgemm, measured in the same run.
+# bench_engine: engine ms/request and GFLOP/s beside OpenBLAS sgemm and (with the trainer) the same checkpoint
+# through LibTorch, measured in the same run.
 find_library(OPENBLAS_LIBRARY NAMES openblas REQUIRED)
 find_path(OPENBLAS_INCLUDE_DIR cblas.h PATH_SUFFIXES x86_64-linux-gnu/openblas-pthread openblas REQUIRED)
 
 add_executable(bench_engine bench_engine.cpp)
 target_include_directories(bench_engine PRIVATE ${OPENBLAS_INCLUDE_DIR})
 target_link_libraries(bench_engine PRIVATE lit_engine benchmark::benchmark ${OPENBLAS_LIBRARY})
+if(LIT_WITH_TORCH)
+  # the trainer's LibTorch model of the same checkpoint, beside the engine
+  target_link_libraries(bench_engine PRIVATE lit_train)
+  target_compile_definitions(bench_engine PRIVATE LIT_BENCH_TORCH=1)
+endif()

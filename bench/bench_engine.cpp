@@ -1,7 +1,15 @@
-// bench_engine: the `small` LIT policy at batch 1, 4, 16, 64 (ms per request, requests/s, GFLOP/s) and OpenBLAS
-// sgemm on the engine's dominant product shape at the same batch, in the same process, so ratios are fair.
+// bench_engine: the `small` LIT policy at batch 1, 4, 8, 16, 64 (ms per request, requests/s, GFLOP/s), OpenBLAS
+// sgemm and Eigen on the engine's dominant product shape at the same batch, and (built with the trainer) the same
+// checkpoint through LibTorch, the trainer's model under NoGradGuard with as many threads as the engine, all in
+// the same process, so ratios are fair. LIT_BENCH_CONFIG picks another model yaml, LIT_BENCH_CHECKPOINT a trained
+// checkpoint instead of random weights.
 //   build/bench/bench_engine --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
 #include "lit/policy.h"
+
+#ifdef LIT_BENCH_TORCH
+#include "model.h"
+#include <omp.h>
+#endif
 
 #include <benchmark/benchmark.h>
 #include <Eigen/Core>
@@ -21,12 +29,16 @@ struct Fixture {
     std::vector<std::vector<uint8_t>> pixels;
     std::vector<lit::Observation> observations;
 
+    std::string path;
+
     Fixture() {
-        const std::string path = (std::filesystem::temp_directory_path() / "bench_small.safetensors").string();
+        path = (std::filesystem::temp_directory_path() / "bench_small.safetensors").string();
         const char* config = std::getenv("LIT_BENCH_CONFIG");
+        const char* checkpoint = std::getenv("LIT_BENCH_CHECKPOINT");
         std::vector<std::string> vocab = {"<unk>", "pick", "up", "the", "red", "cube", "and", "place", "it", "on", "plate"};
-        lit::write_random_checkpoint(path, lit::config_from_yaml_file(config ? config : "configs/models/small.yaml"),
-                                     vocab, 1);
+        if (checkpoint) path = checkpoint;
+        else lit::write_random_checkpoint(path, lit::config_from_yaml_file(config ? config : "configs/models/small.yaml"),
+                                          vocab, 1);
         policy = lit::Policy::load(path);
         const int side = policy->config().image_size;
         std::mt19937 rng(3);
@@ -103,9 +115,43 @@ void BM_EigenGemm(benchmark::State& state) {
         benchmark::Counter(2.0 * M * N * K * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
 }
 
+#ifdef LIT_BENCH_TORCH
+// the same checkpoint through LibTorch: the trainer's model (models/train/model.h) with the checkpoint's tensors,
+// sampled under NoGradGuard (TorchPolicy::sample: encode once, N Euler steps) on a batch already in model units.
+// The engine's figure includes what LibTorch's does not: decoding and resizing the cameras, tokenising and
+// normalising, so the comparison is generous to LibTorch.
+void BM_LibTorch(benchmark::State& state) {
+    auto& f = fixture();
+    lit::ModelConfig c = f.policy->config();
+    const int B = int(state.range(0));
+    at::set_num_threads(omp_get_max_threads());  // the engine's OpenMP team
+    lit::train::TorchPolicy model(c);
+    lit::train::load_tensors(model, lit::Checkpoint::open(f.path));
+    model->eval();
+    // as many instruction tokens as the engine's requests have (any ids of the vocabulary: the cost is the same)
+    const int64_t T = instruction_tokens, V = int64_t(f.policy->vocabulary().size());
+    lit::train::Batch b;
+    b.tokens = (torch::arange(1, T + 1, torch::kInt64) % V).repeat({B, 1});
+    b.lang_mask = torch::ones({B, T}, torch::kBool);
+    b.state = torch::randn({B, c.state_dim});
+    b.patches = torch::rand({B, c.visual_tokens(), c.patch_dim()}) * 2 - 1;
+    const torch::Tensor noise = torch::randn({B, c.horizon, c.action_dim});
+    for (auto _ : state) {
+        torch::Tensor actions = model->sample(b, noise);
+        benchmark::DoNotOptimize(actions.data_ptr<float>());
+    }
+    state.counters["requests_per_s"] = benchmark::Counter(B, benchmark::Counter::kIsIterationInvariantRate);
+    state.counters["GFLOPs"] = benchmark::Counter(f.policy->flops_per_request(instruction_tokens) * B * 1e-9,
+                                                  benchmark::Counter::kIsIterationInvariantRate);
+}
+#endif
+
 }  // namespace
 
 BENCHMARK(BM_EigenGemm)->Arg(1)->Arg(4)->Arg(8)->Arg(16)->Arg(64)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_Engine)->Arg(1)->Arg(4)->Arg(8)->Arg(16)->Arg(64)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_Sgemm)->Arg(1)->Arg(4)->Arg(8)->Arg(16)->Arg(64)->Unit(benchmark::kMillisecond)->UseRealTime();
+#ifdef LIT_BENCH_TORCH
+BENCHMARK(BM_LibTorch)->Arg(1)->Arg(4)->Arg(8)->Arg(16)->Arg(64)->Unit(benchmark::kMillisecond)->UseRealTime();
+#endif
 BENCHMARK_MAIN();

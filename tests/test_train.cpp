@@ -351,6 +351,51 @@ TEST(TrainConfigs, WarmupThenCosineSchedule) {
     for (int64_t s = 11; s < 1000; ++s) EXPECT_LE(learning_rate(cfg, s, 1000), learning_rate(cfg, s - 1, 1000));
 }
 
+// the trainer's CPU attention (its own forward and backward) against LibTorch's ops differentiated by autograd:
+// outputs and the gradients of q, k and v, with padded keys, odd sizes, one and several heads, and threads
+TEST(TrainModel, AttentionMatchesLibTorchOpsInValueAndGradient) {
+    struct Case {
+        int64_t B, nq, nk, d;
+        int heads;
+        bool padded;
+    };
+    for (int threads : {1, 2})
+        for (const Case c : {Case{3, 5, 7, 16, 4, true}, Case{2, 8, 8, 12, 1, false}, Case{4, 1, 33, 64, 4, true},
+                             Case{1, 40, 3, 8, 2, false}}) {
+            SCOPED_TRACE("B " + std::to_string(c.B) + " nq " + std::to_string(c.nq) + " nk " + std::to_string(c.nk) +
+                         " heads " + std::to_string(c.heads) + " threads " + std::to_string(threads));
+            at::set_num_threads(threads);
+            torch::manual_seed(c.B * 100 + c.nk);
+            // q arrives as a non-contiguous chunk, as the layers' qkv projections give it
+            const torch::Tensor qkv = torch::randn({c.B, c.nq, 3 * c.d});
+            const torch::Tensor k0 = torch::randn({c.B, c.nk, c.d}), v0 = torch::randn({c.B, c.nk, c.d});
+            torch::Tensor bias;
+            if (c.padded) {  // the last keys of every other item padded, never all of them
+                bias = torch::zeros({c.B, 1, 1, c.nk});
+                for (int64_t b = 0; b < c.B; b += 2) bias[b].slice(-1, c.nk / 2 + 1) = -INFINITY;
+            }
+            const torch::Tensor upstream = torch::randn({c.B, c.nq, c.d});
+            auto run = [&](bool reference) {
+                torch::Tensor qkv_ = qkv.clone().requires_grad_(true), k = k0.clone().requires_grad_(true),
+                              v = v0.clone().requires_grad_(true);
+                const torch::Tensor q = qkv_.chunk(3, -1)[1];
+                const torch::Tensor out = reference ? attend_reference(q, k, v, bias, c.heads) : attend(q, k, v, bias, c.heads);
+                (out * upstream).sum().backward();
+                return std::vector<torch::Tensor>{out.detach(), qkv_.grad(), k.grad(), v.grad()};
+            };
+            const auto mine = run(false), ref = run(true);
+            const char* names[] = {"output", "dq", "dk", "dv"};
+            for (size_t i = 0; i < mine.size(); ++i) {
+                SCOPED_TRACE(names[i]);
+                EXPECT_GT(ref[i].abs().max().item<float>(), 1e-2);  // not a comparison of zeros
+                EXPECT_LT((mine[i] - ref[i]).abs().max().item<float>(), 2e-5);
+            }
+            if (c.padded)  // padded keys get no gradient and take no weight
+                EXPECT_EQ(mine[2][0].slice(0, c.nk / 2 + 1).abs().max().item<float>(), 0.0f);
+        }
+    at::set_num_threads(1);
+}
+
 TEST(TrainModel, VariantsStartFromTheSameBackbone) {
     const TrainConfig base = tiny_variant("baseline"), lit_cfg = tiny_variant("lit");
     TorchPolicy a = build_stage_model(base, 0, 20, nullptr), b = build_stage_model(lit_cfg, 0, 20, nullptr);

@@ -1,10 +1,17 @@
 // lit-echo: answers every policy request at once with an empty OK reply, computing nothing. It announces
 // a model and a status like the server does, so lit-load measures the raw DDS round trip of the same payload with it.
-//   lit-echo --vendor fastdds --cameras agentview,wrist --state-dim 8
+//   lit-echo --vendor fastdds --cameras agentview,wrist --state-dim 8 [--summary echoed.json]
+// On SIGTERM/SIGINT it prints (and --summary writes as JSON) the requests it answered per client id, so a load
+// generator's robots can be told apart from outside.
 #include "common.h"
+
+#include <nlohmann/json.hpp>
 
 #include <csignal>
 #include <cstdio>
+#include <fstream>
+#include <map>
+#include <mutex>
 
 int main(int argc, char** argv) {
     CLI::App app{"lit-echo: a responder with no model (raw DDS round trip)"};
@@ -14,6 +21,8 @@ int main(int argc, char** argv) {
     uint32_t state_dim = 8;
     app.add_option("--cameras", cameras)->delimiter(',')->capture_default_str();
     app.add_option("--state-dim", state_dim)->capture_default_str();
+    std::string summary;
+    app.add_option("--summary", summary, "on exit, write the requests answered per client id here (JSON)");
     LIT_CLI_PARSE(app, argc, argv);
 
     sigset_t stop;
@@ -32,7 +41,13 @@ int main(int argc, char** argv) {
         lit::msg::Metadata m;
         m.server_id(id), m.default_model("echo"), m.models({info});
         metadata->write(m);
+        std::mutex mutex;
+        std::map<std::string, uint64_t> per_client;
         auto requests = p->reader<lit::msg::Request>([&](const lit::msg::Request& r) {
+            {
+                std::lock_guard lock(mutex);
+                ++per_client[r.client_id()];
+            }
             lit::msg::Reply rep;
             rep.client_id(r.client_id()), rep.request_id(r.request_id()), rep.server_id(id), rep.model("echo"), rep.version(info.version());
             rep.status(lit::msg::OK);
@@ -54,6 +69,12 @@ int main(int argc, char** argv) {
             st.server_id(id), st.stamp_ns(uint64_t(lit::wire::now_ns())), st.models({info});
             status->write(st);
         } while (sigtimedwait(&stop, nullptr, &period) < 0);
+        requests.reset();  // no callback after this
+        uint64_t total = 0;
+        for (const auto& [client, n] : per_client) total += n;
+        std::printf("%s echoed %llu requests from %zu clients\n", id.c_str(), (unsigned long long)total, per_client.size());
+        if (!summary.empty())
+            std::ofstream(summary) << nlohmann::json({{"requests", total}, {"clients", per_client}}).dump(2) << "\n";
     } catch (const std::exception& e) {
         std::fprintf(stderr, "lit-echo: %s\n", e.what());
         return 1;

@@ -1,6 +1,7 @@
 // lit-load: a load generator in the spirit of Triton's perf_analyzer.
 //   lit-load --concurrency 1,4,16,32 --duration-s 10          closed loop: N requests always in flight
 //   lit-load --rate 50,100 --duration-s 10                    open loop: Poisson arrivals at R requests/s
+//   lit-load --robots 64 --rate 256                           ... from 64 clients (each Poisson at R / 64)
 //   lit-load --engine ckpt.safetensors --concurrency 1,4,16   the engine alone, batch = concurrency
 //   lit-load --openpi ws://host:8000 --concurrency 1,32       openpi's WebSocket protocol, a connection per thread
 // Real payloads (image files, instruction, state); each request its own noise seed. Reports p50/p90/p95/p99,
@@ -152,11 +153,14 @@ Step closed_loop(const std::function<Ask()>& asker, const lit::Observation& obs,
     return step;
 }
 
-// open loop: Poisson arrivals at `rate` per second, whatever the replies do (at most 1024 in flight).
-Step open_loop(lit::Client& client, const lit::Observation& obs, double rate, double seconds, size_t max_requests) {
+// open loop: Poisson arrivals at `rate` per second, whatever the replies do (at most 1024 in flight). Each
+// arrival goes to one of the robots drawn uniformly, so every robot is its own Poisson stream at rate / robots.
+Step open_loop(const std::vector<std::unique_ptr<lit::Client>>& robots, const lit::Observation& obs, double rate,
+               double seconds, size_t max_requests) {
     Step step{"open", rate, 0, {}, unix_now()};
     std::mt19937_64 rng(obs.seed);
     std::exponential_distribution<double> gap(rate);
+    std::uniform_int_distribution<size_t> robot(0, robots.size() - 1);
     std::deque<std::future<InferResult>> in_flight;
     lit::Observation o = obs;
     const auto start = Clock::now();
@@ -176,7 +180,7 @@ Step open_loop(lit::Client& client, const lit::Observation& obs, double rate, do
         collect(false);
         if (in_flight.size() >= 1024) collect(true);
         ++o.seed;
-        in_flight.push_back(client.infer_async(o));
+        in_flight.push_back(robots[robot(rng)]->infer_async(o));
     }
     collect(true);
     step.seconds = std::chrono::duration<double>(Clock::now() - start).count();
@@ -238,6 +242,12 @@ int main(int argc, char** argv) {
     app.add_option("--json", json_out, "write the results as JSON");
     app.add_option("--csv", csv_out, "write the results as CSV");
     bool raw_images = false;
+    int robots = 1;
+    bool participant_per_robot = false;
+    app.add_option("--robots", robots, "DDS: clients the load comes from, each with its own writer and readers")
+        ->check(CLI::Range(1, 4096))->capture_default_str();
+    app.add_flag("--participant-per-robot", participant_per_robot,
+                 "DDS: each robot its own participant (as on its own host) instead of one shared");
     app.add_flag("--raw", raw_images, "DDS: send the images decoded, as raw RGB8, instead of the files' PNG/JPEG bytes");
     LIT_CLI_PARSE(app, argc, argv);
     if (concurrency.empty() && rates.empty()) concurrency = {1, 4, 16, 32};
@@ -277,25 +287,35 @@ int main(int argc, char** argv) {
             options.model = model;
             options.timeout = std::chrono::milliseconds(timeout_ms);
             options.max_attempts = 1;  // no retries: count what the server answers
-            lit::Client client(options);
-            if (!client.wait_for_server(std::chrono::milliseconds(wait_ms))) {
-                std::fprintf(stderr, "lit-load: no server on %s domain %d\n", dds.vendor.c_str(), dds.options.domain);
-                return 3;
-            }
+            // the robots: a client each, with its own writer and readers, on one shared participant or (as robots on
+            // their own hosts would be) a participant each
+            std::vector<std::unique_ptr<lit::Client>> clients;
+            if (!participant_per_robot) options.participant = lit::wire::Participant::create(options.dds);
+            for (int r = 0; r < robots; ++r) clients.push_back(std::make_unique<lit::Client>(options));
+            for (const auto& client : clients)
+                if (!client->wait_for_server(std::chrono::milliseconds(wait_ms))) {
+                    std::fprintf(stderr, "lit-load: no server on %s domain %d\n", dds.vendor.c_str(), dds.options.domain);
+                    return 3;
+                }
             std::vector<std::vector<uint8_t>> raw_buffers;
             const lit::Observation sent = raw_images ? as_raw_rgb(obs, raw_buffers) : obs;
-            if (auto problem = client.check(sent); !problem.empty()) {
+            if (auto problem = clients[0]->check(sent); !problem.empty()) {
                 std::fprintf(stderr, "lit-load: the observation does not fit the model: %s\n", problem.c_str());
                 return 2;
             }
-            const auto asker = [&]() -> Ask { return [&client](const lit::Observation& o) { return client.infer(o); }; };
+            // closed-loop thread t asks through robot t mod robots
+            std::atomic<size_t> next_robot{0};
+            const auto asker = [&]() -> Ask {
+                lit::Client* client = clients[next_robot++ % clients.size()].get();
+                return [client](const lit::Observation& o) { return client->infer(o); };
+            };
             for (int c : concurrency) {
                 closed_loop(asker, sent, c, warmup, max_requests);
                 steps.push_back(closed_loop(asker, sent, c, duration, max_requests));
             }
             for (double r : rates) {
-                open_loop(client, sent, r, warmup, max_requests);
-                steps.push_back(open_loop(client, sent, r, duration, max_requests));
+                open_loop(clients, sent, r, warmup, max_requests);
+                steps.push_back(open_loop(clients, sent, r, duration, max_requests));
             }
         }
         nlohmann::json all = nlohmann::json::array();
@@ -304,6 +324,7 @@ int main(int argc, char** argv) {
         for (const auto& s : steps) {
             auto j = summarize(s);
             if (!label.empty()) j["label"] = label;
+            if (s.mode != "engine") j["robots"] = robots, j["participant_per_robot"] = participant_per_robot;
             std::string status;
             for (const auto& [k, v] : j["status"].items())
                 if (v.get<uint64_t>() > 0) status += k + "=" + std::to_string(v.get<uint64_t>()) + " ";

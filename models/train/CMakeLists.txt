@@ -3,6 +3,7 @@ add_library(lit_train
   train_config.cpp
   dataset.cpp
   synthetic.cpp
+  attention.cpp
   model.cpp
   trainer.cpp
   pretrain.cpp

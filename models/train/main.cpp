@@ -15,11 +15,13 @@
 #include <csignal>
 #include <cstdlib>
 #include <exception>
+#include <limits>
 #include <string>
 #include <vector>
 
 #include <arpa/inet.h>
 #include <netinet/in.h>
+#include <malloc.h>
 #include <sys/prctl.h>
 #include <sys/socket.h>
 #include <sys/wait.h>
@@ -77,6 +79,13 @@ int main(int argc, char** argv) {
         setenv("OPENBLAS_NUM_THREADS", "1", 0);
         execv("/proc/self/exe", argv);  // returns only on failure: then run as we are
     }
+    // every step frees and reallocates the same activations and gradients, many above glibc's default 128 KiB
+    // mmap threshold (which then adapts upward only for blocks freed): each came back from the kernel as fresh
+    // zeroed pages, and the page faults cost 30% of a Stage-2 step here (docs/performance.md, "Training"). Keep
+    // blocks up to 32 MiB on the heap and never trim it: the trainer holds its peak working set instead.
+    mallopt(M_MMAP_THRESHOLD, 32 << 20);
+    mallopt(M_TRIM_THRESHOLD, std::numeric_limits<int>::max());
+    mallopt(M_TOP_PAD, 64 << 20);
     CLI::App app{"lit-train: Latent Interface Training of LIT policies (LibTorch)"};
     app.require_subcommand(1);
 
@@ -105,6 +114,8 @@ int main(int argc, char** argv) {
     train_cmd->add_flag("--resume", opt.resume, "continue the interrupted run in --out");
     train_cmd->add_flag("--flip-images", flip, "rotate images 180 degrees at load (LIBERO's renders)");
     train_cmd->add_flag("--no-progress", no_progress, "no progress bar");
+    train_cmd->add_option("--profile", opt.profile_path, "write a Chrome trace of every op of a few steps (after 3 warm-up steps)");
+    train_cmd->add_option("--profile-steps", opt.profile_steps, "steps the --profile trace covers")->check(CLI::Range(1, 1000));
     int nproc = 1;
     train_cmd->add_option("--world-size", opt.world_size, "data-parallel ranks in all (torch.distributed, Gloo)")
         ->check(CLI::Range(1, 1024));

@@ -31,16 +31,6 @@ Tensor sincos(const Tensor& tau, int d) {
 
 }  // namespace
 
-Tensor attend(const Tensor& q, const Tensor& k, const Tensor& v, const Tensor& key_bias, int n_heads) {
-    const int64_t B = q.size(0), nq = q.size(1), nk = k.size(1), d = q.size(2), hd = d / n_heads;
-    const Tensor qh = q.reshape({B, nq, n_heads, hd}).transpose(1, 2);
-    const Tensor kh = k.reshape({B, nk, n_heads, hd}).transpose(1, 2);
-    const Tensor vh = v.reshape({B, nk, n_heads, hd}).transpose(1, 2);
-    Tensor s = torch::matmul(qh, kh.transpose(-2, -1)) * (1.0 / std::sqrt(double(hd)));
-    if (key_bias.defined()) s = s + key_bias;
-    return torch::matmul(torch::softmax(s, -1), vh).transpose(1, 2).reshape({B, nq, d});
-}
-
 MlpImpl::MlpImpl(int in, int hidden, int out, Activation a) : act(a) {
     fc1 = register_module("fc1", torch::nn::Linear(in, hidden));
     fc2 = register_module("fc2", torch::nn::Linear(hidden, out));

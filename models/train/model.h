@@ -2,6 +2,7 @@
 // and the Eigen engine (models/src/forward.cpp). Batches are padded: language rows carry a key mask.
 #pragma once
 
+#include "attention.h"
 #include "dataset.h"
 
 #include "lit/checkpoint.h"
@@ -13,10 +14,6 @@
 #include <vector>
 
 namespace lit::train {
-
-// attention over a set of keys; q, k, v are (B, n, d); key_bias (B, 1, 1, nk) adds -inf at padded keys.
-torch::Tensor attend(const torch::Tensor& q, const torch::Tensor& k, const torch::Tensor& v,
-                     const torch::Tensor& key_bias, int n_heads);
 
 enum class Activation { gelu, silu };
 

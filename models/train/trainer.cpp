@@ -4,6 +4,7 @@
 #include "distributed.h"
 
 #include <nlohmann/json.hpp>
+#include <torch/csrc/autograd/profiler_legacy.h>
 #include <spdlog/spdlog.h>
 
 #include <atomic>
@@ -227,9 +228,15 @@ TrainResult run_training(const TrainConfig& cfg, const TrainOptions& opt) {
         auto window_start = std::chrono::steady_clock::now();
         std::vector<int64_t> idx(size_t(cfg.batch_size));
         int64_t s = resumed ? rs.stage_step : 0;
-        bool any_rank_stopped = false;
-        int bad_in_a_row = 0;  // consecutive steps skipped for a non-finite loss or gradient  // a stop request seen by any rank, agreed at the last step's all-reduce
+        bool any_rank_stopped = false;  // a stop request seen by any rank, agreed at the last step's all-reduce
+        int bad_in_a_row = 0;           // consecutive steps skipped for a non-finite loss or gradient
+        const int64_t first_step = s;
+        std::optional<torch::autograd::profiler::RecordProfile> profile;  // the trace is written when it closes
         for (; s < n; ++s) {
+            if (!opt.profile_path.empty() && writer && k == rs.stage) {
+                if (s == first_step + 3) profile.emplace(opt.profile_path);
+                if (s == first_step + 3 + opt.profile_steps) profile.reset();
+            }
             if ((dp ? any_rank_stopped : bool(stop_requested)) || (opt.stop_after >= 0 && global + s >= opt.stop_after))
                 break;
             const auto t0 = std::chrono::steady_clock::now();
@@ -327,6 +334,7 @@ TrainResult run_training(const TrainConfig& cfg, const TrainOptions& opt) {
                 if (writer) plot_losses(log, plot_path, cfg.variant);
             }
         }
+        profile.reset();
         if (opt.progress && writer) progress.finish();
         if (timed_steps > 0)
             result.timing.push_back({spec.name, timed_steps, timed_seconds / double(timed_steps),

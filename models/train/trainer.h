@@ -20,6 +20,10 @@ struct TrainOptions {
     bool resume = false;      // continue from out_dir/resume
     int64_t stop_after = -1;  // stop after this global step as if interrupted (resume state written); -1: never
     bool progress = true;     // the progress bar on stderr
+    // a Chrome trace (chrome://tracing, Perfetto) of every LibTorch op of profile_steps steps of the first stage
+    // run, after its first 3 (they warm up); empty: no profiling
+    std::string profile_path;
+    int profile_steps = 5;
     // data parallelism (distributed.h): this process is `rank` of `world_size`, meeting at master "host:port".
     // Each rank computes batch_size / world_size of every step's batch; rank 0 writes every file.
     int world_size = 1, rank = 0;

@@ -565,6 +565,39 @@ TEST(Tools, LitEchoAnswersEveryRequestWithoutAModel) {
     EXPECT_EQ(echo.stop(SIGTERM), 0);  // a clean exit on SIGTERM, as lit-server's
 }
 
+// lit-load --robots: the load comes from that many clients (their own writers and readers), every one of them
+// used: closed loop on one shared participant, open loop with a participant each; lit-echo counts requests per
+// client id
+TEST(Tools, LitLoadRobotsAreSeparateClients) {
+    constexpr int domain = 153;
+    for (const bool open_loop : {false, true}) {
+        SCOPED_TRACE(open_loop ? "open loop, a participant per robot" : "closed loop, one participant");
+        TempDir dir;
+        const std::string summary = dir.file("echoed.json"), json = dir.file("load.json");
+        ServerProcess echo({"--vendor", "cyclone", "--domain", std::to_string(domain), "--summary", summary}, LIT_ECHO_BIN);
+        const std::string load = std::string(LIT_LOAD_BIN) + " --vendor cyclone --domain " + std::to_string(domain) +
+                                 " --robots 3" + (open_loop ? " --participant-per-robot --rate 150" : " --concurrency 3") +
+                                 " --duration-s 1 --warmup-s 0 --json " + json + " > /dev/null";
+        ASSERT_EQ(std::system(load.c_str()), 0);
+        ASSERT_EQ(echo.stop(SIGTERM), 0);
+        const auto steps = nlohmann::json::parse(std::ifstream(json));
+        ASSERT_EQ(steps.size(), 1u);
+        const auto& step = steps[0];
+        EXPECT_EQ(step["robots"], 3);
+        EXPECT_EQ(step["participant_per_robot"], open_loop);
+        EXPECT_EQ(step["status"]["OK"], step["requests"]);
+        const uint64_t sent = step["requests"].get<uint64_t>();
+        EXPECT_GT(sent, 60u);
+        const auto echoed = nlohmann::json::parse(std::ifstream(summary));
+        // and each robot's wait_for_server pinged the responder (an empty request) before the load, one ping a
+        // robot unless a ping went unanswered and was sent again
+        EXPECT_GE(echoed["requests"].get<uint64_t>(), sent + 3);
+        EXPECT_LE(echoed["requests"].get<uint64_t>(), sent + 9);
+        ASSERT_EQ(echoed["clients"].size(), 3u) << echoed.dump();
+        for (const auto& [client, n] : echoed["clients"].items()) EXPECT_GT(n.get<uint64_t>(), 10u) << client;
+    }
+}
+
 // ---- failure and recovery ----
 
 TEST(Server, ClientsRecoverWhenTheServerIsKilledAndRestarted) {

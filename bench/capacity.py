@@ -1,0 +1,136 @@
+#!/usr/bin/env python3
+"""Capacity of one lit-server: the highest open-loop request rate it sustains from N robots with p99 under a bound.
+
+Like perf_analyzer's latency-bound search: lit-load sends Poisson arrivals at a rate R from --robots clients (each
+its own writer and readers; --participant-per-robot gives each its own DDS participant, as robots on their own
+hosts have), for --duration-s after --warmup-s. A rate is *sustained* when every request got an OK reply, the
+throughput is at least 95% of R, and p99 is under --p99-ms. The search doubles R from --start-rate until a rate
+fails, then bisects between the last sustained and the first failed rate until they are within --resolution.
+Every probe records p50/p99, the mean batch size, the server's CPU (cores busy over the probe, from
+/proc/PID/stat) and its resident memory (VmRSS after the probe, VmHWM the peak so far).
+
+  bench/capacity.py --checkpoint models/default.safetensors [--robots 64] [--p99-ms 50] [--json out.json]
+
+The server runs as configs/server.yaml says (engine threads `auto`) unless --server-arg adds flags, e.g.
+--server-arg=--threads=1. Prints one Markdown row per probe and the verdict.
+"""
+import argparse
+import json
+import os
+import random
+import subprocess
+import sys
+import tempfile
+import time
+
+TICKS = os.sysconf("SC_CLK_TCK")
+
+
+def cpu_seconds(pid):
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / TICKS  # utime + stime
+
+
+def memory_mib(pid):
+    out = {}
+    with open(f"/proc/{pid}/status") as f:
+        for line in f:
+            key, _, value = line.partition(":")
+            if key in ("VmRSS", "VmHWM"):
+                out[key] = int(value.split()[0]) / 1024
+    return out
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--checkpoint", required=True)
+    ap.add_argument("--bin", default="build", help="build directory")
+    ap.add_argument("--robots", type=int, default=64)
+    ap.add_argument("--participant-per-robot", action="store_true")
+    ap.add_argument("--p99-ms", type=float, default=50.0)
+    ap.add_argument("--start-rate", type=float, default=32.0)
+    ap.add_argument("--max-rate", type=float, default=4096.0)
+    ap.add_argument("--resolution", type=float, default=0.05, help="bisection stops at this relative gap")
+    ap.add_argument("--duration-s", type=float, default=10.0)
+    ap.add_argument("--warmup-s", type=float, default=2.0)
+    ap.add_argument("--vendor", default="fastdds")
+    ap.add_argument("--domain", type=int, default=None, help="default: a free-looking one in 220-229 (Fast DDS ports allow up to 232)")
+    ap.add_argument("--raw", action="store_true", help="send raw RGB8 cameras instead of the PNG files")
+    ap.add_argument("--server-arg", action="append", default=[], help="extra lit-server flag, repeatable")
+    ap.add_argument("--label", default=None)
+    ap.add_argument("--json", default=None, help="write every probe and the verdict here")
+    a = ap.parse_args()
+    domain = a.domain if a.domain is not None else 220 + random.randrange(10)
+    label = a.label or os.path.basename(a.checkpoint)
+
+    work = tempfile.mkdtemp(prefix="lit_capacity.")
+    server = subprocess.Popen(
+        [f"{a.bin}/server/lit-server", "--config", "configs/server.yaml", "--http-port", "0", "--vendor", a.vendor,
+         "--domain", str(domain), "--model", f"policy={a.checkpoint}", "--log-level", "warn"] + a.server_arg,
+        stdout=open(f"{work}/server.log", "w"), stderr=subprocess.STDOUT)
+    probes = []
+
+    def probe(rate):
+        out = f"{work}/probe_{len(probes)}.json"
+        cmd = [f"{a.bin}/client/lit-load", "--vendor", a.vendor, "--domain", str(domain), "--robots", str(a.robots),
+               "--rate", f"{rate:g}", "--duration-s", str(a.duration_s), "--warmup-s", str(a.warmup_s),
+               "--timeout-ms", "10000", "--wait-ms", "30000", "--max-requests", "1000000", "--json", out]
+        if a.participant_per_robot:
+            cmd.append("--participant-per-robot")
+        if a.raw:
+            cmd.append("--raw")
+        cpu0, t0 = cpu_seconds(server.pid), time.monotonic()
+        done = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        cpu = (cpu_seconds(server.pid) - cpu0) / (time.monotonic() - t0)
+        if done.returncode != 0:
+            server_log = open(f"{work}/server.log").read()[-2000:]
+            sys.exit(f"capacity: lit-load failed ({done.returncode}):\n{done.stdout}\nlit-server's log:\n{server_log}")
+        r = json.load(open(out))[0]
+        not_ok = r["requests"] - r["status"]["OK"]
+        ok = not_ok == 0 and r["throughput_rps"] >= 0.95 * rate and r["p99_ms"] < a.p99_ms
+        row = {"rate": rate, "sustained": ok, "requests": r["requests"], "not_ok": not_ok,
+               "throughput_rps": r["throughput_rps"], "p50_ms": r["p50_ms"], "p99_ms": r["p99_ms"],
+               "mean_batch_size": r["mean_batch_size"], "server_cpu_cores": cpu, **memory_mib(server.pid)}
+        probes.append(row)
+        print(f"| {label} | {rate:g} | {'yes' if ok else 'no'} | {r['throughput_rps']:.1f} | {r['p50_ms']:.2f} | "
+              f"{r['p99_ms']:.2f} | {r['mean_batch_size']:.2f} | {cpu:.2f} | {row['VmRSS']:.1f} | {row['VmHWM']:.1f} |"
+              f" {not_ok} |", flush=True)
+        return ok
+
+    try:
+        print(f"# {label}: {a.robots} robots ({'a participant each' if a.participant_per_robot else 'one participant'}),"
+              f" {a.vendor}, p99 bound {a.p99_ms:g} ms, {a.duration_s:g} s per probe after {a.warmup_s:g} s")
+        print("| checkpoint | offered req/s | sustained | achieved req/s | p50 ms | p99 ms | mean batch | server CPU "
+              "(cores) | RSS MiB | peak RSS MiB | not OK |")
+        print("|---|---|---|---|---|---|---|---|---|---|---|")
+        good, bad, rate = 0.0, None, a.start_rate
+        while rate <= a.max_rate:
+            if not probe(rate):
+                bad = rate
+                break
+            good, rate = rate, rate * 2
+        if bad is not None and good > 0:
+            while (bad - good) / good > a.resolution:
+                mid = round((good + bad) / 2)
+                if mid in (good, bad):
+                    break
+                if probe(mid):
+                    good = mid
+                else:
+                    bad = mid
+        verdict = {"checkpoint": a.checkpoint, "robots": a.robots, "participant_per_robot": a.participant_per_robot,
+                   "vendor": a.vendor, "p99_bound_ms": a.p99_ms, "capacity_rps": good, "first_failed_rps": bad,
+                   "probes": probes, "load_average": os.getloadavg()}
+        print(f"capacity: {good:g} req/s sustained with p99 < {a.p99_ms:g} ms"
+              + (f" (first failed: {bad:g})" if bad is not None else f" (every rate up to {a.max_rate:g})"))
+        if a.json:
+            with open(a.json, "w") as f:
+                json.dump(verdict, f, indent=2)
+    finally:
+        server.terminate()
+        server.wait(timeout=30)
+
+
+if __name__ == "__main__":
+    main()
