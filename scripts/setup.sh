@@ -14,6 +14,8 @@ packages=(
   prometheus-cpp-dev libcpp-httplib-dev prometheus
   # the openpi WebSocket front end (Boost.Beast, msgpack-cxx) and its Python test client
   libboost-dev libmsgpack-cxx-dev python3 python3-websockets python3-msgpack python3-numpy
+  # the experiment's report plots (scripts/experiment_report.py)
+  python3-matplotlib
   # the Python binding of the client (python/)
   pybind11-dev python3-dev
   # simulation (libqhull-dev: mujoco's CMake target names its include dir; libgl1-mesa-dri: llvmpipe for EGL)
