@@ -12,7 +12,6 @@ namespace {
 
 using torch::Tensor;
 using RowMat = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
-// one head's columns of a (n, d) row block: n rows of hd floats, d apart
 using HeadView = Eigen::Map<const RowMat, 0, Eigen::OuterStride<>>;
 using HeadOut = Eigen::Map<RowMat, 0, Eigen::OuterStride<>>;
 
@@ -24,6 +23,14 @@ struct Shape {
 Shape shape_of(const Tensor& q, const Tensor& k, int64_t heads) {
     const int64_t d = q.size(2);
     return {q.size(0), q.size(1), k.size(1), d, heads, d / heads, float(1.0 / std::sqrt(double(d / heads)))};
+}
+
+// head h's columns of batch item b in a (B, n, d) tensor: n rows of hd floats, d apart
+HeadView head(const float* x, const Shape& s, int64_t n, int64_t b, int64_t h) {
+    return HeadView(x + b * n * s.d + h * s.hd, n, s.hd, Eigen::OuterStride<>(s.d));
+}
+HeadOut head(float* x, const Shape& s, int64_t n, int64_t b, int64_t h) {
+    return HeadOut(x + b * n * s.d + h * s.hd, n, s.hd, Eigen::OuterStride<>(s.d));
 }
 
 // runs f(b, h) for every (batch item, head) on the intra-op threads; items write disjoint blocks
@@ -48,9 +55,9 @@ struct AttentionFunction : torch::autograd::Function<AttentionFunction> {
         const float* bias_rows = bias.numel() ? bias.data_ptr<float>() : nullptr;
         float *O = out.data_ptr<float>(), *P_all = probs.data_ptr<float>();
         each_head(s, [&](int64_t b, int64_t h) {
-            const HeadView Qh(Q + b * s.nq * s.d + h * s.hd, s.nq, s.hd, Eigen::OuterStride<>(s.d));
-            const HeadView Kh(K + b * s.nk * s.d + h * s.hd, s.nk, s.hd, Eigen::OuterStride<>(s.d));
-            const HeadView Vh(V + b * s.nk * s.d + h * s.hd, s.nk, s.hd, Eigen::OuterStride<>(s.d));
+            const HeadView Qh = head(Q, s, s.nq, b, h);
+            const HeadView Kh = head(K, s, s.nk, b, h);
+            const HeadView Vh = head(V, s, s.nk, b, h);
             Eigen::Map<RowMat> P(P_all + (b * s.heads + h) * s.nq * s.nk, s.nq, s.nk);
             P.noalias() = Qh * Kh.transpose();  // S (nq, nk)
             P *= s.scale;
@@ -60,7 +67,7 @@ struct AttentionFunction : torch::autograd::Function<AttentionFunction> {
                 row = (row - row.maxCoeff()).exp();
                 row /= row.sum();
             }
-            HeadOut(O + b * s.nq * s.d + h * s.hd, s.nq, s.hd, Eigen::OuterStride<>(s.d)).noalias() = P * Vh;
+            head(O, s, s.nq, b, h).noalias() = P * Vh;
         });
         ctx->save_for_backward({q, k, v, probs});
         ctx->saved_data["heads"] = heads;
@@ -79,17 +86,17 @@ struct AttentionFunction : torch::autograd::Function<AttentionFunction> {
         const float *dO = grad_out.data_ptr<float>(), *P_all = probs.data_ptr<float>();
         float *dQ = dq.data_ptr<float>(), *dK = dk.data_ptr<float>(), *dV = dv.data_ptr<float>();
         each_head(s, [&](int64_t b, int64_t h) {
-            const HeadView Qh(Q + b * s.nq * s.d + h * s.hd, s.nq, s.hd, Eigen::OuterStride<>(s.d));
-            const HeadView Kh(K + b * s.nk * s.d + h * s.hd, s.nk, s.hd, Eigen::OuterStride<>(s.d));
-            const HeadView Vh(V + b * s.nk * s.d + h * s.hd, s.nk, s.hd, Eigen::OuterStride<>(s.d));
-            const HeadView dOh(dO + b * s.nq * s.d + h * s.hd, s.nq, s.hd, Eigen::OuterStride<>(s.d));
+            const HeadView Qh = head(Q, s, s.nq, b, h);
+            const HeadView Kh = head(K, s, s.nk, b, h);
+            const HeadView Vh = head(V, s, s.nk, b, h);
+            const HeadView dOh = head(dO, s, s.nq, b, h);
             const Eigen::Map<const RowMat> P(P_all + (b * s.heads + h) * s.nq * s.nk, s.nq, s.nk);
-            HeadOut(dV + b * s.nk * s.d + h * s.hd, s.nk, s.hd, Eigen::OuterStride<>(s.d)).noalias() = P.transpose() * dOh;
+            head(dV, s, s.nk, b, h).noalias() = P.transpose() * dOh;
             RowMat dS = dOh * Vh.transpose();  // dP (nq, nk)
             const Eigen::VectorXf dot = (dS.array() * P.array()).rowwise().sum();
             dS = (P.array() * (dS.array().colwise() - dot.array())).matrix() * s.scale;
-            HeadOut(dQ + b * s.nq * s.d + h * s.hd, s.nq, s.hd, Eigen::OuterStride<>(s.d)).noalias() = dS * Kh;
-            HeadOut(dK + b * s.nk * s.d + h * s.hd, s.nk, s.hd, Eigen::OuterStride<>(s.d)).noalias() = dS.transpose() * Qh;
+            head(dQ, s, s.nq, b, h).noalias() = dS * Kh;
+            head(dK, s, s.nk, b, h).noalias() = dS.transpose() * Qh;
         });
         return {dq, dk, dv, Tensor(), Tensor()};
     }

@@ -310,7 +310,7 @@ TrainResult run_training(const TrainConfig& cfg, const TrainOptions& opt) {
                                 ": 20 steps in a row had a non-finite loss or gradient (diverged; try a lower lr)");
             }
             const double dt = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-            if (s - (resumed ? rs.stage_step : 0) >= 2) timed_seconds += dt, ++timed_steps;  // the first steps warm up
+            if (s - first_step >= 2) timed_seconds += dt, ++timed_steps;  // the first steps warm up
 
             const int64_t done = s + 1;
             if (writer && window > 0 && (done % cfg.log_every == 0 || done == n)) {
