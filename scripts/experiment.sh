@@ -8,7 +8,8 @@
 #   DATA       demonstrations (default data/sim64x50_regrasp, as scripts/train_default.sh collects them)
 #   OUT        run directories (default runs/experiment); EVAL_OUT records (default docs/eval/experiment)
 #   PERTURB_SHARDS  the halves of the manifest, in order (default "0/2 1/2": every other instance first, each
-#              half balanced over dimensions, levels and suites; lit-sim merge joins them)
+#              half balanced over dimensions, levels and suites; lit-sim merge joins them); " " runs none
+#              (in-distribution only, the manifest left for a later call)
 #   STOP_AFTER stop each training after global step N (time-boxed); BIN the build directory (default build)
 # Then: scripts/experiment_report.py EVAL_OUT OUT writes the tables and plots.
 set -euo pipefail

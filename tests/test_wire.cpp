@@ -3,8 +3,8 @@
 // tests/data/wire/<Type>.cdr are the payloads (encapsulation header + XCDR1) that fastddsgen 2.3's generated
 // TopicDataTypes, the adapter's encoding before lit/msg.h, wrote for the samples of wire_samples.h (filled by the
 // same functions through fastddsgen's classes). They are an independent reference: a field out of order, a
-// wrong width or a padding mistake changes the bytes. Cyclone's encoding of the same types is checked against
-// this one on the wire by the cross-vendor tests.
+// wrong width or a padding mistake changes the bytes. test_wire_cyclone checks the Cyclone adapter's
+// conversions against the same bytes, and the cross-vendor tests both adapters on the wire.
 #include "fastdds_types.h"
 #include "lit/msg.h"
 #include "wire_samples.h"
