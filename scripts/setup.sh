@@ -26,6 +26,8 @@ packages=(
   clang libclang-rt-dev openssl
   # the network path test: namespaces, a veth pair, tc (iproute2)
   iproute2
+  # the Debian packages: manual pages from the tools' --help, and lintian's check of the built .debs
+  help2man lintian
 )
 
 sudo_cmd=()

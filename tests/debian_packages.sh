@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # ctest DebianPackages: cpack -G DEB of this build (into a temporary folder), each package's control fields and
-# contents checked, client and server unpacked into an empty root and run from there: the unpacked lit-server
-# serves a model (its config and QoS profiles from the root's share folder) and the unpacked lit-admin lists it.
+# contents checked, lintian run over them (no error allowed; warnings printed) where it is installed, client and
+# server unpacked into an empty root and run from there: the unpacked lit-server serves a model (its config and
+# QoS profiles from the root's share folder) and the unpacked lit-admin lists it.
 #   tests/debian_packages.sh BUILD_DIR SOURCE_DIR DOMAIN [SANITIZERS]
 set -euo pipefail
 build=$1 src=$2 domain=$3
@@ -43,6 +44,23 @@ if [ -n "$python_deb" ]; then
   depends_on python3-lit-serve python3-numpy
   depends_on python3-lit-serve "lit-serve-client (= "
   has python3-lit-serve "$(dpkg-deb -c "$python_deb" | awk '{print $6}' | grep -o 'usr/lib/python3/dist-packages/lit_serve\..*\.so')"
+fi
+for p in "${packages[@]}"; do
+  has $p usr/share/doc/$p/copyright
+  has $p usr/share/doc/$p/changelog.gz
+done
+if [ -d "$build/man" ]; then  # help2man was found at configure time
+  for t in lit-client lit-load lit-admin; do has lit-serve-client usr/share/man/man1/$t.1.gz; done
+  has lit-serve-server usr/share/man/man1/lit-server.1.gz
+fi
+if command -v lintian > /dev/null; then
+  # a root CI container is fine for lintian's static checks; --fail-on error: policy errors fail the test
+  lintian --allow-root --tag-display-limit 0 --fail-on error "$tmp"/debs/*.deb > "$tmp/lintian.out" 2>&1 \
+    || { cat "$tmp/lintian.out"; echo "lintian found errors in the packages"; exit 1; }
+  echo "lintian: no error; its warnings:"
+  cat "$tmp/lintian.out"
+else
+  echo "lintian not installed: the packages' policy check is skipped"
 fi
 # no file in two packages
 dups=$(for p in "${packages[@]}"; do dpkg-deb -c "$(deb $p)" | awk '$1 !~ /^d/ {print $6}'; done | sort | uniq -d)
