@@ -1,4 +1,4 @@
-# bench_engine: engine ms/request and GFLOP/s beside OpenBLAS sgemm and (with the trainer) the same checkpoint
+# bench_engine: engine ms/request and GFLOP/s beside OpenBLAS sgemm, oneDNN fp32/bf16 products and (with the trainer) the same checkpoint
 # through LibTorch, measured in the same run.
 find_library(OPENBLAS_LIBRARY NAMES openblas REQUIRED)
 find_path(OPENBLAS_INCLUDE_DIR cblas.h PATH_SUFFIXES x86_64-linux-gnu/openblas-pthread openblas REQUIRED)
@@ -6,6 +6,11 @@ find_path(OPENBLAS_INCLUDE_DIR cblas.h PATH_SUFFIXES x86_64-linux-gnu/openblas-p
 add_executable(bench_engine bench_engine.cpp)
 target_include_directories(bench_engine PRIVATE ${OPENBLAS_INCLUDE_DIR})
 target_link_libraries(bench_engine PRIVATE lit_engine benchmark::benchmark ${OPENBLAS_LIBRARY})
+find_package(dnnl CONFIG QUIET)  # libdnnl-dev: the bf16 products of issue 12, measured beside Eigen
+if(dnnl_FOUND)
+  target_link_libraries(bench_engine PRIVATE DNNL::dnnl)
+  target_compile_definitions(bench_engine PRIVATE LIT_BENCH_DNNL=1)
+endif()
 if(LIT_WITH_TORCH)
   # the trainer's LibTorch model of the same checkpoint, beside the engine
   target_link_libraries(bench_engine PRIVATE lit_train)

@@ -1,14 +1,19 @@
 // bench_engine: the `small` LIT policy at batch 1, 4, 8, 16, 64 (ms per request, requests/s, GFLOP/s), OpenBLAS
-// sgemm and Eigen on the engine's dominant product shape at the same batch, and (built with the trainer) the same
+// sgemm, Eigen and (where libdnnl-dev is installed) oneDNN in fp32 and bf16 on the engine's dominant product shape
+// at the same batch, and (built with the trainer) the same
 // checkpoint through LibTorch, the trainer's model under NoGradGuard with as many threads as the engine, all in
 // the same process, so ratios are fair. LIT_BENCH_CONFIG picks another model yaml, LIT_BENCH_CHECKPOINT a trained
-// checkpoint instead of random weights.
+// checkpoint instead of random weights, LIT_BENCH_PRECISION=bf16 the engine's bf16 products.
 //   build/bench/bench_engine --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
 #include "lit/policy.h"
 
 #ifdef LIT_BENCH_TORCH
 #include "model.h"
 #include <omp.h>
+#endif
+
+#ifdef LIT_BENCH_DNNL
+#include <oneapi/dnnl/dnnl.hpp>
 #endif
 
 #include <benchmark/benchmark.h>
@@ -39,7 +44,9 @@ struct Fixture {
         if (checkpoint) path = checkpoint;
         else lit::write_random_checkpoint(path, lit::config_from_yaml_file(config ? config : "configs/models/small.yaml"),
                                           vocab, 1);
-        policy = lit::Policy::load(path);
+        const char* precision = std::getenv("LIT_BENCH_PRECISION");  // fp32 (default) or bf16
+        policy = lit::Policy::load(path, {}, lit::CheckpointStorage::mapped,
+                                   lit::parse_precision(precision ? precision : "fp32"));
         const int side = policy->config().image_size;
         std::mt19937 rng(3);
         pixels.resize(64 * 2);
@@ -115,6 +122,41 @@ void BM_EigenGemm(benchmark::State& state) {
         benchmark::Counter(2.0 * M * N * K * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
 }
 
+#ifdef LIT_BENCH_DNNL
+// the same product through oneDNN (issue 12's bf16 lever; the engine's `precision: bf16`): the weight converted once,
+// the activations converted on every call as a bf16 engine would have to, products accumulated and written in fp32;
+// Bf16 = 1 with bf16 operands (AVX512_BF16 where the CPU has it), 0 with fp32 ones (oneDNN's own fp32 kernel).
+template <bool Bf16> void BM_DnnlGemm(benchmark::State& state) {
+    using dt = dnnl::memory::data_type;
+    using tag = dnnl::memory::format_tag;
+    auto& f = fixture();
+    const auto& c = f.policy->config();
+    const int B = int(state.range(0));
+    const int M = B * (instruction_tokens + 1 + c.visual_tokens()), K = c.d_model, N = c.mlp_ratio * c.d_model;
+    const dt op = Bf16 ? dt::bf16 : dt::f32;
+    dnnl::engine engine(dnnl::engine::kind::cpu, 0);
+    dnnl::stream stream(engine);
+    std::vector<float> a(size_t(M) * K, 0.5f), w(size_t(N) * K, 0.25f), out(size_t(M) * N);
+    // x (M, K) row-major; W stored (N, K) like a linear layer's weight = (K, N) in "ba" order; y (M, N)
+    dnnl::memory x32({{M, K}, dt::f32, tag::ab}, engine, a.data()), w32({{K, N}, dt::f32, tag::ba}, engine, w.data());
+    dnnl::memory x_op({{M, K}, op, tag::ab}, engine), w_op({{K, N}, op, tag::ba}, engine);
+    dnnl::memory y({{M, N}, dt::f32, tag::ab}, engine, out.data());
+    dnnl::reorder(w32, w_op).execute(stream, w32, w_op);  // once, at load
+    dnnl::reorder convert(x32, x_op);
+    const dnnl::matmul::primitive_desc pd(dnnl::matmul::desc(x_op.get_desc(), w_op.get_desc(), y.get_desc()), engine);
+    dnnl::matmul product(pd);
+    for (auto _ : state) {
+        convert.execute(stream, x32, x_op);
+        product.execute(stream, {{DNNL_ARG_SRC, x_op}, {DNNL_ARG_WEIGHTS, w_op}, {DNNL_ARG_DST, y}});
+        stream.wait();
+        benchmark::DoNotOptimize(out.data());
+    }
+    state.SetLabel(pd.impl_info_str());
+    state.counters["GFLOPs"] =
+        benchmark::Counter(2.0 * M * N * K * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
+}
+#endif
+
 #ifdef LIT_BENCH_TORCH
 // the same checkpoint through LibTorch: the trainer's model (models/train/model.h) with the checkpoint's tensors,
 // sampled under NoGradGuard (TorchPolicy::sample: encode once, N Euler steps) on a batch already in model units.
@@ -151,6 +193,10 @@ void BM_LibTorch(benchmark::State& state) {
 BENCHMARK(BM_EigenGemm)->Arg(1)->Arg(4)->Arg(8)->Arg(16)->Arg(64)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_Engine)->Arg(1)->Arg(4)->Arg(8)->Arg(16)->Arg(64)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_Sgemm)->Arg(1)->Arg(4)->Arg(8)->Arg(16)->Arg(64)->Unit(benchmark::kMillisecond)->UseRealTime();
+#ifdef LIT_BENCH_DNNL
+BENCHMARK(BM_DnnlGemm<false>)->Arg(1)->Arg(8)->Arg(64)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_DnnlGemm<true>)->Arg(1)->Arg(8)->Arg(64)->Unit(benchmark::kMillisecond)->UseRealTime();
+#endif
 #ifdef LIT_BENCH_TORCH
 BENCHMARK(BM_LibTorch)->Arg(1)->Arg(4)->Arg(8)->Arg(16)->Arg(64)->Unit(benchmark::kMillisecond)->UseRealTime();
 #endif

@@ -15,6 +15,7 @@ add_library(lit_engine
   src/tokenizer.cpp
   src/preprocess.cpp
   src/layers.cpp
+  src/bf16.cpp
   src/weights.cpp
   src/forward.cpp
   src/noise.cpp
@@ -28,6 +29,14 @@ target_include_directories(lit_engine
 target_link_libraries(lit_engine
   PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json
   PRIVATE lit_image opencv_core opencv_imgproc opencv_imgcodecs yaml-cpp)
+# oneDNN (libdnnl-dev) for `precision: bf16`; without it the engine is fp32 only and says so when asked for bf16
+find_package(dnnl CONFIG QUIET)
+if(dnnl_FOUND)
+  target_link_libraries(lit_engine PRIVATE DNNL::dnnl)
+  target_compile_definitions(lit_engine PRIVATE LIT_WITH_DNNL=1)
+else()
+  message(STATUS "oneDNN (libdnnl-dev) not found: the engine runs fp32 only")
+endif()
 if(LIT_OPENMP)
   target_link_libraries(lit_engine PUBLIC OpenMP::OpenMP_CXX)
 else()

@@ -76,7 +76,8 @@ ServerOptions load_server_options(const std::string& path, const std::vector<std
         }
         if (const auto m = y["models"]) {
             refuse_unknown(m, where + ": models",
-                           {"repository", "default", "watch", "watch_interval_ms", "storage", "checkpoints"});
+                           {"repository", "default", "watch", "watch_interval_ms", "storage", "checkpoints", "precision",
+                            "precisions"});
             o.repository = value_or(m, "repository", o.repository);
             o.default_model = value_or(m, "default", o.default_model);
             o.watch = value_or(m, "watch", o.watch);
@@ -85,6 +86,17 @@ ServerOptions load_server_options(const std::string& path, const std::vector<std
             if (storage != "copy" && storage != "map") throw Error(where + ": models.storage must be copy or map");
             o.checkpoint_storage = storage == "map" ? CheckpointStorage::mapped : CheckpointStorage::copied;
             for (const auto& kv : m["checkpoints"]) o.models.emplace_back(kv.first.as<std::string>(), kv.second.as<std::string>());
+            const auto precision = [&](const std::string& key, const std::string& text) {
+                try {
+                    return parse_precision(text);
+                } catch (const Error&) {
+                    throw Error(where + ": " + key + " must be fp32 or bf16, not '" + text + "'");
+                }
+            };
+            if (m["precision"]) o.precisions.all = precision("models.precision", m["precision"].as<std::string>());
+            for (const auto& kv : m["precisions"])
+                o.precisions.by_name[kv.first.as<std::string>()] =
+                    precision("models.precisions." + kv.first.as<std::string>(), kv.second.as<std::string>());
         }
         if (const auto b = y["batching"]) {
             refuse_unknown(b, where + ": batching", {"max_batch_size", "max_queue_delay_us", "max_queue_size", "instances", "engine_threads"});

@@ -30,7 +30,7 @@ std::shared_ptr<const Model> Registry::load(const std::string& name, const std::
     // loaded checkpoint holds, so a file replaced after it was read is never served under the new file's version.
     // Throws Error naming the problem; the old version stays.
     try {
-        m->policy = Policy::load(path, limits_, storage_);
+        m->policy = Policy::load(path, limits_, storage_, precisions_.of(name));
         m->version = content_hash_of(m->policy->checkpoint().bytes());
     } catch (...) {
         tell(name, Event::refused, "");

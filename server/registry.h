@@ -28,12 +28,24 @@ struct Model {
 
 using lit::content_hash;  // the model version clients see (lit/checkpoint.h)
 
+// how each model's products run (lit/config.h Precision): one for all, and overrides by model name
+struct ModelPrecisions {
+    Precision all = Precision::fp32;
+    std::map<std::string, Precision> by_name;
+    Precision of(const std::string& name) const {
+        auto it = by_name.find(name);
+        return it == by_name.end() ? all : it->second;
+    }
+};
+
 class Registry {
 public:
     // bounds on a checkpoint, checked before it is read or hashed; copied: files rewritten in place later cannot
-    // change or crash what is served (lit/checkpoint.h)
-    explicit Registry(CheckpointLimits limits = {}, CheckpointStorage storage = CheckpointStorage::copied)
-        : limits_(limits), storage_(storage) {}
+    // change or crash what is served (lit/checkpoint.h); each name loads at its precision (a bf16 model that this
+    // build or CPU cannot run is refused like a bad checkpoint)
+    explicit Registry(CheckpointLimits limits = {}, CheckpointStorage storage = CheckpointStorage::copied,
+                      ModelPrecisions precisions = {})
+        : limits_(limits), storage_(storage), precisions_(std::move(precisions)) {}
     // "" names the default model. Null when unknown.
     std::shared_ptr<const Model> get(const std::string& name) const;
     // loads and validates path, then replaces the model atomically. Throws lit::Error and keeps the old one.
@@ -52,6 +64,7 @@ public:
 private:
     const CheckpointLimits limits_;
     const CheckpointStorage storage_;
+    const ModelPrecisions precisions_;
     mutable std::mutex mutex_;
     std::map<std::string, std::shared_ptr<const Model>> models_;
     std::string default_;

@@ -43,6 +43,7 @@ struct ServerOptions {
     // copied (default): each checkpoint read into private memory; mapped: shared with the page cache, but a file
     // overwritten in place (cp over it, truncate) changes or crashes the server. Replace files with mv then.
     CheckpointStorage checkpoint_storage = CheckpointStorage::copied;
+    ModelPrecisions precisions;  // fp32, or bf16 products (docs/performance.md), for all models and by name
     std::chrono::milliseconds watch_interval{1000};
     BatcherOptions batching;
     PreparePoolOptions preparing;  // max_waiting is batching.max_queue_size
@@ -103,7 +104,7 @@ private:
     void publish_metadata();
 
     ServerOptions o_;
-    Registry registry_{CheckpointLimits{}, o_.checkpoint_storage};
+    Registry registry_{CheckpointLimits{}, o_.checkpoint_storage, o_.precisions};
     Stats stats_;
     Metrics metrics_;
     std::atomic<size_t> in_flight_{0};

@@ -35,14 +35,12 @@ if(LIT_WITH_TORCH)
   # TrainRun.PoliciesUseTheImage... trains four tiny policies (327 s in scripts/test.sh here; over 600 s on a loaded host)
   lit_add_test(test_train SOURCES test_train.cpp LIBS lit_train opencv_core opencv_imgcodecs hdf5::hdf5 hdf5::hdf5_cpp
                TIMEOUT 1500)
-  target_include_directories(test_train PRIVATE ${PROJECT_SOURCE_DIR}/models/src)
   # the data-parallel test runs the real lit-train with --nproc
   target_compile_definitions(test_train PRIVATE LIT_TRAIN_BIN="$<TARGET_FILE:lit-train>")
   add_dependencies(test_train lit-train)
   if(LIT_WITH_MUJOCO)
     # pretraining on scenes the simulator renders in the test
     lit_add_test(test_pretrain SOURCES test_pretrain.cpp LIBS lit_train lit_sim)
-    target_include_directories(test_pretrain PRIVATE ${PROJECT_SOURCE_DIR}/models/src)
   endif()
 else()
   # a build without LibTorch says so in ctest's output instead of losing the trainer tests silently

@@ -1,11 +1,13 @@
 // test_layers: every numeric kernel of the engine against a plain-loop reference written here.
+#include "bf16.h"
 #include "layers.h"
-#include "noise.h"
+#include "lit/noise.h"
 
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <random>
+#include <tuple>
 #include <vector>
 
 namespace {
@@ -48,6 +50,50 @@ TEST(Layers, LinearMatchesLoops) {
             ref(i, o) = float(s);
         }
     expect_near(y, ref, 1e-5f);
+}
+
+TEST(Layers, Bf16RoundsToNearestEven) {
+    const auto bits = [](float f) {
+        uint16_t b;
+        lit::to_bf16(&f, &b, 1);
+        return b;
+    };
+    EXPECT_EQ(bits(1.0f), 0x3F80);
+    EXPECT_EQ(bits(-2.5f), 0xC020);                       // exact in bf16
+    EXPECT_EQ(bits(1.0f + 0x1p-8f), 0x3F80);              // halfway, the even neighbour is 1.0
+    EXPECT_EQ(bits(1.0f + 3 * 0x1p-8f), 0x3F82);          // halfway, the even neighbour is above
+    EXPECT_EQ(bits(1.0f + 0x1p-8f + 0x1p-20f), 0x3F81);   // just past halfway: up
+    EXPECT_EQ(lit::from_bf16(bits(3.140625f)), 3.140625f);  // representable values come back unchanged
+}
+
+TEST(Layers, Bf16LinearIsTheProductOfRoundedOperands) {
+    if (const std::string why = lit::bf16_unavailable(); !why.empty()) GTEST_SKIP() << why;
+    // the expert's few rows and the backbone's many; y is a block of a wider matrix (a row stride), as the
+    // engine's workspaces are
+    for (auto [n, in, out] : {std::tuple{3, 40, 24}, std::tuple{150, 128, 512}}) {
+        SCOPED_TRACE(std::to_string(n) + "x" + std::to_string(in) + "x" + std::to_string(out));
+        RowMat x = random_matrix(n, in, 31), w = random_matrix(out, in, 32, 0.1f);
+        std::vector<float> b = random_vector(out, 33);
+        std::vector<uint16_t> xb(size_t(n) * in), wb(size_t(out) * in);
+        lit::to_bf16(x.data(), xb.data(), xb.size());
+        lit::to_bf16(w.data(), wb.data(), wb.size());
+        RowMat wide = RowMat::Zero(n, out + 5);
+        lit::linear({w.data(), b.data(), out, in, wb.data()}, x, wide.leftCols(out));
+        RowMat ref(n, out), fp32(n, out);
+        for (int i = 0; i < n; ++i)
+            for (int o = 0; o < out; ++o) {
+                double s = b[o], s32 = b[o];
+                for (int k = 0; k < in; ++k) {
+                    s += double(lit::from_bf16(xb[size_t(i) * in + k])) * lit::from_bf16(wb[size_t(o) * in + k]);
+                    s32 += double(x(i, k)) * w(o, k);
+                }
+                ref(i, o) = float(s), fp32(i, o) = float(s32);
+            }
+        expect_near(wide.leftCols(out), ref, 1e-5f);  // fp32 accumulation of the rounded operands
+        EXPECT_EQ(wide.rightCols(5).cwiseAbs().maxCoeff(), 0.0f);  // nothing written beside the block
+        // and it is not the fp32 product: the operands were rounded
+        EXPECT_GT((wide.leftCols(out) - fp32).cwiseAbs().maxCoeff(), 1e-3f);
+    }
 }
 
 TEST(Layers, Conv3x3Stride2MatchesDirectConvolution) {

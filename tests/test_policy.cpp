@@ -1,10 +1,11 @@
 // test_policy: batched inference equals one-at-a-time, determinism, conditioning of every variant,
 // preprocessing paths, un-normalisation, and every bad observation refused per request.
+#include "bf16.h"
 #include "forward.h"
 #include "lit/image.h"
 #include "lit/observation_files.h"
 #include "lit/policy.h"
-#include "tokenizer.h"
+#include "lit/tokenizer.h"
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
@@ -126,6 +127,49 @@ TEST_F(PolicyTest, BatchEqualsOneAtATimeForEveryVariant) {
         }
         // different observations give different chunks (the batch is not one request repeated)
         EXPECT_NE(batched[0].actions, batched[1].actions);
+    }
+}
+
+TEST_F(PolicyTest, Bf16ChunksStayCloseToFp32) {
+    if (const std::string why = lit::bf16_unavailable(); !why.empty()) GTEST_SKIP() << why;
+    for (auto [cond, coupling] : {std::pair{lit::Conditioning::lit, lit::Coupling::cross},
+                                  std::pair{lit::Conditioning::baseline, lit::Coupling::joint}}) {
+        SCOPED_TRACE(lit::to_string(cond) + "/" + lit::to_string(coupling));
+        const std::string path = (dir_ / ("bf16_" + lit::to_string(cond) + ".safetensors")).string();
+        lit::write_random_checkpoint(path, tiny_config(cond, coupling), vocab, 7);
+        const auto fp32 = lit::Policy::load(path);
+        const auto bf16 = lit::Policy::load(path, {}, lit::CheckpointStorage::mapped, lit::Precision::bf16);
+        EXPECT_EQ(bf16->precision(), lit::Precision::bf16);
+        std::vector<OwnedObs> owned;
+        for (unsigned i = 0; i < 16; ++i) owned.push_back(make_obs(i));
+        std::vector<lit::Observation> batch;
+        for (auto& o : owned) rebind(o), batch.push_back(o.obs);
+        const auto a = fp32->infer(batch), b = bf16->infer(batch);
+        double max_diff = 0, sum = 0, scale = 0;
+        size_t count = 0;
+        for (size_t r = 0; r < batch.size(); ++r) {
+            ASSERT_TRUE(b[r].ok()) << b[r].error;
+            for (size_t i = 0; i < a[r].actions.size(); ++i) {
+                const double d = std::abs(double(a[r].actions[i]) - b[r].actions[i]);
+                max_diff = std::max(max_diff, d), sum += d, scale += std::abs(a[r].actions[i]), ++count;
+            }
+        }
+        std::printf("bf16 vs fp32, %s: max |diff| %.4f, mean %.5f, mean |a| %.3f\n", lit::to_string(cond).c_str(),
+                    max_diff, sum / count, scale / count);
+        EXPECT_GT(max_diff, 0.0);  // the products really ran in bf16
+        EXPECT_LT(max_diff, 0.05);
+        EXPECT_LT(sum / count, 0.01 * scale / count);  // on average within 1% of the actions' size
+    }
+}
+
+TEST(Precision, NamesParseAndABadOneIsNamed) {
+    EXPECT_EQ(lit::parse_precision("bf16"), lit::Precision::bf16);
+    EXPECT_EQ(lit::to_string(lit::parse_precision("fp32")), "fp32");
+    try {
+        lit::parse_precision("fp16");
+        FAIL() << "fp16 accepted";
+    } catch (const lit::Error& e) {
+        EXPECT_NE(std::string(e.what()).find("fp32, bf16"), std::string::npos) << e.what();
     }
 }
 

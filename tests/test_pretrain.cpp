@@ -7,7 +7,7 @@
 #include "env.h"
 #include "pretrain_data.h"
 #include "tasks.h"
-#include "tokenizer.h"
+#include "lit/tokenizer.h"
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>

@@ -57,6 +57,21 @@ TEST_F(RegistryTest, VersionIsTheContentHash) {
     EXPECT_EQ(a->info.cameras(), (std::vector<std::string>{"agentview", "wrist"}));
 }
 
+TEST_F(RegistryTest, EachNameLoadsAtItsPrecision) {
+    lit::server::ModelPrecisions precisions;
+    precisions.by_name["fast"] = lit::Precision::bf16;
+    Registry r({}, lit::CheckpointStorage::copied, precisions);
+    const auto path = ckpt("m", 1);
+    EXPECT_EQ(r.load("plain", path)->policy->precision(), lit::Precision::fp32);
+    const std::string why = lit::precision_unavailable(lit::Precision::bf16);
+    if (!why.empty()) {  // refused like a bad checkpoint, naming why
+        EXPECT_THROW(r.load("fast", path), lit::Error);
+        GTEST_SKIP() << why;
+    }
+    EXPECT_EQ(r.load("fast", path)->policy->precision(), lit::Precision::bf16);
+    EXPECT_EQ(r.get("fast")->version, r.get("plain")->version);  // the same bytes: the version is the checkpoint's
+}
+
 TEST_F(RegistryTest, SwapIsAtomicAndOldVersionStaysUsable) {
     Registry r;
     const auto v1 = r.load("m", ckpt("m", 1));

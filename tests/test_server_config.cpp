@@ -59,6 +59,8 @@ models:
   watch_interval_ms: 250
   storage: map
   checkpoints: {small: x/small.safetensors, big: y/big.safetensors}
+  precision: bf16
+  precisions: {big: fp32}
 batching:
   max_batch_size: 5
   max_queue_delay_us: 1234
@@ -101,6 +103,9 @@ status_period_ms: 4321
     EXPECT_EQ(o.checkpoint_storage, lit::CheckpointStorage::mapped);
     const std::vector<std::pair<std::string, std::string>> models = {{"small", "x/small.safetensors"}, {"big", "y/big.safetensors"}};
     EXPECT_EQ(o.models, models);  // in the file's order
+    EXPECT_EQ(o.precisions.all, lit::Precision::bf16);
+    EXPECT_EQ(o.precisions.of("small"), lit::Precision::bf16);
+    EXPECT_EQ(o.precisions.of("big"), lit::Precision::fp32);
     EXPECT_EQ(o.batching.max_batch_size, 5);
     EXPECT_EQ(o.batching.max_queue_delay, std::chrono::microseconds(1234));
     EXPECT_EQ(o.batching.max_queue_size, 77u);
@@ -206,6 +211,8 @@ TEST_F(ServerConfig, AbsentKeysKeepTheBuiltInDefaults) {
     EXPECT_EQ(o.repository, d.repository);
     EXPECT_EQ(o.watch, d.watch);
     EXPECT_EQ(o.checkpoint_storage, d.checkpoint_storage);
+    EXPECT_EQ(o.precisions.all, lit::Precision::fp32);
+    EXPECT_TRUE(o.precisions.by_name.empty());
     EXPECT_EQ(o.batching.max_batch_size, d.batching.max_batch_size);
     EXPECT_EQ(o.batching.max_queue_delay, d.batching.max_queue_delay);
     EXPECT_EQ(o.batching.max_queue_size, d.batching.max_queue_size);
@@ -252,6 +259,10 @@ TEST_F(ServerConfig, UnknownKeysAndBadValuesAreNamed) {
     EXPECT_NE(error_of("models: {repo: x}\n").find("models: unknown key 'repo'"), std::string::npos);
     EXPECT_NE(error_of("batching: {max_batch: 4}\n").find("batching: unknown key 'max_batch'"), std::string::npos);
     EXPECT_NE(error_of("models: {storage: mmap}\n").find("models.storage must be copy or map"), std::string::npos);
+    EXPECT_NE(error_of("models: {precision: fp16}\n").find("models.precision must be fp32 or bf16, not 'fp16'"),
+              std::string::npos);
+    EXPECT_NE(error_of("models: {precisions: {small: int8}}\n").find("models.precisions.small must be fp32 or bf16"),
+              std::string::npos);
     EXPECT_NE(error_of("dds: {vendor: opendds}\n").find("opendds"), std::string::npos);
     EXPECT_NE(error_of("batching: {max_batch_size: 0}\n").find("max_batch_size must be at least 1"), std::string::npos);
     EXPECT_NE(error_of("batching: {max_queue_size: 0}\n").find("max_queue_size must be at least 1"), std::string::npos);

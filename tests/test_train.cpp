@@ -6,8 +6,8 @@
 #include "trainer.h"
 
 #include "lit/policy.h"
-#include "noise.h"
-#include "tokenizer.h"
+#include "lit/noise.h"
+#include "lit/tokenizer.h"
 
 #include <H5Cpp.h>
 #include <gtest/gtest.h>
@@ -390,8 +390,9 @@ TEST(TrainModel, AttentionMatchesLibTorchOpsInValueAndGradient) {
                 EXPECT_GT(ref[i].abs().max().item<float>(), 1e-2);  // not a comparison of zeros
                 EXPECT_LT((mine[i] - ref[i]).abs().max().item<float>(), 2e-5);
             }
-            if (c.padded)  // padded keys get no gradient and take no weight
+            if (c.padded) {  // padded keys get no gradient and take no weight
                 EXPECT_EQ(mine[2][0].slice(0, c.nk / 2 + 1).abs().max().item<float>(), 0.0f);
+            }
         }
     at::set_num_threads(1);
 }

@@ -30,6 +30,7 @@ constexpr EnumNames<Coupling> coupling_names[] = {{Coupling::cross, "cross"}, {C
 constexpr EnumNames<PoseDecoder> pose_names[] = {
     {PoseDecoder::none, "none"}, {PoseDecoder::latent, "latent"}, {PoseDecoder::backbone, "backbone"}};
 constexpr EnumNames<VisualStem> stem_names[] = {{VisualStem::patch, "patch"}, {VisualStem::conv, "conv"}};
+constexpr EnumNames<Precision> precision_names[] = {{Precision::fp32, "fp32"}, {Precision::bf16, "bf16"}};
 
 template <typename E, size_t N>
 std::string name_of(const EnumNames<E> (&names)[N], E v) {
@@ -92,6 +93,8 @@ std::string to_string(Conditioning c) { return name_of(conditioning_names, c); }
 std::string to_string(Coupling c) { return name_of(coupling_names, c); }
 std::string to_string(PoseDecoder p) { return name_of(pose_names, p); }
 std::string to_string(VisualStem v) { return name_of(stem_names, v); }
+std::string to_string(Precision p) { return name_of(precision_names, p); }
+Precision parse_precision(const std::string& s) { return parse_enum(precision_names, "precision", s); }
 
 int ModelConfig::stem_layers() const {
     int n = 0;

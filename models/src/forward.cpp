@@ -2,6 +2,9 @@
 // linear layers run once over all rows, attention runs per request.
 #include "forward.h"
 
+#include "bf16.h"
+#include "lit/error.h"
+
 namespace lit {
 
 namespace {
@@ -39,8 +42,21 @@ void set_uniform(Segments& seg, int B, int n) {
 
 }  // namespace
 
-Model::Model(const ModelConfig& config, const Checkpoint& checkpoint)
-    : config_(config), w_(bind_weights(config, checkpoint)) {}
+Model::Model(const ModelConfig& config, const Checkpoint& checkpoint, Precision precision)
+    : config_(config), w_(bind_weights(config, checkpoint)) {
+    if (precision == Precision::fp32) return;
+    if (const std::string why = bf16_unavailable(); !why.empty()) throw Error("precision bf16: " + why);
+    // one allocation for all of them, then each Linear points at its part
+    size_t total = 0;
+    for_each_linear(w_, [&](Linear& l) { total += size_t(l.out) * l.in; });
+    bf16_weights_.resize(total);
+    size_t at = 0;
+    for_each_linear(w_, [&](Linear& l) {
+        to_bf16(l.weight, bf16_weights_.data() + at, size_t(l.out) * l.in);
+        l.weight_bf16 = bf16_weights_.data() + at;
+        at += size_t(l.out) * l.in;
+    });
+}
 
 void Model::encode(std::span<const Prepared> batch, Workspace& ws) const {
     backbone(batch, ws);

@@ -50,7 +50,8 @@ struct Workspace {
 
 class Model {
 public:
-    Model(const ModelConfig& config, const Checkpoint& checkpoint);
+    // bf16: every product's weights converted once, here (bf16.h); throws Error where bf16 is unavailable
+    Model(const ModelConfig& config, const Checkpoint& checkpoint, Precision precision = Precision::fp32);
 
     // backbone, interface, conditioning C_l and its keys/values, pose decoder: once per request.
     void encode(std::span<const Prepared> batch, Workspace& ws) const;
@@ -74,6 +75,7 @@ private:
 
     ModelConfig config_;
     Weights w_;
+    std::vector<uint16_t> bf16_weights_;  // every Linear's weight in bf16, where the precision is bf16
 };
 
 }  // namespace lit

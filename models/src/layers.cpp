@@ -1,6 +1,8 @@
 // layers.cpp - numeric kernels. The large products go to Eigen's GEMM; the rest are plain row loops.
 #include "layers.h"
 
+#include "bf16.h"
+
 #include "lit/error.h"
 
 #include <unsupported/Eigen/SpecialFunctions>
@@ -14,6 +16,7 @@ namespace lit {
 constexpr Eigen::Index parallel_rows = 64;
 
 void linear(const Linear& l, const ConstMatRef& x, MatRef y) {
+    if (l.weight_bf16) return linear_bf16(l, x, y);
     // bias first, then accumulate: Eigen's "+=" product skips the zero fill that "=" does
     y.rowwise() = Eigen::Map<const RowVec>(l.bias, l.out);
     y.noalias() += x * ConstMatMap(l.weight, l.out, l.in).transpose();

@@ -3,6 +3,7 @@
 
 #include <Eigen/Core>
 
+#include <cstdint>
 #include <vector>
 
 namespace lit {
@@ -19,6 +20,7 @@ struct Linear {
     const float* weight = nullptr;  // (out, in)
     const float* bias = nullptr;    // (out)
     int out = 0, in = 0;
+    const uint16_t* weight_bf16 = nullptr;  // (out, in) in bf16 where the model runs in bf16 (bf16.h); else null
 };
 struct Norm {
     const float* weight = nullptr;  // (dim)
@@ -48,7 +50,7 @@ struct Segments {
     int size() const { return int(offset.size()); }
 };
 
-// x (n, in) @ W^T (in, out) + b -> y (n, out)
+// x (n, in) @ W^T (in, out) + b -> y (n, out); in bf16 (bf16.h) where l has bf16 weights
 void linear(const Linear& l, const ConstMatRef& x, MatRef y);
 // y = (x - mean) / sqrt(var + 1e-5) * w + b, per row; norm.weight == nullptr means no affine part
 void layer_norm(const Norm& norm, const ConstMatRef& x, MatRef y);

@@ -1,5 +1,5 @@
 // noise.cpp - SplitMix64 uniforms turned into normals by Box-Muller, identical on every platform.
-#include "noise.h"
+#include "lit/noise.h"
 
 #include <cmath>
 

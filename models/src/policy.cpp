@@ -1,10 +1,11 @@
 // policy.cpp - checkpoint loading, per-request validation and preprocessing, batched inference.
 #include "lit/policy.h"
 
+#include "bf16.h"
 #include "forward.h"
-#include "noise.h"
+#include "lit/noise.h"
 #include "preprocess.h"
-#include "tokenizer.h"
+#include "lit/tokenizer.h"
 
 #include <nlohmann/json.hpp>
 
@@ -63,17 +64,19 @@ struct Policy::Impl {
     Normalization norm;
     Tokenizer tokenizer;
     Model model;
+    Precision precision;
 
     // scratch buffers, one per concurrent caller, reused across calls
     mutable std::mutex pool_mutex;
     mutable std::vector<std::unique_ptr<Workspace>> pool;
 
-    Impl(Checkpoint ck, std::vector<std::string> vocab)
+    Impl(Checkpoint ck, std::vector<std::string> vocab, Precision p)
         : checkpoint(std::move(ck)),
           config(read_config(checkpoint, vocab.size())),
           norm(read_norm()),
           tokenizer(std::move(vocab)),
-          model(config, checkpoint) {}
+          model(config, checkpoint, p),
+          precision(p) {}
 
     Normalization read_norm() const {
         try {
@@ -167,14 +170,14 @@ Policy::Policy(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 Policy::~Policy() = default;
 
 std::shared_ptr<const Policy> Policy::load(const std::string& path, const CheckpointLimits& limits,
-                                           CheckpointStorage storage) {
+                                           CheckpointStorage storage, Precision precision) {
     Checkpoint ck = Checkpoint::open(path, limits, storage);
     auto it = ck.metadata().find("format");
     if (it == ck.metadata().end() || it->second != "lit-serve/1")
         throw Error(path + ": __metadata__ 'format' must be 'lit-serve/1'");
     auto vocab = read_vocabulary(ck);
     try {
-        return std::shared_ptr<const Policy>(new Policy(std::make_unique<Impl>(std::move(ck), std::move(vocab))));
+        return std::shared_ptr<const Policy>(new Policy(std::make_unique<Impl>(std::move(ck), std::move(vocab), precision)));
     } catch (const Error& e) {
         const std::string msg = e.what();
         throw Error(msg.rfind(path, 0) == 0 ? msg : path + ": " + msg);
@@ -183,6 +186,9 @@ std::shared_ptr<const Policy> Policy::load(const std::string& path, const Checkp
 
 const ModelConfig& Policy::config() const { return impl_->config; }
 const Normalization& Policy::normalization() const { return impl_->norm; }
+Precision Policy::precision() const { return impl_->precision; }
+
+std::string precision_unavailable(Precision p) { return p == Precision::bf16 ? bf16_unavailable() : std::string(); }
 const std::vector<std::string>& Policy::vocabulary() const { return impl_->tokenizer.vocabulary(); }
 const Checkpoint& Policy::checkpoint() const { return impl_->checkpoint; }
 double Policy::flops_per_request(int n_lang_tokens) const { return impl_->model.flops_per_request(n_lang_tokens); }

@@ -1,7 +1,7 @@
 // random_init.cpp - randomly initialised checkpoints, for tests and benchmarks before trained models exist.
 #include "lit/policy.h"
 
-#include "noise.h"
+#include "lit/noise.h"
 
 #include <cmath>
 

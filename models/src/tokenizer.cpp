@@ -1,5 +1,5 @@
 // tokenizer.cpp - lower-case word splitting and vocabulary lookup.
-#include "tokenizer.h"
+#include "lit/tokenizer.h"
 
 #include <algorithm>
 

@@ -19,7 +19,7 @@ public:
     const float* raw(const std::string& name) const { return ckpt_.tensor(name).data; }
     Linear linear(const std::string& name) const {
         const auto& w = ckpt_.tensor(name + ".weight");
-        return {w.data, raw(name + ".bias"), int(w.shape[0]), int(w.shape[1])};
+        return {w.data, raw(name + ".bias"), int(w.shape[0]), int(w.shape[1]), nullptr};
     }
     Norm norm(const std::string& name) const {
         const auto& w = ckpt_.tensor(name + ".weight");
@@ -115,6 +115,24 @@ Weights bind_weights(const ModelConfig& c, const Checkpoint& ckpt) {
     w.final_ada = b.linear("expert.final_ada");
     w.action_out = b.linear("expert.action_out");
     return w;
+}
+
+void for_each_linear(Weights& w, const std::function<void(Linear&)>& fn) {
+    const auto visit = [&](Linear& l) {
+        if (l.weight) fn(l);  // a block the config does not have stays unbound
+    };
+    const auto mlp = [&](Mlp& m) { visit(m.fc1), visit(m.fc2); };
+    const auto cross = [&](CrossAttention& a) { visit(a.q), visit(a.kv), visit(a.out); };
+    visit(w.state_proj), visit(w.patch_embed);
+    for (auto& l : w.stem) visit(l);
+    for (auto& b : w.backbone) visit(b.qkv), visit(b.out), mlp(b.mlp);
+    for (auto& b : w.interface) visit(b.sa_qkv), visit(b.sa_out), cross(b.ca_sem), cross(b.ca_vis);
+    mlp(w.goal_encoder), visit(w.goal_fc3), mlp(w.pose_decoder);
+    visit(w.action_in), visit(w.time_fc1), visit(w.time_fc2), visit(w.final_ada), visit(w.action_out);
+    for (auto& e : w.expert) {
+        visit(e.ada), visit(e.sa_qkv), visit(e.sa_out), cross(e.ca);
+        visit(e.attn_qkv), visit(e.attn_cond_kv), visit(e.attn_out), mlp(e.mlp);
+    }
 }
 
 }  // namespace lit

@@ -5,6 +5,7 @@
 #include "lit/checkpoint.h"
 #include "lit/config.h"
 
+#include <functional>
 #include <vector>
 
 namespace lit {
@@ -63,5 +64,8 @@ struct Weights {
 
 // checks that the checkpoint holds exactly the config's tensors with their shapes, then binds them.
 Weights bind_weights(const ModelConfig& config, const Checkpoint& ckpt);
+
+// calls fn on every bound Linear of the weights (the products the bf16 precision converts).
+void for_each_linear(Weights& w, const std::function<void(Linear&)>& fn);
 
 }  // namespace lit

@@ -60,13 +60,16 @@ int main(int argc, char** argv) {
                    "also write where the expert looks as a heatmap over the cameras (PNG; models that read images)");
     app.add_option("--threads", threads, "engine threads: auto (the cores other processes leave free) or a count")
         ->capture_default_str();
+    std::string precision = "fp32";
+    app.add_option("--precision", precision, "matrix products: fp32, or bf16 operands with fp32 accumulation")
+        ->capture_default_str();
     LIT_CLI_PARSE(app, argc, argv);
 
     try {
         lit::EngineThreads engine_threads(lit::parse_threads(threads, "--threads"));
         engine_threads.apply();
         std::cerr << engine_threads.describe() << "\n";
-        auto policy = lit::Policy::load(checkpoint);
+        auto policy = lit::Policy::load(checkpoint, {}, lit::CheckpointStorage::mapped, lit::parse_precision(precision));
         std::vector<std::vector<uint8_t>> buffers;
         lit::Observation obs = lit::tools::observation_from_files(images, instruction, state_csv, seed, buffers);
         if (!goal_csv.empty()) obs.goal = lit::tools::parse_floats(goal_csv, "--goal");

@@ -1,7 +1,7 @@
 // dataset.cpp - HDF5 reading with clear errors, statistics, vocabulary and batch assembly.
 #include "dataset.h"
 
-#include "tokenizer.h"
+#include "lit/tokenizer.h"
 
 #include <H5Cpp.h>
 #include <nlohmann/json.hpp>
@@ -329,16 +329,6 @@ torch::Tensor augment_patches(const torch::Tensor& patches, const ModelConfig& m
         img = ((img - mean) * c + mean + b).clamp(-1.0, 1.0);
     }
     return images_to_patch_rows(img.contiguous(), m);
-}
-
-Batch Batch::rows(int64_t begin, int64_t end) const {
-    auto cut = [&](const torch::Tensor& t) { return t.defined() ? t.slice(0, begin, end) : t; };
-    return {cut(tokens), cut(lang_mask), cut(state), cut(patches), cut(actions), cut(goal), cut(goal_valid)};
-}
-
-Batch Batch::to(const torch::Device& device) const {
-    auto move = [&](const torch::Tensor& t) { return t.defined() ? t.to(device) : t; };
-    return {move(tokens), move(lang_mask), move(state), move(patches), move(actions), move(goal), move(goal_valid)};
 }
 
 }  // namespace lit::train

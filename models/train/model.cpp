@@ -1,6 +1,8 @@
 // model.cpp - the LibTorch LIT policy. Each block mirrors its counterpart in models/src/forward.cpp.
 #include "model.h"
 
+#include "dataset.h"  // the patch rows <-> images of the convolutional stem
+
 #include <cmath>
 #include <optional>
 

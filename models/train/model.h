@@ -3,9 +3,10 @@
 #pragma once
 
 #include "attention.h"
-#include "dataset.h"
+#include "batch.h"
 
 #include "lit/checkpoint.h"
+#include "lit/config.h"
 
 #include <torch/torch.h>
 

@@ -2,7 +2,7 @@
 #include "pretrain.h"
 
 #include "dataset.h"
-#include "tokenizer.h"
+#include "lit/tokenizer.h"
 
 #include "lit/checkpoint.h"
 

@@ -27,6 +27,20 @@ json row_json(const LogRow& r) {
 }
 }  // namespace
 
+void LossWindow::add(double loss, double action, double pose) {
+    loss_ += loss, action_ += action, pose_ += pose, ++steps_;
+    has_pose_ = pose >= 0;
+}
+
+LogRow LossWindow::close(const std::string& stage, int64_t step, int64_t stage_step, double lr, int batch_size) {
+    const auto now = std::chrono::steady_clock::now();
+    const double secs = std::chrono::duration<double>(now - start_).count(), n = steps_;
+    const LogRow row{stage, step, stage_step, loss_ / n, action_ / n, has_pose_ ? pose_ / n : -1, lr, n / secs,
+                     n * batch_size / secs};
+    *this = LossWindow();
+    return row;
+}
+
 void append_log(const std::string& path, const LogRow& r) {
     std::ofstream(path, std::ios::app) << row_json(r).dump() << "\n";
 }

@@ -17,6 +17,23 @@ struct LogRow {
     double lr = 0, steps_per_s = 0, samples_per_s = 0;
 };
 
+// the loss accounting of a stage: the mean losses of the steps since the last log row, and their rate.
+class LossWindow {
+public:
+    LossWindow() : start_(std::chrono::steady_clock::now()) {}
+    // one applied update's losses; pose < 0: the stage has no pose loss
+    void add(double loss, double action, double pose);
+    int steps() const { return steps_; }
+    // the window as a log row (its means, lr and rates since it opened); a new window opens
+    LogRow close(const std::string& stage, int64_t step, int64_t stage_step, double lr, int batch_size);
+
+private:
+    double loss_ = 0, action_ = 0, pose_ = 0;
+    bool has_pose_ = false;
+    int steps_ = 0;
+    std::chrono::steady_clock::time_point start_;
+};
+
 void append_log(const std::string& path, const LogRow& row);
 // the rows of a log, keeping only steps <= up_to (a resumed run rewrites what came after its checkpoint).
 std::vector<LogRow> read_log(const std::string& path, int64_t up_to);

@@ -1,7 +1,7 @@
 // synthetic.cpp - writes data/demo_i/{actions, obs/...} and the problem_info attribute like LIBERO's scripts.
 #include "synthetic.h"
 
-#include "noise.h"
+#include "lit/noise.h"
 
 #include <H5Cpp.h>
 #include <nlohmann/json.hpp>

@@ -20,6 +20,9 @@ enum class PoseDecoder { none, latent, backbone };
 // how camera images become visual tokens: one linear map per patch (ViT), or a small convolutional stem
 // whose feature map has one cell per patch (ViT-hybrid): log2(patch_size) 3x3 stride-2 convolutions with GELU.
 enum class VisualStem { patch, conv };
+// how the engine runs a model's matrix products (not a property of the checkpoint): fp32, or bf16 operands with
+// fp32 accumulation through oneDNN (models/src/bf16.h)
+enum class Precision { fp32, bf16 };
 
 struct ModelConfig {
     int d_model = 128;
@@ -71,6 +74,8 @@ std::string to_string(Conditioning c);
 std::string to_string(Coupling c);
 std::string to_string(PoseDecoder p);
 std::string to_string(VisualStem s);
+std::string to_string(Precision p);
+Precision parse_precision(const std::string& s);  // "fp32" | "bf16"; throws Error naming the choices
 
 // one tensor the checkpoint of a config must hold.
 struct TensorSpec {

@@ -50,8 +50,11 @@ struct AttentionReadout {
 class Policy {
 public:
     // maps and validates the checkpoint; throws Error naming the problem.
+    // precision bf16 runs every matrix product with bf16 operands (fp32 accumulation) and throws where this build
+    // or CPU cannot (docs/performance.md, "The bf16 lever").
     static std::shared_ptr<const Policy> load(const std::string& path, const CheckpointLimits& limits = {},
-                                              CheckpointStorage storage = CheckpointStorage::mapped);
+                                              CheckpointStorage storage = CheckpointStorage::mapped,
+                                              Precision precision = Precision::fp32);
     ~Policy();
 
     // runs B observations in one batched pass. A bad observation gets its own error result and does not
@@ -75,6 +78,7 @@ public:
     const Normalization& normalization() const;
     const std::vector<std::string>& vocabulary() const;
     const Checkpoint& checkpoint() const;
+    Precision precision() const;
     // multiply-add FLOPs (2 per MAC) of one request with an instruction of n_lang_tokens tokens.
     double flops_per_request(int n_lang_tokens) const;
 
@@ -84,6 +88,9 @@ private:
     explicit Policy(std::unique_ptr<Impl> impl);
     std::unique_ptr<Impl> impl_;
 };
+
+// empty when this build and CPU run the precision's products; else why not (bf16: no oneDNN, no bf16 kernel).
+std::string precision_unavailable(Precision precision);
 
 // writes a randomly initialised checkpoint for any config (tests and benchmarks before trained models exist).
 void write_random_checkpoint(const std::string& path, ModelConfig config, const std::vector<std::string>& vocabulary,

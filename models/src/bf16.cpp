@@ -1,0 +1,122 @@
+// bf16.cpp - oneDNN's matmul with bf16 operands and fp32 accumulation and output.
+#include "bf16.h"
+
+#include "lit/error.h"
+
+#ifdef LIT_WITH_DNNL
+#include <oneapi/dnnl/dnnl.hpp>
+#endif
+
+#include <cstring>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <tuple>
+
+namespace lit {
+
+void to_bf16(const float* x, uint16_t* out, size_t n) {
+    for (size_t i = 0; i < n; ++i) {
+        uint32_t u;
+        std::memcpy(&u, &x[i], 4);
+        // add half an ulp of bf16, plus one where the kept part is odd (ties to even), then truncate
+        out[i] = uint16_t((u + 0x7FFFu + ((u >> 16) & 1u)) >> 16);
+    }
+}
+
+float from_bf16(uint16_t b) {
+    const uint32_t u = uint32_t(b) << 16;
+    float f;
+    std::memcpy(&f, &u, 4);
+    return f;
+}
+
+#ifdef LIT_WITH_DNNL
+
+namespace {
+
+using dt = dnnl::memory::data_type;
+using dims = dnnl::memory::dims;
+
+dnnl::engine& cpu() {
+    static dnnl::engine e(dnnl::engine::kind::cpu, 0);
+    return e;
+}
+
+// a product's primitive and the layouts of its operands
+struct Product {
+    dnnl::memory::desc x, w, b, y;
+    dnnl::matmul matmul;
+};
+
+// one primitive per shape, made once: creating a primitive descriptor costs more than a small product
+class Products {
+public:
+    // x (n, in) bf16 dense, W (in, out) bf16 read from (out, in) rows, bias (1, out) fp32, y (n, out) fp32 with
+    // row stride ldy
+    const Product& get(int64_t n, int64_t in, int64_t out, int64_t ldy) {
+        std::lock_guard lock(mutex_);
+        auto& p = cache_[{n, in, out, ldy}];
+        if (!p) {
+            const dnnl::memory::desc x({n, in}, dt::bf16, dims{in, 1}), w({in, out}, dt::bf16, dims{1, in});
+            const dnnl::memory::desc b({1, out}, dt::f32, dims{out, 1}), y({n, out}, dt::f32, dims{ldy, 1});
+            p = std::make_unique<Product>(
+                Product{x, w, b, y, dnnl::matmul(dnnl::matmul::primitive_desc(dnnl::matmul::desc(x, w, b, y), cpu()))});
+        }
+        return *p;
+    }
+
+private:
+    std::mutex mutex_;
+    std::map<std::tuple<int64_t, int64_t, int64_t, int64_t>, std::unique_ptr<Product>> cache_;
+};
+
+Products& products() {
+    static Products p;
+    return p;
+}
+
+}  // namespace
+
+std::string bf16_unavailable() {
+    static const std::string why = [] {
+        try {
+            // the implementation oneDNN picks for a small product: a reference kernel means no bf16 instructions
+            const dnnl::memory::desc x({4, 32}, dt::bf16, dims{32, 1}), w({32, 16}, dt::bf16, dims{1, 32});
+            const dnnl::memory::desc y({4, 16}, dt::f32, dims{16, 1});
+            const dnnl::matmul::primitive_desc pd(dnnl::matmul::desc(x, w, y), cpu());
+            const std::string impl = pd.impl_info_str();
+            if (impl.find("ref") != std::string::npos)
+                return "oneDNN has only its reference bf16 kernel on this CPU (" + impl + "): no AVX512_BF16 or AMX";
+            return std::string();
+        } catch (const dnnl::error& e) {
+            return std::string("oneDNN runs no bf16 product on this CPU: ") + e.what();
+        }
+    }();
+    return why;
+}
+
+void linear_bf16(const Linear& l, const ConstMatRef& x, MatRef y) {
+    const int64_t n = x.rows();
+    if (n == 0) return;
+    // the activations, rounded to bf16 into this thread's reused buffer
+    thread_local std::vector<uint16_t> xb;
+    if (xb.size() < size_t(n * l.in)) xb.resize(size_t(n * l.in));
+    for (int64_t r = 0; r < n; ++r) to_bf16(x.row(r).data(), xb.data() + r * l.in, size_t(l.in));
+    const Product& p = products().get(n, l.in, l.out, y.outerStride());
+    thread_local dnnl::stream stream(cpu());
+    dnnl::memory xm(p.x, cpu(), xb.data()), wm(p.w, cpu(), const_cast<uint16_t*>(l.weight_bf16));
+    dnnl::memory bm(p.b, cpu(), const_cast<float*>(l.bias)), ym(p.y, cpu(), y.data());
+    p.matmul.execute(stream, {{DNNL_ARG_SRC, xm}, {DNNL_ARG_WEIGHTS, wm}, {DNNL_ARG_BIAS, bm}, {DNNL_ARG_DST, ym}});
+    stream.wait();
+}
+
+#else
+
+std::string bf16_unavailable() { return "this build has no oneDNN (install libdnnl-dev and rebuild)"; }
+
+void linear_bf16(const Linear&, const ConstMatRef&, MatRef) { throw Error(bf16_unavailable()); }
+
+#endif
+
+}  // namespace lit
