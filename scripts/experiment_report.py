@@ -173,9 +173,14 @@ def table_three(runs):
     present = [v for v in ABLATIONS if v in runs]
     if "lit" not in runs or not present:
         return ["Table III: no ablation has records yet."]
-    lines = ["| variant | in distribution | Overall | change from LIT (Overall) |", "|---|---|---|---|"]
+    lines = ["| variant | in distribution | change from LIT (in distribution) | Overall | change from LIT (Overall) |",
+             "|---|---|---|---|---|"]
     for v in ["lit"] + present:
         ind = common_ids(runs, ["lit", v], "indist")
+        # in distribution: the variant's seeds' mean minus LIT's, on the same episodes
+        id_change = ""
+        if ind and v != "lit":
+            id_change = f"{(spread(runs, v, 'indist', ind)[0] - spread(runs, 'lit', 'indist', ind)[0]) * 100:+.1f}"
         per = common_ids(runs, ["lit", v], "perturb")
         ov = "n/a"
         change = ""
@@ -183,7 +188,7 @@ def table_three(runs):
             groups = by_dimension(next(iter(runs["lit"].values()))["perturb"], per)
             o_v, o_lit = overall(per_episode(runs, v, "perturb", per), groups), overall(per_episode(runs, "lit", "perturb", per), groups)
             ov, change = pct(o_v), ("" if v == "lit" else f"{(o_v - o_lit) * 100:+.1f}")
-        lines.append(f"| {v} | {cell(runs, v, 'indist', ind) if ind else 'n/a'} | {ov} | {change} |")
+        lines.append(f"| {v} | {cell(runs, v, 'indist', ind) if ind else 'n/a'} | {id_change} | {ov} | {change} |")
     return lines
 
 
@@ -191,7 +196,8 @@ def plot_levels(runs, png):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    variants = [v for v in ["baseline", "lit"] + ABLATIONS if v in runs]
+    # the variants with perturbation records (an ablation evaluated in distribution only is left out)
+    variants = [v for v in ["baseline", "lit"] + ABLATIONS if v in runs and any(r["perturb"] for r in runs[v].values())]
     per = common_ids(runs, variants, "perturb")
     if not per:
         return False
