@@ -106,9 +106,8 @@ set(CPACK_PACKAGE_CONTACT "${LIT_DEB_MAINTAINER}")
 set(CPACK_STRIP_FILES ON)
 set(CPACK_PACKAGING_INSTALL_PREFIX /usr)
 set(CPACK_DEB_COMPONENT_INSTALL ON)
-set(CPACK_COMPONENTS_ALL client server dev)
+set(CPACK_COMPONENTS_ALL ${lit_deb_components})  # python/CMakeLists.txt installs the python one's module
 if(LIT_WITH_PYTHON)
-  list(APPEND CPACK_COMPONENTS_ALL python)  # python/CMakeLists.txt installs the module
   set(CPACK_DEBIAN_PYTHON_PACKAGE_NAME python3-lit-serve)
   set(CPACK_DEBIAN_PYTHON_DESCRIPTION "lit-serve's Python client: action chunks as numpy arrays
 import lit_serve: a Client that asks a lit-server for action chunks over DDS
