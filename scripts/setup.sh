@@ -23,6 +23,7 @@ packages=(
   libmujoco-dev libqhull-dev libegl-dev libegl-mesa0 libgl-dev libgl1-mesa-dri
   # tests and benchmarks
   libgtest-dev libgmock-dev libbenchmark-dev
+  stress-ng  # the timing tests under load (scripts/stress_tests.sh)
   # fuzzing and sanitizers; openssl also makes the secure mode's keystore (scripts/make_keystore.sh)
   clang libclang-rt-dev openssl
   # the network path test: namespaces, a veth pair, tc (iproute2)

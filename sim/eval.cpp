@@ -5,7 +5,9 @@
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
 
+#include <algorithm>
 #include <atomic>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -112,9 +114,41 @@ void EvalRecord::append(const Outcome& o) {
 
 std::vector<Action> PolicyPlanner::plan(const Obs& obs, const std::string& instruction) {
     if (threads_) threads_->apply(sharers_);
-    lit::ActionChunk c = policy_->infer(to_observation(obs, instruction, seed_ * 100003 + calls_++));
+    const lit::Observation o = to_observation(obs, instruction, seed_ * 100003 + calls_++);
+    lit::ActionChunk c = policy_->infer(o);
     if (!c.ok()) throw std::runtime_error("policy: " + c.error);
+    if (reference_) {
+        const lit::ActionChunk r = reference_->infer(o);
+        if (!r.ok()) throw std::runtime_error("reference policy: " + r.error);
+        diff_->add(c, r);
+    }
     return to_actions(c.actions.data(), c.horizon, c.action_dim);
+}
+
+void ChunkDiff::add(const lit::ActionChunk& driven, const lit::ActionChunk& reference) {
+    if (driven.actions.size() != reference.actions.size() || driven.action_dim != reference.action_dim)
+        throw std::runtime_error("reference policy: its chunks have another shape");
+    const size_t dims = std::max(1, driven.action_dim);
+    std::lock_guard lock(m_);
+    if (max_per_dim_.empty()) max_per_dim_.assign(dims, 0), sum_per_dim_.assign(dims, 0);
+    if (max_per_dim_.size() != dims) throw std::runtime_error("reference policy: chunks of another action size");
+    for (size_t i = 0; i < driven.actions.size(); ++i) {
+        const double d = std::abs(double(driven.actions[i]) - reference.actions[i]);
+        max_abs_ = std::max(max_abs_, d), sum_abs_ += d, sum_abs_reference_ += std::abs(reference.actions[i]);
+        max_per_dim_[i % dims] = std::max(max_per_dim_[i % dims], d), sum_per_dim_[i % dims] += d;
+    }
+    ++observations_, values_ += long(driven.actions.size());
+}
+
+json ChunkDiff::summary() const {
+    std::lock_guard lock(m_);
+    const double n = std::max(1L, values_);
+    const double n_per_dim = sum_per_dim_.empty() ? 1 : std::max(1.0, double(values_) / double(sum_per_dim_.size()));
+    std::vector<double> mean_per_dim;
+    for (double s : sum_per_dim_) mean_per_dim.push_back(s / n_per_dim);
+    return {{"observations", observations_}, {"values", values_}, {"max_abs", max_abs_}, {"mean_abs", sum_abs_ / n},
+            {"mean_abs_reference", sum_abs_reference_ / n}, {"max_abs_per_dim", max_per_dim_},
+            {"mean_abs_per_dim", mean_per_dim}};
 }
 
 namespace {

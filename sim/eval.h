@@ -14,6 +14,7 @@
 
 #include <functional>
 #include <memory>
+#include <mutex>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
@@ -89,6 +90,24 @@ private:
     std::string version_;
 };
 
+// how far the chunks of the policy that drives are from a reference policy's on the same observations (the
+// same checkpoint at another precision, say): every observation an evaluation visits, both asked with the same
+// noise seed. Shared by the planners of all workers.
+class ChunkDiff {
+public:
+    void add(const lit::ActionChunk& driven, const lit::ActionChunk& reference);
+    // {"observations", "values", "max_abs", "mean_abs", "mean_abs_reference", "max_abs_per_dim", "mean_abs_per_dim"}
+    // in action units (un-normalised); per action dimension because a gripper's open/close command and an arm's
+    // small deltas differ in kind
+    nlohmann::json summary() const;
+
+private:
+    mutable std::mutex m_;
+    long observations_ = 0, values_ = 0;
+    double max_abs_ = 0, sum_abs_ = 0, sum_abs_reference_ = 0;
+    std::vector<double> max_per_dim_, sum_per_dim_;
+};
+
 // asks a checkpoint in-process (lit::Policy, no DDS) for chunks.
 class PolicyPlanner : public Planner {
 public:
@@ -100,9 +119,14 @@ public:
     std::string version() const override { return version_; }
     void reset(const Episode& ep) override { seed_ = ep.seed, calls_ = 0; }
     std::vector<Action> plan(const Obs& obs, const std::string& instruction) override;
+    // also asks `reference` for every chunk, adding the difference to `diff`; what drives stays policy's chunk
+    void compare_with(std::shared_ptr<const lit::Policy> reference, std::shared_ptr<ChunkDiff> diff) {
+        reference_ = std::move(reference), diff_ = std::move(diff);
+    }
 
 private:
-    std::shared_ptr<const lit::Policy> policy_;
+    std::shared_ptr<const lit::Policy> policy_, reference_;
+    std::shared_ptr<ChunkDiff> diff_;
     std::string version_;
     std::shared_ptr<lit::EngineThreads> threads_;
     int sharers_ = 1;

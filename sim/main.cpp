@@ -101,6 +101,7 @@ void collect(const CollectArgs& a) {
 
 struct EvalArgs {
     std::string checkpoint, manifest, suite = "all", dimension, out = "sim_eval", threads = "auto";
+    std::string precision = "fp32", reference_precision;  // eval-local: the engine's, and a second one compared on every chunk
     bool expert = false;
     int episodes = -1, exec = 4, jobs = 2, size = 128, max_instances = 0, videos = 0;
     uint64_t seed = 0;
@@ -163,7 +164,8 @@ json eval_settings(const EvalArgs& a, const std::vector<Job>& jobs, const std::s
             {"shard", a.shard}};
 }
 
-// PREFIX.md, .json and .png from a whole evaluation's outcomes; extra: latency json (eval) or null.
+// PREFIX.md, .json and .png from a whole evaluation's outcomes; extra: null, or an object of what else this run
+// measured: "latency" (eval: the served policy's), "reference" (eval-local: ChunkDiff against a reference precision).
 void write_reports(std::vector<Outcome> outcomes, const std::string& planner, int n_exec, const std::string& out,
                    const json& extra, double seconds, int videos) {
     std::sort(outcomes.begin(), outcomes.end(), [](const Outcome& x, const Outcome& y) { return x.id < y.id; });
@@ -176,17 +178,34 @@ void write_reports(std::vector<Outcome> outcomes, const std::string& planner, in
         if (!o.version.empty()) versions.insert(o.version);
     if (!versions.empty()) summary["policy_versions"] = versions;
     std::string md = to_markdown(summary);
-    if (!extra.is_null()) {
-        summary["latency"] = extra;
-        char line[256];
+    char line[320];
+    if (extra.contains("latency")) {
+        const json& l = extra["latency"];
         std::snprintf(line, sizeof line,
                       "\nlatency over %zu requests: round trip p50 %.1f ms, p99 %.1f ms; server (queue + preprocess + "
                       "inference) p50 %.1f ms; mean batch size %.2f\n",
-                      extra["requests"].get<size_t>(), extra["round_trip"]["p50_ms"].get<double>(),
-                      extra["round_trip"]["p99_ms"].get<double>(), extra["server"]["p50_ms"].get<double>(),
-                      extra["mean_batch_size"].get<double>());
+                      l["requests"].get<size_t>(), l["round_trip"]["p50_ms"].get<double>(),
+                      l["round_trip"]["p99_ms"].get<double>(), l["server"]["p50_ms"].get<double>(),
+                      l["mean_batch_size"].get<double>());
         md += line;
     }
+    if (extra.contains("reference")) {
+        const json& r = extra["reference"];
+        std::snprintf(line, sizeof line,
+                      "\nagainst the same checkpoint at %s on the %ld observations of this run: action difference max "
+                      "%.3g, mean %.3g (mean |action| %.3g)\n",
+                      r["precision"].get<std::string>().c_str(), r["observations"].get<long>(),
+                      r["max_abs"].get<double>(), r["mean_abs"].get<double>(), r["mean_abs_reference"].get<double>());
+        md += line;
+        std::string dims = "per action dimension, max (mean):";
+        for (size_t i = 0; i < r["max_abs_per_dim"].size(); ++i) {
+            std::snprintf(line, sizeof line, "%s %.3g (%.3g)", i ? "," : "", r["max_abs_per_dim"][i].get<double>(),
+                          r["mean_abs_per_dim"][i].get<double>());
+            dims += line;
+        }
+        md += dims + "\n";
+    }
+    if (!extra.is_null()) summary.update(extra);
     std::ofstream(out + ".json") << summary.dump(2) << "\n";
     write_success_chart(summary, out + ".png");
     std::ofstream(out + ".md") << md;
@@ -262,16 +281,32 @@ bool eval_local(const EvalArgs& a) {
     if (a.expert)
         return run_and_report(a, [seed = a.seed](const Env& env) { return std::make_unique<ExpertPlanner>(env, seed); },
                               "scripted expert", 1);
-    auto policy = lit::Policy::load(a.checkpoint);
+    const lit::Precision precision = lit::parse_precision(a.precision);
+    auto policy = lit::Policy::load(a.checkpoint, {}, lit::CheckpointStorage::mapped, precision);
     const std::string version = lit::content_hash(a.checkpoint);
+    std::shared_ptr<const lit::Policy> reference;
+    auto diff = std::make_shared<ChunkDiff>();
+    if (!a.reference_precision.empty())
+        reference = lit::Policy::load(a.checkpoint, {}, lit::CheckpointStorage::mapped,
+                                      lit::parse_precision(a.reference_precision));
     auto threads = std::make_shared<lit::EngineThreads>(lit::parse_threads(a.threads, "--threads"));
     std::fprintf(stderr, "%s (shared by %d robots)\n", threads->describe().c_str(), a.jobs);
+    // fp32 keeps the label of the records made before --precision existed, so that they resume
+    const std::string planner = "checkpoint " + version + (precision == lit::Precision::fp32 ? "" : " at " + a.precision);
     return run_and_report(
         a,
-        [policy, version, threads, jobs = a.jobs](const Env&) {
-            return std::make_unique<PolicyPlanner>(policy, version, threads, jobs);
+        [=, jobs = a.jobs](const Env&) {
+            auto p = std::make_unique<PolicyPlanner>(policy, version, threads, jobs);
+            if (reference) p->compare_with(reference, diff);
+            return p;
         },
-        "checkpoint " + version, a.exec);
+        planner, a.exec,
+        [&]() -> json {
+            if (!reference) return nullptr;
+            json r = diff->summary();
+            r["precision"] = a.reference_precision;
+            return {{"reference", r}};
+        });
 }
 
 // lit-sim intervene: one episode clean and under each intervention (paper Fig. 5): a table, PREFIX.json, PREFIX.png.
@@ -323,7 +358,7 @@ bool eval_remote(const EvalArgs& a, const RemoteArgs& r) {
         LatencyLog latency;
         return run_and_report(
             a, [&](const Env&) { return std::make_unique<ClientPlanner>(connect(), &latency); },
-            "lit-server over openpi's WebSocket protocol, model " + model, a.exec, [&] { return latency.summary(); });
+            "lit-server over openpi's WebSocket protocol, model " + model, a.exec, [&] { return json{{"latency", latency.summary()}}; });
     }
     const lit::wire::Options dds = dds_options(r);
     auto participant = lit::wire::Participant::create(dds);
@@ -342,7 +377,7 @@ bool eval_remote(const EvalArgs& a, const RemoteArgs& r) {
             return std::make_unique<ClientPlanner>(std::move(c), &latency);
         },
         "lit-server " + (r.model.empty() ? std::string("default model") : r.model), a.exec,
-        [&] { return latency.summary(); });
+        [&] { return json{{"latency", latency.summary()}}; });
 }
 #endif
 
@@ -443,6 +478,10 @@ int main(int argc, char** argv) {
     e->add_flag("--expert", ea.expert, "evaluate the scripted expert instead (a reference for the episode loop)");
     e->add_option("--threads", ea.threads, "engine threads: auto (the cores other processes leave free) or a count")
         ->capture_default_str();
+    e->add_option("--precision", ea.precision, "matrix products: fp32, or bf16 operands with fp32 accumulation")
+        ->capture_default_str();
+    e->add_option("--reference-precision", ea.reference_precision,
+                  "also run the checkpoint at this precision on every observation and report how far its actions are");
     eval_options(e);
     std::string iv_task = "goal_red_cube_plate", iv_checkpoint, iv_out = "intervene";
     uint64_t iv_seed = 0;

@@ -1,11 +1,12 @@
 # One test file per component, each its own executable registered with ctest.
 include(GoogleTest)
 
-# lit_add_test(NAME SOURCES... [LIBS libs...] [TIMEOUT s] [SERIAL]): builds tests/NAME and registers its tests
-# with ctest (TIMEOUT: a per-test limit above ctest's --timeout, for tests that train; SERIAL: each runs alone
-# under ctest -j, for tests that compare latencies).
+# lit_add_test(NAME SOURCES... [LIBS libs...] [TIMEOUT s] [SERIAL] [TIMING]): builds tests/NAME and registers its
+# tests with ctest (TIMEOUT: a per-test limit above ctest's --timeout, for tests that train; SERIAL: each runs alone
+# under ctest -j, for tests that compare latencies; TIMING: label `timing`, for tests whose threads, processes,
+# clocks or DDS discovery a loaded machine could reorder: `ctest -L timing`, scripts/stress_tests.sh).
 function(lit_add_test name)
-  cmake_parse_arguments(T "SERIAL" "TIMEOUT" "SOURCES;LIBS" ${ARGN})
+  cmake_parse_arguments(T "SERIAL;TIMING" "TIMEOUT" "SOURCES;LIBS" ${ARGN})
   add_executable(${name} ${T_SOURCES})
   target_link_libraries(${name} PRIVATE GTest::gtest_main ${T_LIBS})
   set(properties)
@@ -14,6 +15,9 @@ function(lit_add_test name)
   endif()
   if(T_SERIAL)
     list(APPEND properties RUN_SERIAL TRUE)
+  endif()
+  if(T_TIMING)
+    list(APPEND properties LABELS timing)
   endif()
   if(properties)
     set(properties PROPERTIES ${properties})
@@ -24,7 +28,7 @@ endfunction()
 lit_add_test(test_layers SOURCES test_layers.cpp LIBS lit_engine)
 target_include_directories(test_layers PRIVATE ${PROJECT_SOURCE_DIR}/models/src)
 lit_add_test(test_checkpoint SOURCES test_checkpoint.cpp LIBS lit_engine)
-lit_add_test(test_threads SOURCES test_threads.cpp LIBS lit_engine)
+lit_add_test(test_threads SOURCES test_threads.cpp LIBS lit_engine TIMING)
 lit_add_test(test_policy SOURCES test_policy.cpp LIBS lit_engine lit_cli opencv_core opencv_imgcodecs)
 # the engine's command-line tools as child processes
 lit_add_test(test_tools SOURCES test_tools.cpp LIBS lit_engine)
@@ -75,24 +79,24 @@ if(LIT_WITH_DDS AND LIT_WITH_FASTDDS)
 endif()
 if(LIT_WITH_DDS AND LIT_WITH_FASTDDS)
   # the Fast DDS adapter's encoding against fastddsgen's golden bytes
-  lit_add_test(test_wire SOURCES test_wire.cpp LIBS lit_wire fastrtps fastcdr)
+  lit_add_test(test_wire SOURCES test_wire.cpp LIBS lit_wire fastrtps fastcdr TIMING)
   target_include_directories(test_wire PRIVATE ${PROJECT_SOURCE_DIR}/idl/src)
   target_compile_definitions(test_wire PRIVATE LIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 endif()
 if(LIT_WITH_DDS AND LIT_WITH_CYCLONE)
   # the Cyclone adapter's C-struct conversions, both directions, against the same golden bytes
-  lit_add_test(test_wire_cyclone SOURCES test_wire_cyclone.cpp LIBS lit_wire CycloneDDS::ddsc)
+  lit_add_test(test_wire_cyclone SOURCES test_wire_cyclone.cpp LIBS lit_wire CycloneDDS::ddsc TIMING)
   target_include_directories(test_wire_cyclone PRIVATE ${PROJECT_BINARY_DIR}/idl/gen)
   target_compile_definitions(test_wire_cyclone PRIVATE LIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 endif()
 if(LIT_WITH_DDS)
-  lit_add_test(test_batcher SOURCES test_batcher.cpp LIBS lit_server)
-  lit_add_test(test_prepare_pool SOURCES test_prepare_pool.cpp LIBS lit_server)
-  lit_add_test(test_dedup SOURCES test_dedup.cpp LIBS lit_server)
-  lit_add_test(test_registry SOURCES test_registry.cpp LIBS lit_server)
+  lit_add_test(test_batcher SOURCES test_batcher.cpp LIBS lit_server TIMING)
+  lit_add_test(test_prepare_pool SOURCES test_prepare_pool.cpp LIBS lit_server TIMING)
+  lit_add_test(test_dedup SOURCES test_dedup.cpp LIBS lit_server TIMING)
+  lit_add_test(test_registry SOURCES test_registry.cpp LIBS lit_server TIMING)
   lit_add_test(test_server_config SOURCES test_server_config.cpp LIBS lit_server)
-  lit_add_test(test_monitoring SOURCES test_monitoring.cpp LIBS lit_server yaml-cpp)
-  lit_add_test(test_broker SOURCES test_broker.cpp LIBS lit_client)
+  lit_add_test(test_monitoring SOURCES test_monitoring.cpp LIBS lit_server yaml-cpp TIMING)
+  lit_add_test(test_broker SOURCES test_broker.cpp LIBS lit_client TIMING)
 endif()
 # real processes on both vendors: a single-vendor build (LIT_WITH_FASTDDS or LIT_WITH_CYCLONE off) says so instead
 # (scripts/build_single_vendor.sh checks those builds)
@@ -114,7 +118,7 @@ if(LIT_WITH_BOTH_VENDORS)
     if(t STREQUAL test_fairness)
       set(serial SERIAL)
     endif()
-    lit_add_test(${t} SOURCES integration/${t}.cpp LIBS lit_server lit_client fastrtps ${serial})
+    lit_add_test(${t} SOURCES integration/${t}.cpp LIBS lit_server lit_client fastrtps ${serial} TIMING)
     target_compile_definitions(${t} PRIVATE LIT_SERVER_BIN="$<TARGET_FILE:lit-server>"
       LIT_LOAD_BIN="$<TARGET_FILE:lit-load>" LIT_CLIENT_BIN="$<TARGET_FILE:lit-client>" LIT_ADMIN_BIN="$<TARGET_FILE:lit-admin>"
       LIT_ECHO_BIN="$<TARGET_FILE:lit-echo>" LIT_STRANGER_BIN="$<TARGET_FILE:stranger>" LIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
@@ -135,7 +139,7 @@ if(LIT_WITH_BOTH_VENDORS)
   if(LIT_SYSTEM_PYTHON3 AND lit_openpi_deps EQUAL 0)
     add_test(NAME OpenpiFrontEnd COMMAND ${LIT_SYSTEM_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/openpi/test_openpi.py
              $<TARGET_FILE:lit-server> $<TARGET_FILE:lit-infer> $<TARGET_FILE:lit-ckpt> ${PROJECT_SOURCE_DIR} 150)
-    set_tests_properties(OpenpiFrontEnd PROPERTIES TIMEOUT 240)
+    set_tests_properties(OpenpiFrontEnd PROPERTIES TIMEOUT 240 LABELS timing)
   else()
     add_test(NAME OpenpiFrontEnd COMMAND sh -c "echo 'needs /usr/bin/python3 with python3-websockets python3-msgpack python3-numpy (scripts/setup.sh)'; exit 77")
   endif()
@@ -143,7 +147,7 @@ if(LIT_WITH_BOTH_VENDORS)
   # server and robot in two network namespaces joined by a veth pair: network profiles of both vendors, the
   # discovery server, a partition and heal, a bandwidth-limited link; skipped (77) where netns is not permitted
   add_test(NAME NetworkPath COMMAND bash ${PROJECT_SOURCE_DIR}/tests/network_path.sh ${CMAKE_BINARY_DIR} 151)
-  set_tests_properties(NetworkPath PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 240)
+  set_tests_properties(NetworkPath PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 240 LABELS timing)
   # the installed package: cmake --install, an out-of-tree robot built against it (CMake and pkg-config), run
   # against the installed lit-server (tests/install_package.sh)
   # (skipped in sanitizer builds: their static libraries need the sanitizer runtime in the robot's link too)
@@ -157,7 +161,7 @@ if(LIT_WITH_BOTH_VENDORS)
   if(LIT_WITH_PYTHON AND NOT LIT_SANITIZE)
     add_test(NAME PythonClient COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/tests/python/test_client.py
       WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
-    set_tests_properties(PythonClient PROPERTIES TIMEOUT 300 ENVIRONMENT
+    set_tests_properties(PythonClient PROPERTIES TIMEOUT 300 LABELS timing ENVIRONMENT
       "PYTHONPATH=${PROJECT_BINARY_DIR}/python;LIT_SERVER_BIN=$<TARGET_FILE:lit-server>;LIT_INFER_BIN=$<TARGET_FILE:lit-infer>")
   endif()
   if(LIT_WITH_TORCH AND NOT LIT_SANITIZE)
@@ -185,7 +189,7 @@ if(LIT_WITH_MUJOCO)
   endforeach()
   if(LIT_WITH_BOTH_VENDORS)
     # the same episodes through a real lit-server on loopback
-    lit_add_test(test_sim_remote SOURCES test_sim_remote.cpp LIBS lit_sim_remote lit_server)
+    lit_add_test(test_sim_remote SOURCES test_sim_remote.cpp LIBS lit_sim_remote lit_server TIMING)
     target_compile_definitions(test_sim_remote PRIVATE LIT_SERVER_BIN="$<TARGET_FILE:lit-server>")
     add_dependencies(test_sim_remote lit-server)
   endif()

@@ -5,8 +5,10 @@
 
 #include <gtest/gtest.h>
 
+#include <atomic>
 #include <cmath>
 #include <random>
+#include <thread>
 #include <tuple>
 #include <vector>
 
@@ -94,6 +96,43 @@ TEST(Layers, Bf16LinearIsTheProductOfRoundedOperands) {
         // and it is not the fp32 product: the operands were rounded
         EXPECT_GT((wide.leftCols(out) - fp32).cwiseAbs().maxCoeff(), 1e-3f);
     }
+}
+
+// what a server's workers and an evaluation's robots do: many threads running bf16 products at once, of
+// different layers (shapes and weights) and of the same one. oneDNN's library-managed scratchpad is one buffer
+// shared by every primitive; each thread must get exactly the product it gets alone.
+TEST(Layers, Bf16ProductsFromManyThreadsAtOnceEqualTheirProductAlone) {
+    if (const std::string why = lit::bf16_unavailable(); !why.empty()) GTEST_SKIP() << why;
+    struct Case {
+        int n, in, out;
+        RowMat x, w;
+        std::vector<float> b;
+        std::vector<uint16_t> wb;
+        RowMat alone;
+    };
+    std::vector<Case> cases;
+    const std::vector<std::tuple<int, int, int>> shapes = {{1, 64, 256}, {8, 256, 64}, {1, 64, 256}, {150, 128, 512}};
+    for (size_t i = 0; i < shapes.size(); ++i) {
+        const auto [n, in, out] = shapes[i];
+        Case c{n, in, out, random_matrix(n, in, 40 + int(i)), random_matrix(out, in, 50 + int(i), 0.1f),
+               random_vector(out, 60 + int(i)), std::vector<uint16_t>(size_t(out) * in), RowMat(n, out)};
+        lit::to_bf16(c.w.data(), c.wb.data(), c.wb.size());
+        lit::linear({c.w.data(), c.b.data(), out, in, c.wb.data()}, c.x, c.alone);
+        cases.push_back(std::move(c));
+    }
+    std::atomic<int> mismatches{0};
+    std::vector<std::thread> threads;
+    for (int t = 0; t < 4; ++t)
+        threads.emplace_back([&, t] {
+            for (int rep = 0; rep < 300; ++rep) {
+                const Case& c = cases[size_t(t + rep) % cases.size()];
+                RowMat y(c.n, c.out);
+                lit::linear({c.w.data(), c.b.data(), c.out, c.in, c.wb.data()}, c.x, y);
+                if (y != c.alone) ++mismatches;
+            }
+        });
+    for (auto& t : threads) t.join();
+    EXPECT_EQ(mismatches, 0) << "of 1200 products";
 }
 
 TEST(Layers, Conv3x3Stride2MatchesDirectConvolution) {

@@ -8,6 +8,8 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/videoio.hpp>
 
+#include <algorithm>
+#include <cmath>
 #include <csignal>
 #include <fcntl.h>
 #include <filesystem>
@@ -95,6 +97,78 @@ TEST(SimEval, CheckpointPlansInProcess) {
         EXPECT_EQ(o.steps, 6);
         EXPECT_EQ(o.version, "v1");
     }
+}
+
+// ChunkDiff's figures by hand, and its refusal of chunks of another shape.
+TEST(SimEval, ChunkDiffSumsAbsoluteDifferencesOverEveryValue) {
+    auto chunk = [](std::vector<float> a) {  // one row of as many action dimensions as values
+        lit::ActionChunk c;
+        c.horizon = 1, c.action_dim = int(a.size());
+        c.actions = std::move(a);
+        return c;
+    };
+    ChunkDiff d;
+    d.add(chunk({1, -2, 3}), chunk({1.5f, -2, 2}));  // |d| 0.5 0 1, |ref| 1.5 2 2
+    d.add(chunk({0, 0, 0}), chunk({0, 0.25f, 0}));   // |d| 0 0.25 0
+    const nlohmann::json s = d.summary();
+    EXPECT_EQ(s["observations"], 2);
+    EXPECT_EQ(s["values"], 6);
+    EXPECT_DOUBLE_EQ(s["max_abs"].get<double>(), 1.0);
+    EXPECT_DOUBLE_EQ(s["mean_abs"].get<double>(), 1.75 / 6);
+    EXPECT_DOUBLE_EQ(s["mean_abs_reference"].get<double>(), 5.75 / 6);
+    EXPECT_EQ(s["max_abs_per_dim"], nlohmann::json({0.5, 0.25, 1.0}));
+    EXPECT_EQ(s["mean_abs_per_dim"], nlohmann::json({0.25, 0.125, 0.5}));
+    EXPECT_THROW(d.add(chunk({1, 2}), chunk({1, 2, 3})), std::runtime_error);
+    EXPECT_EQ(d.summary()["observations"], 2);
+}
+
+// with a reference, the driving policy's chunk still drives, and the reference is asked on the same observation
+// with the same seed: the diff equals the one computed from both policies' own chunks.
+TEST(SimEval, AReferencePolicyIsComparedOnEveryObservationWithoutDriving) {
+    lit::ModelConfig c;
+    c.d_model = 32, c.n_layers = 2, c.n_heads = 4, c.mlp_ratio = 2, c.image_size = 16, c.patch_size = 8;
+    c.max_lang_tokens = 8, c.horizon = 4, c.n_latents = 4, c.flow_steps = 2;
+    const auto dir = std::filesystem::temp_directory_path();
+    const auto a_path = (dir / ("lit_sim_ref_a_" + std::to_string(::getpid()) + ".safetensors")).string();
+    const auto b_path = (dir / ("lit_sim_ref_b_" + std::to_string(::getpid()) + ".safetensors")).string();
+    const std::vector<std::string> vocab = {"<unk>", "put", "the", "red", "cube", "on", "plate"};
+    lit::write_random_checkpoint(a_path, c, vocab, 1);
+    lit::write_random_checkpoint(b_path, c, vocab, 2);  // another policy of the same shape: a nonzero difference
+    auto policy = lit::Policy::load(a_path, {}, lit::CheckpointStorage::copied);
+    auto reference = lit::Policy::load(b_path, {}, lit::CheckpointStorage::copied);
+    std::filesystem::remove(a_path), std::filesystem::remove(b_path);
+
+    Task t = find_task("goal_red_cube_plate");
+    t.max_steps = 6;
+    Episode ep = make_episode(t, 0);
+    ep.task = &t;
+    Env env(16);
+    PolicyPlanner planner(policy, "v1");
+    auto diff = std::make_shared<ChunkDiff>();
+    planner.compare_with(reference, diff);
+    std::vector<Obs> seen;
+    std::vector<Action> done;
+    run_episode(env, ep, planner, 2, [&](const Obs& o, const Action& a) { seen.push_back(o), done.push_back(a); });
+    ASSERT_EQ(done.size(), 6u);
+    double max_abs = 0, sum_abs = 0;
+    for (int call = 0; call < 3; ++call) {
+        const lit::Observation o = to_observation(seen[size_t(call) * 2], ep.instruction, ep.seed * 100003 + call);
+        const lit::ActionChunk mine = policy->infer(o), theirs = reference->infer(o);
+        for (int i = 0; i < 7; ++i) EXPECT_FLOAT_EQ(done[size_t(call) * 2][i], mine.actions[size_t(i)]);
+        for (size_t i = 0; i < mine.actions.size(); ++i) {
+            const double d = std::abs(double(mine.actions[i]) - theirs.actions[i]);
+            max_abs = std::max(max_abs, d), sum_abs += d;
+        }
+    }
+    const nlohmann::json s = diff->summary();
+    EXPECT_EQ(s["observations"], 3);
+    EXPECT_EQ(s["values"], 3 * 4 * 7);
+    EXPECT_GT(max_abs, 0);
+    EXPECT_DOUBLE_EQ(s["max_abs"].get<double>(), max_abs);
+    EXPECT_NEAR(s["mean_abs"].get<double>(), sum_abs / (3 * 4 * 7), 1e-12);
+    const auto per_dim = s["max_abs_per_dim"].get<std::vector<double>>();
+    ASSERT_EQ(per_dim.size(), 7u);
+    EXPECT_DOUBLE_EQ(*std::max_element(per_dim.begin(), per_dim.end()), max_abs);
 }
 
 // the first `videos` episodes are recorded, one frame per step, agentview beside wrist; the others are not.

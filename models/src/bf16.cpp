@@ -43,13 +43,15 @@ dnnl::engine& cpu() {
     return e;
 }
 
-// a product's primitive and the layouts of its operands
+// a product's primitive and the layouts of its operands and of its scratchpad
 struct Product {
-    dnnl::memory::desc x, w, b, y;
+    dnnl::memory::desc x, w, b, y, scratch;
     dnnl::matmul matmul;
 };
 
-// one primitive per shape, made once: creating a primitive descriptor costs more than a small product
+// one primitive per shape, made once: creating a primitive descriptor costs more than a small product. Its
+// scratchpad is the caller's (scratchpad_mode::user): the library's own is one buffer shared by every primitive,
+// so two threads running products at once would overwrite each other's partial results.
 class Products {
 public:
     // x (n, in) bf16 dense, W (in, out) bf16 read from (out, in) rows, bias (1, out) fp32, y (n, out) fp32 with
@@ -60,8 +62,10 @@ public:
         if (!p) {
             const dnnl::memory::desc x({n, in}, dt::bf16, dims{in, 1}), w({in, out}, dt::bf16, dims{1, in});
             const dnnl::memory::desc b({1, out}, dt::f32, dims{out, 1}), y({n, out}, dt::f32, dims{ldy, 1});
-            p = std::make_unique<Product>(
-                Product{x, w, b, y, dnnl::matmul(dnnl::matmul::primitive_desc(dnnl::matmul::desc(x, w, b, y), cpu()))});
+            dnnl::primitive_attr attr;
+            attr.set_scratchpad_mode(dnnl::scratchpad_mode::user);
+            const dnnl::matmul::primitive_desc pd(dnnl::matmul::desc(x, w, b, y), attr, cpu());
+            p = std::make_unique<Product>(Product{x, w, b, y, pd.scratchpad_desc(), dnnl::matmul(pd)});
         }
         return *p;
     }
@@ -104,10 +108,18 @@ void linear_bf16(const Linear& l, const ConstMatRef& x, MatRef y) {
     if (xb.size() < size_t(n * l.in)) xb.resize(size_t(n * l.in));
     for (int64_t r = 0; r < n; ++r) to_bf16(x.row(r).data(), xb.data() + r * l.in, size_t(l.in));
     const Product& p = products().get(n, l.in, l.out, y.outerStride());
+    // this thread's scratchpad, reused, 64-byte aligned as oneDNN's kernels prefer
+    thread_local std::vector<uint8_t> scratch;
+    const size_t need = p.scratch.get_size() + 64;
+    if (scratch.size() < need) scratch.resize(need);
+    void* aligned = scratch.data();
+    size_t space = scratch.size();
+    std::align(64, p.scratch.get_size(), aligned, space);
     thread_local dnnl::stream stream(cpu());
     dnnl::memory xm(p.x, cpu(), xb.data()), wm(p.w, cpu(), const_cast<uint16_t*>(l.weight_bf16));
-    dnnl::memory bm(p.b, cpu(), const_cast<float*>(l.bias)), ym(p.y, cpu(), y.data());
-    p.matmul.execute(stream, {{DNNL_ARG_SRC, xm}, {DNNL_ARG_WEIGHTS, wm}, {DNNL_ARG_BIAS, bm}, {DNNL_ARG_DST, ym}});
+    dnnl::memory bm(p.b, cpu(), const_cast<float*>(l.bias)), ym(p.y, cpu(), y.data()), sm(p.scratch, cpu(), aligned);
+    p.matmul.execute(stream, {{DNNL_ARG_SRC, xm}, {DNNL_ARG_WEIGHTS, wm}, {DNNL_ARG_BIAS, bm}, {DNNL_ARG_DST, ym},
+                              {DNNL_ARG_SCRATCHPAD, sm}});
     stream.wait();
 }
 
