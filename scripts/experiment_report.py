@@ -169,12 +169,13 @@ def table_two(runs, rng):
     return lines
 
 
-def table_three(runs):
+def table_three(runs, rng):
     present = [v for v in ABLATIONS if v in runs]
     if "lit" not in runs or not present:
         return ["Table III: no ablation has records yet."]
-    lines = ["| variant | in distribution | change from LIT (in distribution) | Overall | change from LIT (Overall) |",
-             "|---|---|---|---|---|"]
+    lines = ["| variant | in distribution | change from LIT (in distribution) | Overall | change from LIT (Overall) "
+             "[95% paired bootstrap] | instances |",
+             "|---|---|---|---|---|---|"]
     for v in ["lit"] + present:
         ind = common_ids(runs, ["lit", v], "indist")
         # in distribution: the variant's seeds' mean minus LIT's, on the same episodes
@@ -186,9 +187,13 @@ def table_three(runs):
         change = ""
         if per:
             groups = by_dimension(next(iter(runs["lit"].values()))["perturb"], per)
-            o_v, o_lit = overall(per_episode(runs, v, "perturb", per), groups), overall(per_episode(runs, "lit", "perturb", per), groups)
-            ov, change = pct(o_v), ("" if v == "lit" else f"{(o_v - o_lit) * 100:+.1f}")
-        lines.append(f"| {v} | {cell(runs, v, 'indist', ind) if ind else 'n/a'} | {id_change} | {ov} | {change} |")
+            a, b = per_episode(runs, v, "perturb", per), per_episode(runs, "lit", "perturb", per)
+            o_v, o_lit = overall(a, groups), overall(b, groups)
+            ov = pct(o_v)
+            if v != "lit":
+                _, ci = bootstrap_diff(a, b, groups, rng)
+                change = f"{(o_v - o_lit) * 100:+.1f} [{ci[0] * 100:+.1f}, {ci[1] * 100:+.1f}]"
+        lines.append(f"| {v} | {cell(runs, v, 'indist', ind) if ind else 'n/a'} | {id_change} | {ov} | {change} | {len(per)} |")
     return lines
 
 
@@ -263,7 +268,7 @@ def main():
     md = ["# The paper's experiment: measured tables (scripts/experiment_report.py)", "",
           "## Table II: baseline vs LIT (success %, in distribution and per perturbation dimension)", ""]
     md += table_two(runs, rng)
-    md += ["", "## Table III: ablations", ""] + table_three(runs)
+    md += ["", "## Table III: ablations", ""] + table_three(runs, rng)
     if plot_levels(runs, out + "_levels.png"):
         md += ["", f"Success per perturbation level: `{os.path.basename(out)}_levels.png`."]
     if plot_curves(run_dir, out + "_curves.png"):

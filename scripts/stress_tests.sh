@@ -24,7 +24,8 @@ failed=0
 for i in $(seq 1 "$runs"); do
   start=$(date +%s)
   status=pass
-  ctest --test-dir "$build" ${label:+-L "$label"} -j"$(nproc)" --timeout 600 > "$logs/run$i.txt" 2>&1 || status=FAIL
+  ctest --test-dir "$build" ${label:+-L "$label"} -j"$(nproc)" --timeout 600 --output-on-failure > "$logs/run$i.txt" 2>&1 ||
+    status=FAIL
   echo "run $i/$runs: $status in $(($(date +%s) - start)) s; $(grep -E 'tests passed' "$logs/run$i.txt");" \
     "load average $(cut -d' ' -f1 /proc/loadavg)"
   if [ $status = FAIL ]; then

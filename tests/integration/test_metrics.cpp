@@ -172,9 +172,17 @@ TEST(Metrics, ReadyzSaysDrainingWhileTheQueueEmpties) {
     term.join();
     EXPECT_TRUE(seen.count("503 draining: new requests are answered BUSY while the queued ones finish\n"))
         << testing::PrintToString(seen);
-    // every queued request was answered before the server left
+    // every queued request was answered before the server left (the replies that are late come within 10 s);
+    // the ids of those that never came say where a loss happened
+    peer.wait_count(120, 10s);
     int answered = 0;
-    for (uint64_t id = 1; id <= 120; ++id) answered += peer.wait(id, 0s).has_value();
+    std::string missing;
+    for (uint64_t id = 1; id <= 120; ++id) {
+        const bool got = peer.wait(id, 0s).has_value();
+        answered += got;
+        if (!got) missing += " " + std::to_string(id);
+    }
+    EXPECT_EQ(missing, "");
     EXPECT_EQ(answered, 120);
 }
 
