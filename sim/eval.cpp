@@ -134,8 +134,8 @@ void ChunkDiff::add(const lit::ActionChunk& driven, const lit::ActionChunk& refe
     if (max_per_dim_.size() != dims) throw std::runtime_error("reference policy: chunks of another action size");
     for (size_t i = 0; i < driven.actions.size(); ++i) {
         const double d = std::abs(double(driven.actions[i]) - reference.actions[i]);
-        max_abs_ = std::max(max_abs_, d), sum_abs_ += d, sum_abs_reference_ += std::abs(reference.actions[i]);
         max_per_dim_[i % dims] = std::max(max_per_dim_[i % dims], d), sum_per_dim_[i % dims] += d;
+        sum_abs_reference_ += std::abs(reference.actions[i]);
     }
     ++observations_, values_ += long(driven.actions.size());
 }
@@ -146,7 +146,9 @@ json ChunkDiff::summary() const {
     const double n_per_dim = sum_per_dim_.empty() ? 1 : std::max(1.0, double(values_) / double(sum_per_dim_.size()));
     std::vector<double> mean_per_dim;
     for (double s : sum_per_dim_) mean_per_dim.push_back(s / n_per_dim);
-    return {{"observations", observations_}, {"values", values_}, {"max_abs", max_abs_}, {"mean_abs", sum_abs_ / n},
+    double max_abs = 0, sum_abs = 0;
+    for (size_t d = 0; d < sum_per_dim_.size(); ++d) max_abs = std::max(max_abs, max_per_dim_[d]), sum_abs += sum_per_dim_[d];
+    return {{"observations", observations_}, {"values", values_}, {"max_abs", max_abs}, {"mean_abs", sum_abs / n},
             {"mean_abs_reference", sum_abs_reference_ / n}, {"max_abs_per_dim", max_per_dim_},
             {"mean_abs_per_dim", mean_per_dim}};
 }

@@ -104,8 +104,8 @@ public:
 private:
     mutable std::mutex m_;
     long observations_ = 0, values_ = 0;
-    double max_abs_ = 0, sum_abs_ = 0, sum_abs_reference_ = 0;
-    std::vector<double> max_per_dim_, sum_per_dim_;
+    double sum_abs_reference_ = 0;
+    std::vector<double> max_per_dim_, sum_per_dim_;  // the overall max and sum are theirs
 };
 
 // asks a checkpoint in-process (lit::Policy, no DDS) for chunks.
