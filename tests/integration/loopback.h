@@ -242,19 +242,35 @@ struct RawPeer {
     std::map<uint64_t, msg::Reply> replies;  // ours, by request id
     std::vector<msg::Reply> all;             // observer only: every reply, in arrival order
     std::unique_ptr<wire::RawReader> reader;
+    static constexpr uint64_t first_ping_id = uint64_t(1) << 63;  // above every id a test sends
+    bool pinged = false;
+    std::string ping_client() const { return id.empty() ? "raw-observer" : id; }
     explicit RawPeer(std::shared_ptr<wire::Participant> p, std::string client_id = "raw")
         : id(std::move(client_id)), dds(std::move(p)) {
         writer = dds->writer<msg::Request>();
         reader = dds->reader<msg::Reply>([this](const msg::Reply& r) {
             std::lock_guard lock(mutex);
-            if (id.empty()) all.push_back(r);
+            if (r.request_id() >= first_ping_id) pinged |= r.client_id() == ping_client();  // anyone's: not counted
+            else if (id.empty()) all.push_back(r);
             else if (r.client_id() == id) replies[r.request_id()] = r;
             cv.notify_all();
         });
     }
-    // the server's request reader and reply writer are matched
+    // matched both ways. Our side seeing the server's endpoints does not mean the server sees ours: a reply the
+    // server writes before its writer has matched our reader never comes (a volatile writer keeps nothing for
+    // late readers), so, like lit::Client::wait_for_server, ping until the server answers.
     bool matched(std::chrono::milliseconds timeout = 10000ms) {
-        return eventually([&] { return writer->matched() >= 1 && reader->matched() >= 1; }, timeout);
+        const auto until = std::chrono::steady_clock::now() + timeout;
+        if (!eventually([&] { return writer->matched() >= 1 && reader->matched() >= 1; }, timeout)) return false;
+        for (uint64_t ping_id = first_ping_id; std::chrono::steady_clock::now() < until; ++ping_id) {
+            msg::Request r;  // no inputs: a ping (server/request.h is_ping)
+            r.client_id(ping_client());
+            r.request_id(ping_id);
+            writer->write(r);
+            std::unique_lock lock(mutex);
+            if (cv.wait_for(lock, 100ms, [&] { return pinged; })) return true;
+        }
+        return false;
     }
     void send(uint64_t request_id, const Obs& o, int64_t deadline_ns = 0, const std::string& model = "") {
         msg::Request r;

@@ -172,8 +172,8 @@ TEST(Metrics, ReadyzSaysDrainingWhileTheQueueEmpties) {
     term.join();
     EXPECT_TRUE(seen.count("503 draining: new requests are answered BUSY while the queued ones finish\n"))
         << testing::PrintToString(seen);
-    // every queued request was answered before the server left (the replies that are late come within 10 s);
-    // the ids of those that never came say where a loss happened
+    // every request was answered before the server left (computed, or BUSY past the client's 32 waiting); the
+    // ids of those that never came say where a loss happened
     peer.wait_count(120, 10s);
     int answered = 0;
     std::string missing;
