@@ -141,10 +141,14 @@ TEST(Faults, AClientKilledMidRequestDoesNotStallTheServer) {
     EXPECT_TRUE(server.running());
 }
 
-// open-loop overload: 1,000 requests/s of 96 KiB (two 128x128 raw cameras) at the shipped policy one at a time
-// (a few hundred a second at most). Without the queue bound the excess piles up in the server (seen red with
-// --max-queue-size 100000: no BUSY, peak RSS 197 MB against 79 MB idle); with it the excess is answered BUSY at
-// once and the server holds at most 8 waiting requests and the one computing (peak 87 MB, here).
+// open-loop overload: 1,000 requests/s of 96 KiB (two 128x128 raw cameras) from 8 robots at the shipped policy one
+// at a time (a few hundred a second at most). Without the queue bound the excess piles up in the server (seen red
+// with --max-queue-size 100000: no BUSY, peak RSS 197 MB against 79 MB idle); with it the excess is answered BUSY
+// at once and the server holds at most 8 waiting requests and the one computing (peak 87 MB, here).
+// 8 robots, not one: a writer keeps its last 256 requests for repair (configs/qos/, KEEP_LAST), which at 1,000/s
+// from one writer is 256 ms; beside other load the server's receive thread was starved longer than that and the
+// requests the socket dropped were gone before their repair (107-956 of 5,973 in 7 of 9 loaded runs). Each of 8
+// writers keeps 2 s of its own.
 TEST(Faults, OverloadIsAnsweredBusyWithBoundedMemoryAndRecovers) {
     constexpr int domain = 163;
     Repo repo;
@@ -171,7 +175,7 @@ TEST(Faults, OverloadIsAnsweredBusyWithBoundedMemoryAndRecovers) {
     const std::string json = repo.dir.file("overload.json");
     std::atomic<long> peak{idle};
     {
-        ServerProcess load(load_args(Vendor::fastdds, domain, {"--model", "big", "--raw", "--rate", "1000", "--duration-s", "6",
+        ServerProcess load(load_args(Vendor::fastdds, domain, {"--model", "big", "--raw", "--rate", "1000", "--robots", "8", "--duration-s", "6",
                                                                "--timeout-ms", "20000", "--json", json}),
                            LIT_LOAD_BIN);
         ThreadGroup sampler;
