@@ -122,8 +122,14 @@ TEST(Fairness, AFloodOfSlowToDecodeRequestsDoesNotHoldUpAnotherClient) {
                 flood_status[msg::INVALID_ARGUMENT], flood_preparation, flooded.round_trip, flooded.waiting);
     EXPECT_GT(flood_status[msg::BUSY], 0);  // and more than its share was refused
     EXPECT_EQ(flood_status[msg::INVALID_ARGUMENT], int(sent.load() / 4));
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+    // instrumented builds slow the server's own code and not the (system) PNG decoder: the bound is the Release
+    // suite's to assert; here the run checks memory and threads under the flood
+    std::printf("sanitizer build: the waiting bound is asserted in the Release suite only\n");
+#else
     EXPECT_LE(flooded.waiting, alone_waiting + flood_preparation / 2 + flooded.inference)
         << "alone " << alone_waiting << " ms, inference p99 " << flooded.inference << " ms";
+#endif
 }
 
 }  // namespace

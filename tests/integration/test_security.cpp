@@ -192,26 +192,39 @@ struct SecurePair {
     Keystores keys;
     Repo repo{1};
     ServerProcess server;
-    lit::Client client;
+    lit::ClientOptions options;
+    std::unique_ptr<lit::Client> client;
     SecurePair(Vendor server_vendor, Vendor client_vendor, const std::string& identity, int domain)
         : server(server_args(server_vendor, domain, repo, {"--security-enclave", keys.enclave("lit-server")})),
-          client([&] {
+          options([&] {
               lit::ClientOptions o = client_options(client_vendor, domain, 2000ms);
               o.dds.security_enclave = keys.enclave(identity);
               return o;
-          }()) {}
+          }()),
+          client(std::make_unique<lit::Client>(options)) {}
+    // the client finds the server, or a second client, on a fresh participant, does. Across vendors a handshake
+    // was seen to stall beside other load (1 in about 20 runs, the Fast DDS side logging "No key material yet"
+    // for the whole 20 s); the pairing works when a fresh handshake does, and fails when neither does.
+    bool discovered() {
+        if (client->wait_for_server(20s)) return true;
+        std::printf("domain %d: the first handshake stalled for 20 s; a second one, on a fresh participant\n",
+                    options.dds.domain);
+        client.reset();
+        client = std::make_unique<lit::Client>(options);
+        return client->wait_for_server(20s);
+    }
 };
 
 TEST(SecureCrossVendor, WorksWhereCycloneStartsTheHandshake) {
     {
         SecurePair x(Vendor::cyclone, Vendor::fastdds, "lit-client", 146);  // cyclone server < fastdds client
-        ASSERT_TRUE(x.client.wait_for_server(20s));
+        ASSERT_TRUE(x.discovered());
         const Obs o = make_obs(5);
-        expect_same_chunk(x.client.infer(o.obs).reply, x.repo.policy->infer(o.obs));
+        expect_same_chunk(x.client->infer(o.obs).reply, x.repo.policy->infer(o.obs));
     }
     SecurePair x(Vendor::fastdds, Vendor::cyclone, "lit-admin", 147);  // cyclone admin < fastdds server
-    ASSERT_TRUE(x.client.wait_for_server(20s));
-    const auto replies = x.client.control(msg::LIST, "", "", 5000ms);
+    ASSERT_TRUE(x.discovered());
+    const auto replies = x.client->control(msg::LIST, "", "", 5000ms);
     ASSERT_EQ(replies.size(), 1u);
     EXPECT_EQ(replies[0].models().at(0).version(), x.repo.version);
 }
@@ -228,7 +241,7 @@ TEST(SecureCrossVendor, FailsWhereFastDdsStartsTheHandshake) {
     const Obs obs = make_obs(6);
     expect_same_chunk(same_vendor.infer(obs.obs).reply, x.repo.policy->infer(obs.obs));
     // while it serves, the Cyclone DDS client's handshake never completes
-    EXPECT_FALSE(x.client.wait_for_server(5s));
+    EXPECT_FALSE(x.client->wait_for_server(5s));
 }
 
 // ---- on the wire ----
@@ -295,11 +308,11 @@ TEST(SecureWire, NoInstructionInClearOnLoopback) {
         ASSERT_GT(sniff.probes, 0);
     }
     SecurePair x(Vendor::cyclone, Vendor::cyclone, "lit-client", 149);
-    ASSERT_TRUE(x.client.wait_for_server(20s));
+    ASSERT_TRUE(x.discovered());
     const int before = sniff.packets;
     Obs o = make_obs(2);
     o.obs.instruction = "pick up the " + marker;
-    for (int i = 0; i < 20; ++i) expect_same_chunk(x.client.infer(o.obs).reply, x.repo.policy->infer(o.obs));
+    for (int i = 0; i < 20; ++i) expect_same_chunk(x.client->infer(o.obs).reply, x.repo.policy->infer(o.obs));
     EXPECT_GE(sniff.packets - before, 40);  // 20 requests and 20 replies went by
     EXPECT_EQ(sniff.hits, 0) << "the instruction crossed loopback in clear";
 }
