@@ -78,9 +78,11 @@ for pair in "fastdds cyclone" "cyclone fastdds"; do
   stop_server
 done
 # ... and through a Fast DDS discovery server in the server's namespace (no multicast needed)
-if command -v fastdds > /dev/null; then
+# (the server binary itself: `fastdds discovery` is a wrapper whose child outlived the wrapper's SIGTERM, one
+# leaked discovery server per run)
+if command -v fast-discovery-server > /dev/null; then
   sed 's#<address>discovery</address>#<address>10.231.0.1</address>#' configs/qos/fastdds_discovery.xml > "$tmp/discovery.xml"
-  ip netns exec "$srv" fastdds discovery -i 0 -l 10.231.0.1 -p 11811 > "$tmp/discovery.log" 2>&1 &
+  ip netns exec "$srv" fast-discovery-server -i 0 -l 10.231.0.1 -p 11811 > "$tmp/discovery.log" 2>&1 &
   pids+=($!)
   start_server fastdds "$tmp/discovery.xml"
   got=$(robot_chunk fastdds --fastdds-profiles "$tmp/discovery.xml")
