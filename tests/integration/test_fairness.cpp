@@ -28,7 +28,7 @@ double percentile(std::vector<double> ms, double p) {
 // never waits for one of the flood's preparations, only for the batch in progress. Asserted on the server's own
 // timings: the robot's waiting p99 under the flood is within its waiting p99 alone plus half the flood's median
 // preparation plus the p99 of a batch's inference. Both sides stretch with
-// whatever else the machine runs (beside stress-ng the flood's median preparation went from ~15 to 54-76 ms);
+// whatever else the machine runs (beside stress-ng the flood's median preparation went from 28 to 62-77 ms);
 // a ratio of round trips did not (it exceeded 2x in 3 of 8 loaded runs with the pool fair). Seen red with one
 // FIFO for every client (the robot waited behind the flood's queue), and with the flood let onto both preparing
 // threads (waiting p99 51.8 ms against a bound of 32.6).

@@ -143,8 +143,8 @@ TEST(Faults, AClientKilledMidRequestDoesNotStallTheServer) {
 
 // open-loop overload: 1,000 requests/s of 96 KiB (two 128x128 raw cameras) from 8 robots at the shipped policy one
 // at a time (a few hundred a second at most). Without the queue bound the excess piles up in the server (seen red
-// with --max-queue-size 100000: no BUSY, peak RSS 197 MB against 79 MB idle); with it the excess is answered BUSY
-// at once and the server holds at most 8 waiting requests and the one computing (peak 87 MB, here).
+// with --max-queue-size 100000: no BUSY, peak RSS 183 MB against 73 MB idle); with it the excess is answered BUSY
+// at once and the server holds at most 8 waiting requests and the one computing (peak 79 MB, here).
 // 8 robots, not one: a writer keeps its last 256 requests for repair (configs/qos/, KEEP_LAST), which at 1,000/s
 // from one writer is 256 ms; beside other load the server's receive thread was starved longer than that and the
 // requests the socket dropped were gone before their repair (107-956 of 5,973 in 7 of 9 loaded runs). Each of 8

@@ -203,7 +203,7 @@ struct SecurePair {
           }()),
           client(std::make_unique<lit::Client>(options)) {}
     // the client finds the server, or a second client, on a fresh participant, does. Across vendors a handshake
-    // was seen to stall beside other load (1 in about 20 runs, the Fast DDS side logging "No key material yet"
+    // was seen to stall beside other load (1 in 12 runs, the Fast DDS side logging "No key material yet"
     // for the whole 20 s); the pairing works when a fresh handshake does, and fails when neither does.
     bool discovered() {
         if (client->wait_for_server(20s)) return true;
