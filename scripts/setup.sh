@@ -7,6 +7,7 @@ packages=(
   # inference engine
   libeigen3-dev libopencv-dev libopenblas-dev nlohmann-json3-dev libyaml-cpp-dev libspdlog-dev libcli11-dev
   libdnnl-dev  # oneDNN: bf16 and fp32 products (bench_engine's BM_DnnlGemm; issue 12)
+  ocl-icd-opencl-dev  # dnnl-config.cmake finds OpenCL; only a Recommends of libdnnl-dev, skipped with --no-install-recommends
   # training
   libtorch-dev libhdf5-dev libgloo-dev  # libgloo-dev: the headers of c10d's ProcessGroupGloo (data-parallel lit-train)
   # DDS, both vendors (with their DDS Security plugins: built into libfastrtps, libddsc0debian for Cyclone)
