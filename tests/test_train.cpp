@@ -288,9 +288,11 @@ TEST(TrainConfigs, EveryVariantBuildsTheArchitectureItsNameSays) {
         EXPECT_EQ(std::accumulate(steps.begin(), steps.end(), int64_t(0)), cfg.steps);
         if (want.size() == 2) {
             // the paper's 10K + 20K split everywhere but the shipped recipe's budget (docs/results.md: 4K + 6K),
-            // which its pretrained-backbone lever keeps
+            // which its pretrained-backbone lever keeps, and the three-hour recipe's longer leg (4K + 12K)
             const auto name = file.filename();
-            const double first = in_experiment || name == "default.yaml" || name == "recipe_pretrained.yaml" ? 0.4 : 1.0 / 3.0;
+            const double first = in_experiment || name == "default.yaml" || name == "recipe_pretrained.yaml" ? 0.4
+                                 : name == "recipe3h_leg.yaml"                                               ? 0.25
+                                                                                                             : 1.0 / 3.0;
             EXPECT_NEAR(double(steps[0]) / double(cfg.steps), first, 1e-3);
         }
         for (size_t k = 0; k < want.size(); ++k) {
