@@ -5,7 +5,8 @@ Like perf_analyzer's latency-bound search: lit-load sends Poisson arrivals at a 
 its own writer and readers; --participant-per-robot gives each its own DDS participant, as robots on their own
 hosts have), for --duration-s after --warmup-s. A rate is *sustained* when every request got an OK reply, the
 throughput is at least 95% of R, and p99 is under --p99-ms. The search doubles R from --start-rate until a rate
-fails, then bisects between the last sustained and the first failed rate until they are within --resolution.
+fails (or halve until one holds, when the start rate already fails), then bisects between the last sustained and
+the first failed rate until they are within --resolution.
 Every probe records p50/p99, the mean batch size, the server's CPU (cores busy over the probe, from
 /proc/PID/stat) and its resident memory (VmRSS after the probe, VmHWM the peak so far).
 
@@ -51,6 +52,7 @@ def main():
     ap.add_argument("--p99-ms", type=float, default=50.0)
     ap.add_argument("--start-rate", type=float, default=32.0)
     ap.add_argument("--max-rate", type=float, default=4096.0)
+    ap.add_argument("--min-rate", type=float, default=1.0, help="lowest rate the search halves down to")
     ap.add_argument("--resolution", type=float, default=0.05, help="bisection stops at this relative gap")
     ap.add_argument("--duration-s", type=float, default=10.0)
     ap.add_argument("--warmup-s", type=float, default=2.0)
@@ -110,6 +112,12 @@ def main():
                 bad = rate
                 break
             good, rate = rate, rate * 2
+        # a start rate that already fails: halve down to one that holds, so the bisection has a floor
+        while good == 0 and bad is not None and bad / 2 >= a.min_rate:
+            if probe(bad / 2):
+                good = bad / 2
+            else:
+                bad = bad / 2
         if bad is not None and good > 0:
             while (bad - good) / good > a.resolution:
                 mid = round((good + bad) / 2)
