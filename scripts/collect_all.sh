@@ -12,7 +12,7 @@ export BIN_DIR=${BIN:-build} DEMOS_FROM=${DEMOS_FROM:-}
 collect_task() {  # OUT SEED TASK [collect flags]
   [ -f "$1/$3.done" ] && return 0
   local demos=()
-  if [ -n "${DEMOS_FROM:-}" ]; then
+  if [ -n "$DEMOS_FROM" ]; then
     demos=(--demos "$(awk -v t="$3" '$1 == t {print $2}' "$DEMOS_FROM")")
     [ -n "${demos[1]}" ] || { echo "$DEMOS_FROM names no count for $3" > "$1/$3.log"; return 1; }
   fi
