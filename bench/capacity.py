@@ -7,18 +7,24 @@ hosts have), for --duration-s after --warmup-s. A rate is *sustained* when every
 throughput is at least 95% of R, and p99 is under --p99-ms. The search doubles R from --start-rate until a rate
 fails (or halve until one holds, when the start rate already fails), then bisects between the last sustained and
 the first failed rate until they are within --resolution.
+One probe's p99 moves by 20-30 ms between repeats on a shared 2-core host, so --repeats N probes each rate N times
+and decides on the medians (p99, throughput; every request OK in every probe); each rate's row shows the median
+p99 and the spread (min-max) it came from.
+--server-cpus and --load-cpus pin the server and the load generator to disjoint cores (sched_setaffinity), so
+that the robots' own work on the same host cannot take the server's core.
 Every probe records p50/p99, the mean batch size, the server's CPU (cores busy over the probe, from
 /proc/PID/stat) and its resident memory (VmRSS after the probe, VmHWM the peak so far).
 
   bench/capacity.py --checkpoint models/default.safetensors [--robots 64] [--p99-ms 50] [--json out.json]
 
 The server runs as configs/server.yaml says (engine threads `auto`) unless --server-arg adds flags, e.g.
---server-arg=--threads=1. Prints one Markdown row per probe and the verdict.
+--server-arg=--threads=1. Prints one Markdown row per rate and the verdict.
 """
 import argparse
 import json
 import os
 import random
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -43,6 +49,20 @@ def memory_mib(pid):
     return out
 
 
+def cpu_list(text):
+    """'0,2-3' -> {0, 2, 3}"""
+    cpus = set()
+    for part in text.split(","):
+        first, _, last = part.partition("-")
+        cpus.update(range(int(first), int(last or first) + 1))
+    return cpus
+
+
+def pinned(cpus):
+    """preexec_fn that pins the child to cpus (None: inherit)"""
+    return None if cpus is None else (lambda: os.sched_setaffinity(0, cpus))
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--checkpoint", required=True)
@@ -54,6 +74,9 @@ def main():
     ap.add_argument("--max-rate", type=float, default=4096.0)
     ap.add_argument("--min-rate", type=float, default=1.0, help="lowest rate the search halves down to")
     ap.add_argument("--resolution", type=float, default=0.05, help="bisection stops at this relative gap")
+    ap.add_argument("--repeats", type=int, default=1, help="probes per rate; the rate is decided on their medians")
+    ap.add_argument("--server-cpus", type=cpu_list, default=None, help="pin lit-server to these cores, e.g. 1")
+    ap.add_argument("--load-cpus", type=cpu_list, default=None, help="pin lit-load to these cores, e.g. 0")
     ap.add_argument("--duration-s", type=float, default=10.0)
     ap.add_argument("--warmup-s", type=float, default=2.0)
     ap.add_argument("--vendor", default="fastdds")
@@ -63,6 +86,8 @@ def main():
     ap.add_argument("--label", default=None)
     ap.add_argument("--json", default=None, help="write every probe and the verdict here")
     a = ap.parse_args()
+    if a.repeats < 1:
+        ap.error("--repeats must be at least 1")
     domain = a.domain if a.domain is not None else 220 + random.randrange(10)
     label = a.label or os.path.basename(a.checkpoint)
 
@@ -70,10 +95,10 @@ def main():
     server = subprocess.Popen(
         [f"{a.bin}/server/lit-server", "--config", "configs/server.yaml", "--http-port", "0", "--vendor", a.vendor,
          "--domain", str(domain), "--model", f"policy={a.checkpoint}", "--log-level", "warn"] + a.server_arg,
-        stdout=open(f"{work}/server.log", "w"), stderr=subprocess.STDOUT)
+        stdout=open(f"{work}/server.log", "w"), stderr=subprocess.STDOUT, preexec_fn=pinned(a.server_cpus))
     probes = []
 
-    def probe(rate):
+    def probe_once(rate):
         out = f"{work}/probe_{len(probes)}.json"
         cmd = [f"{a.bin}/client/lit-load", "--vendor", a.vendor, "--domain", str(domain), "--robots", str(a.robots),
                "--rate", f"{rate:g}", "--duration-s", str(a.duration_s), "--warmup-s", str(a.warmup_s),
@@ -83,27 +108,41 @@ def main():
         if a.raw:
             cmd.append("--raw")
         cpu0, t0 = cpu_seconds(server.pid), time.monotonic()
-        done = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        done = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                              preexec_fn=pinned(a.load_cpus))
         cpu = (cpu_seconds(server.pid) - cpu0) / (time.monotonic() - t0)
         if done.returncode != 0:
             server_log = open(f"{work}/server.log").read()[-2000:]
             sys.exit(f"capacity: lit-load failed ({done.returncode}):\n{done.stdout}\nlit-server's log:\n{server_log}")
         r = json.load(open(out))[0]
-        not_ok = r["requests"] - r["status"]["OK"]
-        ok = not_ok == 0 and r["throughput_rps"] >= 0.95 * rate and r["p99_ms"] < a.p99_ms
-        row = {"rate": rate, "sustained": ok, "requests": r["requests"], "not_ok": not_ok,
-               "throughput_rps": r["throughput_rps"], "p50_ms": r["p50_ms"], "p99_ms": r["p99_ms"],
-               "mean_batch_size": r["mean_batch_size"], "server_cpu_cores": cpu, **memory_mib(server.pid)}
+        return {"requests": r["requests"], "not_ok": r["requests"] - r["status"]["OK"],
+                "throughput_rps": r["throughput_rps"], "p50_ms": r["p50_ms"], "p99_ms": r["p99_ms"],
+                "mean_batch_size": r["mean_batch_size"], "server_cpu_cores": cpu, **memory_mib(server.pid)}
+
+    def probe(rate):
+        runs = [probe_once(rate) for _ in range(a.repeats)]
+        med = {k: statistics.median(run[k] for run in runs)
+               for k in ("throughput_rps", "p50_ms", "p99_ms", "mean_batch_size", "server_cpu_cores")}
+        not_ok = sum(run["not_ok"] for run in runs)
+        ok = not_ok == 0 and med["throughput_rps"] >= 0.95 * rate and med["p99_ms"] < a.p99_ms
+        p99s = [run["p99_ms"] for run in runs]
+        row = {"rate": rate, "sustained": ok, "repeats": runs, "not_ok": not_ok, **med,
+               "p99_min_ms": min(p99s), "p99_max_ms": max(p99s),
+               "VmRSS": runs[-1]["VmRSS"], "VmHWM": runs[-1]["VmHWM"]}
         probes.append(row)
-        print(f"| {label} | {rate:g} | {'yes' if ok else 'no'} | {r['throughput_rps']:.1f} | {r['p50_ms']:.2f} | "
-              f"{r['p99_ms']:.2f} | {r['mean_batch_size']:.2f} | {cpu:.2f} | {row['VmRSS']:.1f} | {row['VmHWM']:.1f} |"
-              f" {not_ok} |", flush=True)
+        spread = f" ({min(p99s):.1f}-{max(p99s):.1f})" if a.repeats > 1 else ""
+        print(f"| {label} | {rate:g} | {'yes' if ok else 'no'} | {med['throughput_rps']:.1f} | {med['p50_ms']:.2f} | "
+              f"{med['p99_ms']:.2f}{spread} | {med['mean_batch_size']:.2f} | {med['server_cpu_cores']:.2f} | "
+              f"{row['VmRSS']:.1f} | {row['VmHWM']:.1f} | {not_ok} |", flush=True)
         return ok
 
     try:
+        pins = "" if a.server_cpus is None and a.load_cpus is None else \
+            f", server on cores {sorted(a.server_cpus or [])} and load on {sorted(a.load_cpus or [])}"
         print(f"# {label}: {a.robots} robots ({'a participant each' if a.participant_per_robot else 'one participant'}),"
-              f" {a.vendor}, p99 bound {a.p99_ms:g} ms, {a.duration_s:g} s per probe after {a.warmup_s:g} s")
-        print("| checkpoint | offered req/s | sustained | achieved req/s | p50 ms | p99 ms | mean batch | server CPU "
+              f" {a.vendor}, p99 bound {a.p99_ms:g} ms, {a.repeats} x {a.duration_s:g} s per rate after"
+              f" {a.warmup_s:g} s{pins}; medians over the repeats")
+        print("| checkpoint | offered req/s | sustained | achieved req/s | p50 ms | p99 ms (min-max) | mean batch | server CPU "
               "(cores) | RSS MiB | peak RSS MiB | not OK |")
         print("|---|---|---|---|---|---|---|---|---|---|---|")
         good, bad, rate = 0.0, None, a.start_rate
@@ -128,7 +167,9 @@ def main():
                 else:
                     bad = mid
         verdict = {"checkpoint": a.checkpoint, "robots": a.robots, "participant_per_robot": a.participant_per_robot,
-                   "vendor": a.vendor, "p99_bound_ms": a.p99_ms, "capacity_rps": good, "first_failed_rps": bad,
+                   "vendor": a.vendor, "p99_bound_ms": a.p99_ms, "repeats": a.repeats,
+                   "server_cpus": sorted(a.server_cpus) if a.server_cpus else None,
+                   "load_cpus": sorted(a.load_cpus) if a.load_cpus else None, "capacity_rps": good, "first_failed_rps": bad,
                    "probes": probes, "load_average": os.getloadavg()}
         print(f"capacity: {good:g} req/s sustained with p99 < {a.p99_ms:g} ms"
               + (f" (first failed: {bad:g})" if bad is not None else f" (every rate up to {a.max_rate:g})"))

@@ -184,8 +184,13 @@ std::vector<Outcome> evaluate(const std::vector<Job>& jobs, const PlannerFactory
                     if (!video.isOpened()) throw std::runtime_error("cannot write " + stem + ".avi");
                     trace.open(stem + ".csv");
                     if (!trace) throw std::runtime_error("cannot write " + stem + ".csv");
-                    trace << "step,x,y,z,rx,ry,rz,finger_l,finger_r,a_x,a_y,a_z,a_rx,a_ry,a_rz,a_grip\n";
-                    record = [&video, &trace, step = 0](const Obs& o, const Action& a) mutable {
+                    // then every object's position: where a stacking episode carried its cube, against its target
+                    trace << "step,x,y,z,rx,ry,rz,finger_l,finger_r,a_x,a_y,a_z,a_rx,a_ry,a_rz,a_grip";
+                    for (const auto& obj : j.ep.scene.objects)
+                        trace << ',' << obj.name << "_x," << obj.name << "_y," << obj.name << "_z";
+                    trace << '\n';
+                    record = [&video, &trace, &env, &objects = j.ep.scene.objects, step = 0](const Obs& o,
+                                                                                           const Action& a) mutable {
                         cv::Mat agent(o.size, o.size, CV_8UC3, const_cast<uint8_t*>(o.agentview.data()));
                         cv::Mat wrist(o.size, o.size, CV_8UC3, const_cast<uint8_t*>(o.wrist.data()));
                         cv::Mat both, bgr;
@@ -196,6 +201,8 @@ std::vector<Outcome> evaluate(const std::vector<Job>& jobs, const PlannerFactory
                         trace << step++;
                         for (float v : o.state()) trace << ',' << v;
                         for (float v : a) trace << ',' << v;
+                        for (const auto& obj : objects)
+                            for (double v : env.object_pose(obj.name).pos) trace << ',' << v;
                         trace << '\n';
                     };
                 }

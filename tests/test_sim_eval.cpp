@@ -16,6 +16,7 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <set>
+#include <sstream>
 #include <sys/wait.h>
 #include <thread>
 #include <unistd.h>
@@ -188,6 +189,32 @@ TEST(SimEval, RecordsRolloutVideosOfTheFirstEpisodes) {
     for (cv::Mat frame; video.read(frame); ++frames) EXPECT_EQ(frame.size(), cv::Size(32, 16));
     EXPECT_EQ(frames, 7);
     std::filesystem::remove(first);
+    // beside it the trace: state, action, then every object's position, one row per step; at the first step the
+    // objects still rest where the layout put them
+    const std::string trace_path = prefix + "_0_goal_red_cube_plate.csv";
+    std::ifstream trace(trace_path);
+    ASSERT_TRUE(trace.good());
+    std::vector<std::vector<std::string>> rows;
+    for (std::string line; std::getline(trace, line);) {
+        std::vector<std::string> cells;
+        std::stringstream cells_in(line);
+        for (std::string cell; std::getline(cells_in, cell, ',');) cells.push_back(cell);
+        rows.push_back(cells);
+    }
+    std::filesystem::remove(trace_path);
+    ASSERT_EQ(rows.size(), 8u);  // header + 7 steps
+    const size_t first_object = 16;
+    ASSERT_EQ(rows[0].size(), first_object + 3 * ep.scene.objects.size());
+    for (const auto& row : rows) EXPECT_EQ(row.size(), rows[0].size());
+    for (size_t k = 0; k < ep.scene.objects.size(); ++k) {
+        const Object& obj = ep.scene.objects[k];
+        const size_t c = first_object + 3 * k;
+        SCOPED_TRACE(obj.name);
+        EXPECT_EQ(rows[0][c], obj.name + "_x");
+        EXPECT_EQ(rows[0][c + 2], obj.name + "_z");
+        EXPECT_NEAR(std::stod(rows[1][c]), obj.x, 2e-3);
+        EXPECT_NEAR(std::stod(rows[1][c + 1]), obj.y, 2e-3);
+    }
 }
 
 TEST(SimEval, SuccessChartDrawsOneBarPerSuiteAndDimension) {

@@ -2,9 +2,11 @@
 #include "dataset.h"
 #include "distributed.h"
 #include "model.h"
+#include "precision.h"
 #include "synthetic.h"
 #include "trainer.h"
 
+#include "lit/bf16.h"
 #include "lit/policy.h"
 #include "lit/noise.h"
 #include "lit/tokenizer.h"
@@ -14,6 +16,7 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -336,6 +339,11 @@ TEST(TrainConfigs, ABaseConfigIsReplacedKeyByKey) {
     EXPECT_EQ(c.data.shift_pixels, 1);
     EXPECT_DOUBLE_EQ(c.data.color_jitter, 0.0);  // the data map is replaced whole, not merged
     EXPECT_EQ(to_json(c.model), to_json(train_config_from_yaml_file("configs/train/default.yaml").model));
+    EXPECT_EQ(c.precision, Precision::fp32);  // the default
+    std::ofstream(dir / "bf16.yaml") << "base: base.yaml\nprecision: bf16\n";
+    EXPECT_EQ(train_config_from_yaml_file(dir / "bf16.yaml").precision, Precision::bf16);
+    std::ofstream(dir / "fp16.yaml") << "base: base.yaml\nprecision: fp16\n";
+    EXPECT_THROW(train_config_from_yaml_file(dir / "fp16.yaml"), Error);
     std::ofstream(dir / "a.yaml") << "base: b.yaml\n";
     std::ofstream(dir / "b.yaml") << "base: a.yaml\n";
     EXPECT_THROW(train_config_from_yaml_file(dir / "a.yaml"), Error);
@@ -397,6 +405,45 @@ TEST(TrainModel, AttentionMatchesLibTorchOpsInValueAndGradient) {
             }
         }
     at::set_num_threads(1);
+}
+
+TEST(TrainModel, Bf16LinearIsTheFp32ProductOfRoundedOperands) {
+    if (const std::string why = bf16_unavailable(); !why.empty()) GTEST_SKIP() << why;
+    // under Bf16Products, y = x W^T + b and its gradients dx = dy W, dW = dy^T x are the fp32 products of the
+    // operands rounded to bf16 (fp32 accumulation): only the summation order may differ from LibTorch's
+    auto round = [](const torch::Tensor& t) { return t.to(torch::kBFloat16).to(torch::kFloat32); };
+    for (bool with_bias : {true, false}) {
+        SCOPED_TRACE(with_bias ? "bias" : "no bias");
+        torch::manual_seed(with_bias ? 3 : 4);
+        torch::nn::Linear l(torch::nn::LinearOptions(24, 40).bias(with_bias));
+        const torch::Tensor x0 = torch::randn({5, 3, 24}), upstream = torch::randn({5, 3, 40});
+        torch::Tensor x = x0.clone().requires_grad_(true);
+        torch::Tensor y;
+        {
+            const Bf16Products bf16(true);
+            y = linear(l, x);
+        }
+        (y * upstream).sum().backward();
+        ASSERT_EQ(y.sizes(), (std::vector<int64_t>{5, 3, 40}));
+        const torch::Tensor W = l->weight.detach(), xr = round(x0).reshape({15, 24}), gr = round(upstream).reshape({15, 40});
+        torch::Tensor want_y = torch::matmul(xr, round(W).t());
+        if (with_bias) want_y = want_y + l->bias.detach();
+        const std::vector<std::pair<torch::Tensor, torch::Tensor>> pairs = {
+            {y.detach().reshape({15, 40}), want_y},
+            {x.grad().reshape({15, 24}), torch::matmul(gr, round(W))},
+            {l->weight.grad(), torch::matmul(gr.t(), xr)}};
+        const char* names[] = {"y", "dx", "dW"};
+        for (size_t i = 0; i < pairs.size(); ++i) {
+            SCOPED_TRACE(names[i]);
+            EXPECT_GT(pairs[i].second.abs().max().item<float>(), 1.0f);  // not a comparison of zeros
+            EXPECT_LT((pairs[i].first - pairs[i].second).abs().max().item<float>(), 1e-4);
+        }
+        if (with_bias) EXPECT_LT((l->bias.grad() - upstream.sum(std::vector<int64_t>{0, 1})).abs().max().item<float>(), 1e-4);
+        // and the products were rounded: the fp32 layer differs by bf16's error, and without the guard linear() is it
+        const torch::Tensor fp32 = l->forward(x0).detach();
+        EXPECT_GT((y.detach() - fp32).abs().max().item<float>(), 1e-3);
+        EXPECT_TRUE(torch::equal(linear(l, x0).detach(), fp32));
+    }
 }
 
 TEST(TrainModel, VariantsStartFromTheSameBackbone) {
@@ -690,6 +737,49 @@ int run_lit_train(std::vector<std::string> args) {
     int status = 0;
     waitpid(pid, &status, 0);
     return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+}
+
+TEST(TrainRun, Bf16ProductsFollowTheFp32RunAndServeUnchanged) {
+    if (const std::string why = bf16_unavailable(); !why.empty()) GTEST_SKIP() << why;
+    // lit, both stages, images and the pose loss at the tiny size, the same seed in fp32 and in bf16: the first
+    // step sees the same weights and batch, so its loss differs only by bf16's rounding; later the runs drift
+    // apart by far less than training moves the weights; the bf16 run's checkpoint is an ordinary fp32 one
+    TempDir dir;
+    const auto files = two_tasks(dir);
+    auto train = [&](Precision p, const std::string& out) {
+        TrainConfig cfg = tiny_variant("lit", 12);
+        cfg.precision = p;
+        std::map<std::string, torch::Tensor> start;
+        TrainOptions o = quiet(files, dir / out);
+        o.on_stage_start = [&](const StageSpec&, TorchPolicy& m) {
+            if (start.empty()) start = snapshot(m, "");  // the first stage's initial weights
+        };
+        const TrainResult r = run_training(cfg, o);
+        return std::pair{r, start};
+    };
+    const auto [fp32, start] = train(Precision::fp32, "fp32");
+    const auto [bf16, unused] = train(Precision::bf16, "bf16");
+    const auto a = read_log(dir / "fp32/train_log.jsonl", 1000), b = read_log(dir / "bf16/train_log.jsonl", 1000);
+    ASSERT_EQ(a.size(), 12u);
+    ASSERT_EQ(b.size(), 12u);
+    // the products were rounded (the first step's loss may agree: adaLN-Zero starts the expert's output at zero)
+    EXPECT_TRUE(std::any_of(a.begin(), a.end(), [&, i = 0](const LogRow& r) mutable { return r.loss != b[i++].loss; }));
+    EXPECT_NEAR(b[0].loss, a[0].loss, 0.01 * std::abs(a[0].loss));
+    for (size_t i = 0; i < a.size(); ++i) EXPECT_NEAR(b[i].loss, a[i].loss, 0.05 * std::abs(a[i].loss)) << i;
+
+    const Checkpoint ca = Checkpoint::open(fp32.final_checkpoint), cb = Checkpoint::open(bf16.final_checkpoint);
+    double travelled = 0, apart = 0;
+    for (const auto& [name, t0] : start) {
+        if (!ca.tensors().count(name)) continue;  // Stage 1's goal encoder
+        const torch::Tensor ta = from_view(ca.tensor(name)), tb = from_view(cb.tensor(name));
+        EXPECT_EQ(cb.tensor(name).shape, ca.tensor(name).shape) << name;
+        travelled += (ta - t0).pow(2).sum().item<double>(), apart += (ta - tb).pow(2).sum().item<double>();
+    }
+    EXPECT_GT(travelled, 0.0);
+    EXPECT_LT(std::sqrt(apart), 0.25 * std::sqrt(travelled));
+    // the engine loads and runs the bf16-trained policy as any other
+    const auto engine = Policy::load(bf16.final_checkpoint);
+    EXPECT_EQ(engine->config().n_latents, ca.tensor("interface.latents").shape[0]);
 }
 
 TEST(TrainDistributed, TwoRanksOfHalfBatchesFollowOneRankOfTheWholeBatch) {

@@ -1,4 +1,4 @@
-// bf16.cpp - oneDNN's matmul with bf16 operands and fp32 accumulation and output.
+// bf16.cpp - oneDNN's matmul with bf16 operands and fp32 accumulation and output (lit/bf16.h).
 #include "bf16.h"
 
 #include "lit/error.h"
@@ -12,6 +12,7 @@
 #include <memory>
 #include <mutex>
 #include <tuple>
+#include <unordered_map>
 
 namespace lit {
 
@@ -45,34 +46,38 @@ dnnl::engine& cpu() {
 
 // a product's primitive and the layouts of its operands and of its scratchpad
 struct Product {
-    dnnl::memory::desc x, w, b, y, scratch;
+    dnnl::memory::desc a, b, bias, c, scratch;
     dnnl::matmul matmul;
 };
+
+// the shape and layouts a primitive is made for
+using ProductKey = std::tuple<int64_t, int64_t, int64_t, int64_t, bool, bool>;  // m, k, n, ldc, B's rows, bias
 
 // one primitive per shape, made once: creating a primitive descriptor costs more than a small product. Its
 // scratchpad is the caller's (scratchpad_mode::user): the library's own is one buffer shared by every primitive,
 // so two threads running products at once would overwrite each other's partial results.
 class Products {
 public:
-    // x (n, in) bf16 dense, W (in, out) bf16 read from (out, in) rows, bias (1, out) fp32, y (n, out) fp32 with
-    // row stride ldy
-    const Product& get(int64_t n, int64_t in, int64_t out, int64_t ldy) {
+    const Product& get(int64_t m, int64_t k, int64_t n, int64_t ldc, bool b_rows_are_columns, bool has_bias) {
         std::lock_guard lock(mutex_);
-        auto& p = cache_[{n, in, out, ldy}];
+        auto& p = cache_[{m, k, n, ldc, b_rows_are_columns, has_bias}];
         if (!p) {
-            const dnnl::memory::desc x({n, in}, dt::bf16, dims{in, 1}), w({in, out}, dt::bf16, dims{1, in});
-            const dnnl::memory::desc b({1, out}, dt::f32, dims{out, 1}), y({n, out}, dt::f32, dims{ldy, 1});
+            const dnnl::memory::desc a({m, k}, dt::bf16, dims{k, 1});
+            const dnnl::memory::desc b({k, n}, dt::bf16, b_rows_are_columns ? dims{1, k} : dims{n, 1});
+            const dnnl::memory::desc bias = has_bias ? dnnl::memory::desc({1, n}, dt::f32, dims{n, 1}) : dnnl::memory::desc();
+            const dnnl::memory::desc c({m, n}, dt::f32, dims{ldc, 1});
             dnnl::primitive_attr attr;
             attr.set_scratchpad_mode(dnnl::scratchpad_mode::user);
-            const dnnl::matmul::primitive_desc pd(dnnl::matmul::desc(x, w, b, y), attr, cpu());
-            p = std::make_unique<Product>(Product{x, w, b, y, pd.scratchpad_desc(), dnnl::matmul(pd)});
+            const dnnl::matmul::primitive_desc pd(has_bias ? dnnl::matmul::desc(a, b, bias, c) : dnnl::matmul::desc(a, b, c),
+                                                  attr, cpu());
+            p = std::make_unique<Product>(Product{a, b, bias, c, pd.scratchpad_desc(), dnnl::matmul(pd)});
         }
         return *p;
     }
 
 private:
     std::mutex mutex_;
-    std::map<std::tuple<int64_t, int64_t, int64_t, int64_t>, std::unique_ptr<Product>> cache_;
+    std::map<ProductKey, std::unique_ptr<Product>> cache_;
 };
 
 Products& products() {
@@ -100,14 +105,11 @@ std::string bf16_unavailable() {
     return why;
 }
 
-void linear_bf16(const Linear& l, const ConstMatRef& x, MatRef y) {
-    const int64_t n = x.rows();
-    if (n == 0) return;
-    // the activations, rounded to bf16 into this thread's reused buffer
-    thread_local std::vector<uint16_t> xb;
-    if (xb.size() < size_t(n * l.in)) xb.resize(size_t(n * l.in));
-    for (int64_t r = 0; r < n; ++r) to_bf16(x.row(r).data(), xb.data() + r * l.in, size_t(l.in));
-    const Product& p = products().get(n, l.in, l.out, y.outerStride());
+void matmul_bf16(const uint16_t* a, const uint16_t* b, bool b_rows_are_columns, const float* bias, float* c,
+                 int64_t m, int64_t k, int64_t n, int64_t ldc) {
+    if (m == 0 || n == 0) return;
+    if (const std::string why = bf16_unavailable(); !why.empty()) throw Error("bf16 product: " + why);
+    const Product& p = products().get(m, k, n, ldc, b_rows_are_columns, bias != nullptr);
     // this thread's scratchpad, reused, 64-byte aligned as oneDNN's kernels prefer
     thread_local std::vector<uint8_t> scratch;
     const size_t need = p.scratch.get_size() + 64;
@@ -116,16 +118,32 @@ void linear_bf16(const Linear& l, const ConstMatRef& x, MatRef y) {
     size_t space = scratch.size();
     std::align(64, p.scratch.get_size(), aligned, space);
     thread_local dnnl::stream stream(cpu());
-    dnnl::memory xm(p.x, cpu(), xb.data()), wm(p.w, cpu(), const_cast<uint16_t*>(l.weight_bf16));
-    dnnl::memory bm(p.b, cpu(), const_cast<float*>(l.bias)), ym(p.y, cpu(), y.data()), sm(p.scratch, cpu(), aligned);
-    p.matmul.execute(stream, {{DNNL_ARG_SRC, xm}, {DNNL_ARG_WEIGHTS, wm}, {DNNL_ARG_BIAS, bm}, {DNNL_ARG_DST, ym},
-                              {DNNL_ARG_SCRATCHPAD, sm}});
+    dnnl::memory am(p.a, cpu(), const_cast<uint16_t*>(a)), bm(p.b, cpu(), const_cast<uint16_t*>(b));
+    dnnl::memory cm(p.c, cpu(), c), sm(p.scratch, cpu(), aligned);
+    std::unordered_map<int, dnnl::memory> args = {
+        {DNNL_ARG_SRC, am}, {DNNL_ARG_WEIGHTS, bm}, {DNNL_ARG_DST, cm}, {DNNL_ARG_SCRATCHPAD, sm}};
+    if (bias) args.emplace(DNNL_ARG_BIAS, dnnl::memory(p.bias, cpu(), const_cast<float*>(bias)));
+    p.matmul.execute(stream, args);
     stream.wait();
+}
+
+void linear_bf16(const Linear& l, const ConstMatRef& x, MatRef y) {
+    const int64_t n = x.rows();
+    if (n == 0) return;
+    // the activations, rounded to bf16 into this thread's reused buffer
+    thread_local std::vector<uint16_t> xb;
+    if (xb.size() < size_t(n * l.in)) xb.resize(size_t(n * l.in));
+    for (int64_t r = 0; r < n; ++r) to_bf16(x.row(r).data(), xb.data() + r * l.in, size_t(l.in));
+    matmul_bf16(xb.data(), l.weight_bf16, true, l.bias, y.data(), n, l.in, l.out, y.outerStride());
 }
 
 #else
 
 std::string bf16_unavailable() { return "this build has no oneDNN (install libdnnl-dev and rebuild)"; }
+
+void matmul_bf16(const uint16_t*, const uint16_t*, bool, const float*, float*, int64_t, int64_t, int64_t, int64_t) {
+    throw Error("bf16 product: " + bf16_unavailable());
+}
 
 void linear_bf16(const Linear&, const ConstMatRef&, MatRef) { throw Error(bf16_unavailable()); }
 

@@ -5,6 +5,7 @@ add_library(lit_train
   dataset.cpp
   synthetic.cpp
   attention.cpp
+  precision.cpp
   model.cpp
   resume.cpp
   trainer.cpp

@@ -90,7 +90,7 @@ int main(int argc, char** argv) {
     app.require_subcommand(1);
 
     auto* train_cmd = app.add_subcommand("train", "train a variant (configs/train/*.yaml)");
-    std::string config_path, model_path, init_path;
+    std::string config_path, model_path, init_path, precision;
     lit::train::TrainOptions opt;
     int64_t steps = -1, checkpoint_every = -1;
     int batch_size = -1, flow_samples = -1, log_every = -1;
@@ -106,6 +106,8 @@ int main(int argc, char** argv) {
     train_cmd->add_option("--batch-size", batch_size, "observations per step");
     train_cmd->add_option("--flow-samples", flow_samples, "flow samples per observation");
     train_cmd->add_option("--seed", seed, "seed of initialisation and sampling");
+    train_cmd->add_option("--precision", precision, "the layers' products: fp32, or bf16 with fp32 accumulation (replaces the config's)")
+        ->check(CLI::IsMember({"fp32", "bf16"}));
     train_cmd->add_option("--log-every", log_every, "steps per log line");
     train_cmd->add_option("--checkpoint-every", checkpoint_every, "steps per periodic checkpoint");
     train_cmd->add_option("--stop-after", opt.stop_after, "stop after this global step, resumable (time-boxed runs)");
@@ -192,6 +194,7 @@ int main(int argc, char** argv) {
         if (log_every > 0) cfg.log_every = log_every;
         if (checkpoint_every > 0) cfg.checkpoint_every = checkpoint_every;
         if (flip) cfg.data.flip_images = true;
+        if (!precision.empty()) cfg.precision = lit::parse_precision(precision);
         opt.progress = !no_progress;
         std::signal(SIGINT, on_interrupt);
         std::signal(SIGTERM, on_interrupt);

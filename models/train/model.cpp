@@ -1,7 +1,8 @@
 // model.cpp - the LibTorch LIT policy. Each block mirrors its counterpart in models/src/forward.cpp.
 #include "model.h"
 
-#include "dataset.h"  // the patch rows <-> images of the convolutional stem
+#include "dataset.h"    // the patch rows <-> images of the convolutional stem
+#include "precision.h"  // linear(): the layers' products, in bf16 under Bf16Products
 
 #include <cmath>
 #include <optional>
@@ -38,8 +39,8 @@ MlpImpl::MlpImpl(int in, int hidden, int out, Activation a) : act(a) {
     fc2 = register_module("fc2", torch::nn::Linear(hidden, out));
 }
 Tensor MlpImpl::forward(const Tensor& x) {
-    const Tensor h = fc1(x);
-    return fc2(act == Activation::gelu ? torch::gelu(h) : F::silu(h));
+    const Tensor h = linear(fc1, x);
+    return linear(fc2, act == Activation::gelu ? torch::gelu(h) : F::silu(h));
 }
 
 SelfAttentionImpl::SelfAttentionImpl(int d) {
@@ -47,8 +48,8 @@ SelfAttentionImpl::SelfAttentionImpl(int d) {
     out = register_module("out", torch::nn::Linear(d, d));
 }
 Tensor SelfAttentionImpl::forward(const Tensor& x, const Tensor& key_bias, int n_heads) {
-    const auto p = qkv(x).chunk(3, -1);
-    return out(attend(p[0], p[1], p[2], key_bias, n_heads));
+    const auto p = linear(qkv, x).chunk(3, -1);
+    return linear(out, attend(p[0], p[1], p[2], key_bias, n_heads));
 }
 
 CrossAttentionImpl::CrossAttentionImpl(int d) {
@@ -58,7 +59,7 @@ CrossAttentionImpl::CrossAttentionImpl(int d) {
 }
 Tensor CrossAttentionImpl::forward(const Tensor& x, const Tensor& src_kv, const Tensor& key_bias, int n_heads) {
     const auto p = src_kv.chunk(2, -1);
-    return out(attend(q(x), p[0], p[1], key_bias, n_heads));
+    return linear(out, attend(linear(q, x), p[0], p[1], key_bias, n_heads));
 }
 
 JointAttentionImpl::JointAttentionImpl(int d) {
@@ -106,7 +107,7 @@ Encoded BackboneImpl::forward(const Batch& b, bool use_images) {
     // rows [language (padded to T); state; visual]: attention does not depend on row order, so the padded
     // layout gives the engine's per-request result once padded keys are masked
     const Tensor lang = tok_embed.index_select(0, b.tokens.reshape({-1})).view({B, T, d}) + lang_pos_embed.slice(0, 0, T);
-    std::vector<Tensor> rows = {lang, state_proj(b.state).unsqueeze(1)};
+    std::vector<Tensor> rows = {lang, linear(state_proj, b.state).unsqueeze(1)};
     Encoded e;
     e.sem_mask = torch::cat({b.lang_mask.to(torch::kFloat32), torch::ones({B, 1}, b.state.options())}, 1);
     e.sem_bias = torch::zeros_like(e.sem_mask).masked_fill(e.sem_mask == 0, -INFINITY).view({B, 1, 1, T + 1});
@@ -116,7 +117,7 @@ Encoded BackboneImpl::forward(const Batch& b, bool use_images) {
         const int64_t P = c.patches_per_camera();
         V = b.patches.size(1);
         const Tensor where = pos_embed.repeat({int64_t(c.cameras.size()), 1}) + cam_embed.repeat_interleave(P, 0);
-        rows.push_back(patch_embed(visual_features(b.patches)) + where);
+        rows.push_back(linear(patch_embed, visual_features(b.patches)) + where);
         bias = cat_bias(bias, open_bias(bias, B, V));
     }
     Tensor x = torch::cat(rows, 1);
@@ -154,8 +155,8 @@ std::vector<Tensor> InterfaceImpl::forward(const Encoded& e) {
     for (int l = 0; l < c.n_layers; ++l) {
         auto& I = *(blocks[l / c.interface_share]->as<InterfaceBlockImpl>());  // q(l) = ceil(l / m)
         z = z + I.sa(I.ln_sa(z), Tensor(), c.n_heads);
-        z = z + I.ca_sem(I.ln_sem_q(z), I.ca_sem->kv(I.ln_sem_kv(e.sem[l])), e.sem_bias, c.n_heads);
-        z = z + I.ca_vis(I.ln_vis_q(z), I.ca_vis->kv(I.ln_vis_kv(e.vis[l])), Tensor(), c.n_heads);
+        z = z + I.ca_sem(I.ln_sem_q(z), linear(I.ca_sem->kv, I.ln_sem_kv(e.sem[l])), e.sem_bias, c.n_heads);
+        z = z + I.ca_vis(I.ln_vis_q(z), linear(I.ca_vis->kv, I.ln_vis_kv(e.vis[l])), Tensor(), c.n_heads);
         out.push_back(z);
     }
     return out;
@@ -167,7 +168,7 @@ GoalEncoderImpl::GoalEncoderImpl(const ModelConfig& c) : n_tokens(c.n_goal_token
     fc3 = register_module("fc3", torch::nn::Linear(c.d_model, c.n_goal_tokens * c.d_model));
 }
 Tensor GoalEncoderImpl::forward(const Tensor& g) {
-    return fc3(torch::gelu(fc2(torch::gelu(fc1(g))))).view({g.size(0), n_tokens, -1});
+    return linear(fc3, torch::gelu(linear(fc2, torch::gelu(linear(fc1, g))))).view({g.size(0), n_tokens, -1});
 }
 
 PoseHeadImpl::PoseHeadImpl(const ModelConfig& c) {
@@ -181,7 +182,7 @@ Tensor PoseHeadImpl::forward(const Tensor& f, const Tensor& row_mask) {
     const Tensor pooled = row_mask.defined()
                               ? (n * row_mask.unsqueeze(-1)).sum(1) / row_mask.sum(1, true)
                               : n.mean(1);
-    return fc2(torch::gelu(fc1(pooled)));
+    return linear(fc2, torch::gelu(linear(fc1, pooled)));
 }
 
 ExpertLayerImpl::ExpertLayerImpl(const ModelConfig& c) {
@@ -197,7 +198,7 @@ ExpertLayerImpl::ExpertLayerImpl(const ModelConfig& c) {
     }
     mlp = register_module("mlp", Mlp(d, c.mlp_ratio * d, d));
 }
-Tensor ExpertLayerImpl::cond_kv(const Tensor& c) { return ca ? ca->kv(ln_cond(c)) : attn->cond_kv(ln_cond(c)); }
+Tensor ExpertLayerImpl::cond_kv(const Tensor& c) { return linear(ca ? ca->kv : attn->cond_kv, ln_cond(c)); }
 
 ExpertImpl::ExpertImpl(const ModelConfig& config) : c(config) {
     const int d = c.d_model;
@@ -213,7 +214,7 @@ ExpertImpl::ExpertImpl(const ModelConfig& config) : c(config) {
 Tensor ExpertImpl::forward(const Tensor& a_tau, const Tensor& tau, const Condition& cond) {
     const int64_t B = a_tau.size(0), Fs = a_tau.size(1), H = c.horizon, d = c.d_model, BF = B * Fs;
     const int nh = c.n_heads;
-    Tensor x = action_in(a_tau.reshape({BF, H, c.action_dim})) + action_pos;
+    Tensor x = linear(action_in, a_tau.reshape({BF, H, c.action_dim})) + action_pos;
     const Tensor t = F::silu(time_mlp(sincos(tau.reshape({BF}), int(d))));  // SiLU(t) feeds every adaLN
 
     auto mlp_block = [&](ExpertLayerImpl& E, const Tensor& shift, const Tensor& scale, const Tensor& gate) {
@@ -221,7 +222,7 @@ Tensor ExpertImpl::forward(const Tensor& a_tau, const Tensor& tau, const Conditi
     };
     for (int l = 0; l < c.n_layers; ++l) {
         auto& E = *(layers[l]->as<ExpertLayerImpl>());
-        const auto m = E.ada(t).unsqueeze(1).chunk(c.coupling == Coupling::cross ? 9 : 6, -1);  // (BF, 1, d) each
+        const auto m = linear(E.ada, t).unsqueeze(1).chunk(c.coupling == Coupling::cross ? 9 : 6, -1);  // (BF, 1, d) each
         const Tensor h = modulate(plain_norm(x), m[0], m[1]);
         if (c.coupling == Coupling::cross) {
             x = x + m[2] * E.sa(h, Tensor(), nh);
@@ -231,19 +232,19 @@ Tensor ExpertImpl::forward(const Tensor& a_tau, const Tensor& tau, const Conditi
             x = x + m[5] * E.ca(hq, cond.kv[l], cond.bias, nh).reshape({BF, H, d});
             mlp_block(E, m[6], m[7], m[8]);
         } else {
-            const auto qkv = E.attn->qkv(h).chunk(3, -1);
+            const auto qkv = linear(E.attn->qkv, h).chunk(3, -1);
             const int64_t C = cond.kv[l].size(1);
             const auto ckv = cond.kv[l].unsqueeze(1).expand({B, Fs, C, 2 * d}).reshape({BF, C, 2 * d}).chunk(2, -1);
             Tensor bias;
             if (cond.bias.defined())
                 bias = cat_bias(cond.bias, open_bias(cond.bias, B, H)).repeat_interleave(Fs, 0);
             const Tensor att = attend(qkv[0], torch::cat({ckv[0], qkv[1]}, 1), torch::cat({ckv[1], qkv[2]}, 1), bias, nh);
-            x = x + m[2] * E.attn->out(att);
+            x = x + m[2] * linear(E.attn->out, att);
             mlp_block(E, m[3], m[4], m[5]);
         }
     }
-    const auto f = final_ada(t).unsqueeze(1).chunk(2, -1);
-    return action_out(modulate(plain_norm(x), f[0], f[1])).view({B, Fs, H, c.action_dim});
+    const auto f = linear(final_ada, t).unsqueeze(1).chunk(2, -1);
+    return linear(action_out, modulate(plain_norm(x), f[0], f[1])).view({B, Fs, H, c.action_dim});
 }
 
 TorchPolicyImpl::TorchPolicyImpl(const ModelConfig& config) : c(config) {

@@ -136,7 +136,8 @@ TrainConfig train_config_from_yaml_file(const std::string& path) {
     const std::set<std::string> known = {"variant", "model_config", "model", "stages", "stage1_fraction", "data",
                                          "steps", "batch_size", "flow_samples_per_obs", "lr", "weight_decay",
                                          "beta1", "beta2", "warmup_steps", "min_lr_ratio", "grad_clip",
-                                         "pose_weight", "seed", "log_every", "checkpoint_every", "backbone_init", "init"};
+                                         "pose_weight", "seed", "log_every", "checkpoint_every", "backbone_init", "init",
+                                         "precision"};
     TrainConfig t;
     try {
         require(root.IsMap(), "expected a map");
@@ -159,6 +160,7 @@ TrainConfig train_config_from_yaml_file(const std::string& path) {
         get("warmup_steps", t.warmup_steps), get("min_lr_ratio", t.min_lr_ratio), get("grad_clip", t.grad_clip);
         get("pose_weight", t.pose_weight), get("seed", t.seed), get("log_every", t.log_every);
         get("checkpoint_every", t.checkpoint_every);
+        if (root["precision"]) t.precision = parse_precision(root["precision"].as<std::string>());
         if (root["backbone_init"]) t.backbone_init = resolve(root["backbone_init"].as<std::string>(), dir);
         // init names a run's output, which may not exist yet when the config is read: Checkpoint::open names it then
         if (root["init"]) t.init = resolve_if_present(root["init"].as<std::string>(), dir);

@@ -53,6 +53,8 @@ struct TrainConfig {
     // optional policy checkpoint that initialises every tensor of the first stage's model (fine-tuning, or
     // continuing a finished run); its vocabulary and normalisation are kept, so the policy's inputs mean the same
     std::string init;
+    // the layers' products: fp32, or bf16 operands with fp32 accumulation, weights and optimiser (precision.h)
+    Precision precision = Precision::fp32;
 
     // the model a stage trains: sizes from `model`, conditioning and pose decoder from the stage.
     ModelConfig stage_model(const StageSpec& s) const;

@@ -2,6 +2,8 @@
 #include "trainer.h"
 
 #include "distributed.h"
+#include "lit/bf16.h"
+#include "precision.h"
 #include "resume.h"
 
 #include <nlohmann/json.hpp>
@@ -158,6 +160,7 @@ StepOutcome optimisation_step(Run& run, int k, int64_t s, int64_t n, TorchPolicy
     StepOutcome out;
     out.lr = learning_rate(cfg, s, n);
     for (auto& g : optimizer.param_groups()) static_cast<torch::optim::AdamWOptions&>(g.options()).lr(out.lr);
+    const Bf16Products bf16(cfg.precision == Precision::bf16);
     const Losses losses = model->loss(batch, cfg.flow_samples_per_obs, cfg.pose_weight, spec.freeze_backbone,
                                       tau.slice(0, b0, b1).to(run.device), eps.slice(0, b0, b1).to(run.device),
                                       run.dp ? pose_count : 0.0);
@@ -236,9 +239,10 @@ int64_t train_stage(Run& run, int k, int64_t start, int64_t global, TorchPolicy&
     for (auto& t : model->parameters())
         if (t.requires_grad()) trained.push_back(t);
 
-    spdlog::info("stage {} '{}': conditioning {}, pose decoder {}, backbone {}, {} steps, batch {} x {} flow samples",
-                 k + 1, spec.name, to_string(model->c.conditioning), to_string(model->c.pose_decoder),
-                 spec.freeze_backbone ? "frozen" : "trained", n, cfg.batch_size, cfg.flow_samples_per_obs);
+    spdlog::info("stage {} '{}': conditioning {}, pose decoder {}, backbone {}, {} steps, batch {} x {} flow samples, "
+                 "{} products", k + 1, spec.name, to_string(model->c.conditioning), to_string(model->c.pose_decoder),
+                 spec.freeze_backbone ? "frozen" : "trained", n, cfg.batch_size, cfg.flow_samples_per_obs,
+                 to_string(cfg.precision));
     Progress progress(spec.name + " (" + std::to_string(k + 1) + "/" + std::to_string(cfg.stages.size()) + ")", n, start);
     LossWindow window;
     double timed_seconds = 0;
@@ -305,6 +309,10 @@ TrainResult run_training(const TrainConfig& cfg, const TrainOptions& opt) {
     at::set_num_threads(threads);
     Run run(cfg, opt);
     if (run.device.is_cuda() && !torch::cuda::is_available()) throw Error("--device cuda: this LibTorch has no CUDA device");
+    if (cfg.precision == Precision::bf16) {
+        if (!run.device.is_cpu()) throw Error("precision bf16: the bf16 products run on the CPU (oneDNN); use fp32 on cuda");
+        if (const std::string why = bf16_unavailable(); !why.empty()) throw Error("precision bf16: " + why);
+    }
 
     if (cfg.batch_size % opt.world_size != 0)
         throw Error("batch_size " + std::to_string(cfg.batch_size) + " does not split over " +
