@@ -1,4 +1,5 @@
-# The shipped default policy (models/default.safetensors) and its recipe (docs/results.md, "Recipe"):
+# The recipe's first leg and the base of every later one (the shipped default's: recipe3h_leg.yaml, then
+# recipe3hc_*.yaml, scripts/train_default.sh; docs/results.md):
 # LIT exactly as the paper trains it (Stage 1 image-free and goal-conditioned, Stage 2 with the pose-supervised
 # latent interface as the expert's only visual pathway), on the conv64 front end (a small convolutional stem on
 # two 64x64 cameras), with DrQ-style random shifts. scripts/train_default.sh runs collect, train and evaluate.
