@@ -6,6 +6,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 checkpoint=$1 records=$2.jsonl out=$3
+command -v ffmpeg > /dev/null || { echo "$0 needs ffmpeg (apt-get install ffmpeg)" >&2; exit 1; }
 mkdir -p "$out"
 # ids: the first two successes and the first two failures of each suite, in id order
 ids=$(python3 - "$records" <<'PY'
