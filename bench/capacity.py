@@ -13,7 +13,9 @@ p99 and the spread (min-max) it came from.
 --server-cpus and --load-cpus pin the server and the load generator to disjoint cores (sched_setaffinity), so
 that the robots' own work on the same host cannot take the server's core.
 Every probe records p50/p99, the mean batch size, the server's CPU (cores busy over the probe, from
-/proc/PID/stat) and its resident memory (VmRSS after the probe, VmHWM the peak so far).
+/proc/PID/stat) and its resident memory (VmRSS after the probe, VmHWM the peak so far), and where the slowest 1%
+of requests spent their time (lit-load's p99_tail): in the server's queue, in the engine (their batch's
+preprocessing and forward pass), or elsewhere (transport both ways and the hand-offs in client and server).
 
   bench/capacity.py --checkpoint models/default.safetensors [--robots 64] [--p99-ms 50] [--json out.json]
 
@@ -117,12 +119,14 @@ def main():
         r = json.load(open(out))[0]
         return {"requests": r["requests"], "not_ok": r["requests"] - r["status"]["OK"],
                 "throughput_rps": r["throughput_rps"], "p50_ms": r["p50_ms"], "p99_ms": r["p99_ms"],
-                "mean_batch_size": r["mean_batch_size"], "server_cpu_cores": cpu, **memory_mib(server.pid)}
+                "mean_batch_size": r["mean_batch_size"], "server_cpu_cores": cpu, **memory_mib(server.pid),
+                **{f"tail_{k}": r["p99_tail"][k] for k in ("queue_ms", "engine_ms", "other_ms", "batch_size")}}
 
     def probe(rate):
         runs = [probe_once(rate) for _ in range(a.repeats)]
         med = {k: statistics.median(run[k] for run in runs)
-               for k in ("throughput_rps", "p50_ms", "p99_ms", "mean_batch_size", "server_cpu_cores")}
+               for k in ("throughput_rps", "p50_ms", "p99_ms", "mean_batch_size", "server_cpu_cores",
+                         "tail_queue_ms", "tail_engine_ms", "tail_other_ms", "tail_batch_size")}
         not_ok = sum(run["not_ok"] for run in runs)
         ok = not_ok == 0 and med["throughput_rps"] >= 0.95 * rate and med["p99_ms"] < a.p99_ms
         p99s = [run["p99_ms"] for run in runs]
@@ -132,7 +136,8 @@ def main():
         probes.append(row)
         spread = f" ({min(p99s):.1f}-{max(p99s):.1f})" if a.repeats > 1 else ""
         print(f"| {label} | {rate:g} | {'yes' if ok else 'no'} | {med['throughput_rps']:.1f} | {med['p50_ms']:.2f} | "
-              f"{med['p99_ms']:.2f}{spread} | {med['mean_batch_size']:.2f} | {med['server_cpu_cores']:.2f} | "
+              f"{med['p99_ms']:.2f}{spread} | {med['tail_queue_ms']:.1f} / {med['tail_engine_ms']:.1f} / "
+              f"{med['tail_other_ms']:.1f} ({med['tail_batch_size']:.1f}) | {med['mean_batch_size']:.2f} | {med['server_cpu_cores']:.2f} | "
               f"{row['VmRSS']:.1f} | {row['VmHWM']:.1f} | {not_ok} |", flush=True)
         return ok
 
@@ -142,9 +147,9 @@ def main():
         print(f"# {label}: {a.robots} robots ({'a participant each' if a.participant_per_robot else 'one participant'}),"
               f" {a.vendor}, p99 bound {a.p99_ms:g} ms, {a.repeats} x {a.duration_s:g} s per rate after"
               f" {a.warmup_s:g} s{pins}; medians over the repeats")
-        print("| checkpoint | offered req/s | sustained | achieved req/s | p50 ms | p99 ms (min-max) | mean batch | server CPU "
-              "(cores) | RSS MiB | peak RSS MiB | not OK |")
-        print("|---|---|---|---|---|---|---|---|---|---|---|")
+        print("| checkpoint | offered req/s | sustained | achieved req/s | p50 ms | p99 ms (min-max) | slowest 1%: queue / "
+              "engine / other ms (batch) | mean batch | server CPU (cores) | RSS MiB | peak RSS MiB | not OK |")
+        print("|---|---|---|---|---|---|---|---|---|---|---|---|")
         good, bad, rate = 0.0, None, a.start_rate
         while rate <= a.max_rate:
             if not probe(rate):

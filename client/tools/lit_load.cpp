@@ -78,6 +78,16 @@ nlohmann::json summarize(const Step& s) {
         queue += x.queue_ms, engine += x.engine_ms, batch += x.batch_size;
     }
     const double n = double(lat.size());
+    // where the slowest 1% spent their time: waiting in the server's queue, in the engine (their batch's
+    // preprocessing and forward pass), or elsewhere (transport both ways, the hand-offs inside client and server)
+    const double p99 = pct(lat, 0.99);
+    double tail_n = 0, tail_queue = 0, tail_engine = 0, tail_other = 0, tail_batch = 0;
+    for (const auto& x : s.samples)
+        if (x.status == lit::msg::OK && x.latency_ms >= p99) {
+            ++tail_n, tail_queue += x.queue_ms, tail_engine += x.engine_ms, tail_batch += x.batch_size;
+            tail_other += x.latency_ms - x.queue_ms - x.engine_ms;
+        }
+    const auto tail_mean = [&](double sum) { return tail_n ? sum / tail_n : 0.0; };
     nlohmann::json j = {{"mode", s.mode},
                         {"load", s.load},
                         {"seconds", s.seconds},
@@ -87,12 +97,17 @@ nlohmann::json summarize(const Step& s) {
                         {"p50_ms", pct(lat, 0.50)},
                         {"p90_ms", pct(lat, 0.90)},
                         {"p95_ms", pct(lat, 0.95)},
-                        {"p99_ms", pct(lat, 0.99)},
+                        {"p99_ms", p99},
                         {"mean_ms", n ? std::accumulate(lat.begin(), lat.end(), 0.0) / n : 0.0},
                         {"server_queue_ms", n ? queue / n : 0.0},
                         {"engine_ms", n ? engine / n : 0.0},
                         {"outside_engine_p50_ms", pct(outside, 0.50)},
                         {"mean_batch_size", n ? batch / n : 0.0},
+                        {"p99_tail", {{"requests", tail_n},
+                                      {"queue_ms", tail_mean(tail_queue)},
+                                      {"engine_ms", tail_mean(tail_engine)},
+                                      {"other_ms", tail_mean(tail_other)},
+                                      {"batch_size", tail_mean(tail_batch)}}},
                         {"no_reply", no_reply},
                         {"versions", versions},   // OK replies per model@version
                         {"servers", servers}};    // replies (any status) per server id

@@ -495,6 +495,17 @@ TEST(Tools, LitLoadLitClientAndLitAdminAgainstAServer) {
         EXPECT_GT(s["p99_ms"].get<double>(), 0.0);
         EXPECT_GE(s["p99_ms"].get<double>(), s["p50_ms"].get<double>());
         EXPECT_EQ(s["versions"], nlohmann::json({{"tiny@" + repo.version, 20}}));  // who answered, per version
+        // the slowest 1% (of 20: the slowest one, or the few tied with it) split into queue, engine and the rest;
+        // the parts add up to their mean latency, which is at least the p99
+        const auto& tail = s["p99_tail"];
+        EXPECT_GE(tail["requests"].get<double>(), 1.0);
+        EXPECT_GE(tail["queue_ms"].get<double>(), 0.0);
+        EXPECT_GT(tail["engine_ms"].get<double>(), 0.0);
+        EXPECT_GE(tail["batch_size"].get<double>(), 1.0);
+        const double tail_latency =
+            tail["queue_ms"].get<double>() + tail["engine_ms"].get<double>() + tail["other_ms"].get<double>();
+        EXPECT_GE(tail_latency, s["p99_ms"].get<double>() - 1e-9);
+        EXPECT_GT(tail_latency, s["mean_ms"].get<double>());
     }
     std::ifstream in(csv);
     std::string header, line;
