@@ -4,7 +4,8 @@ find_library(OPENBLAS_LIBRARY NAMES openblas REQUIRED)
 find_path(OPENBLAS_INCLUDE_DIR cblas.h PATH_SUFFIXES x86_64-linux-gnu/openblas-pthread openblas REQUIRED)
 
 add_executable(bench_engine bench_engine.cpp)
-target_include_directories(bench_engine PRIVATE ${OPENBLAS_INCLUDE_DIR})
+# models/src: the engine's attention kernel (layers.h), timed on its own beside batched products
+target_include_directories(bench_engine PRIVATE ${OPENBLAS_INCLUDE_DIR} ${PROJECT_SOURCE_DIR}/models/src)
 target_link_libraries(bench_engine PRIVATE lit_engine benchmark::benchmark ${OPENBLAS_LIBRARY})
 find_package(dnnl CONFIG QUIET)  # libdnnl-dev: the bf16 products of issue 12, measured beside Eigen
 if(dnnl_FOUND)

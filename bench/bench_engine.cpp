@@ -3,8 +3,11 @@
 // at the same batch, and (built with the trainer) the same
 // checkpoint through LibTorch, the trainer's model under NoGradGuard with as many threads as the engine, all in
 // the same process, so ratios are fair. LIT_BENCH_CONFIG picks another model yaml, LIT_BENCH_CHECKPOINT a trained
-// checkpoint instead of random weights, LIT_BENCH_PRECISION=bf16 the engine's bf16 products.
+// checkpoint instead of random weights, LIT_BENCH_PRECISION=bf16 the engine's bf16 products. BM_Attention times
+// the engine's attention of one forward pass per part of the model, beside (with oneDNN) the same attention as
+// batched products over all requests and heads (issue 12's lever).
 //   build/bench/bench_engine --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
+#include "layers.h"
 #include "lit/policy.h"
 
 #ifdef LIT_BENCH_TORCH
@@ -22,6 +25,7 @@
 
 #include <sys/resource.h>
 
+#include <cmath>
 #include <filesystem>
 #include <random>
 
@@ -157,6 +161,141 @@ template <bool Bf16> void BM_DnnlGemm(benchmark::State& state) {
 }
 #endif
 
+// ---- attention: the engine's per-(request, head) products against batched ones ----
+
+// the attention calls of one forward pass, per part of the model: nq queries over nk keys per request, `calls` times
+struct AttentionCall {
+    int nq, nk, calls;
+    bool self;  // queries, keys and values from one (rows, 3d) projection, as the self-attentions have them
+};
+enum class Part { backbone, interface, expert };
+
+std::vector<AttentionCall> attention_calls(const lit::ModelConfig& c, Part part) {
+    const int T = instruction_tokens + 1, V = c.uses_images() ? c.visual_tokens() : 0, L = c.n_layers;
+    const int K = c.n_latents, H = c.horizon, N = c.flow_steps;
+    switch (part) {
+        case Part::backbone: return {{T + V, T + V, L, true}};
+        case Part::interface: return {{K, K, L, true}, {K, T, L, false}, {K, V, L, false}};
+        case Part::expert: return {{H, H, N * L, true}, {H, K, N * L, false}};  // `lit` conditioning: C_l = Z_l
+    }
+    return {};
+}
+
+// one attention call's operands for B requests, laid out as the engine has them
+struct AttentionOperands {
+    lit::RowMat qkv, kv, out;
+    lit::Segments q_seg, kv_seg;
+    AttentionOperands(const AttentionCall& a, int B, int d)
+        : qkv(lit::RowMat::Random(int64_t(B) * a.nq, 3 * d)), kv(lit::RowMat::Random(int64_t(B) * a.nk, 2 * d)),
+          out(int64_t(B) * a.nq, d) {
+        for (int b = 0; b < B; ++b) q_seg.add(a.nq), kv_seg.add(a.nk);
+    }
+    // where keys and values sit: beside the queries for self-attention, in kv otherwise
+    const float* keys(const AttentionCall& a, int d) const { return a.self ? qkv.data() + d : kv.data(); }
+    const float* values(const AttentionCall& a, int d) const { return a.self ? qkv.data() + 2 * d : kv.data() + d; }
+    int64_t kv_stride(const AttentionCall& a, int d) const { return a.self ? 3 * d : 2 * d; }
+};
+
+double attention_flops(const std::vector<AttentionCall>& calls, int B, int d) {
+    double f = 0;
+    for (const auto& a : calls) f += a.calls * 4.0 * B * a.nq * a.nk * d;  // scores + weighted sum
+    return f;
+}
+
+// state.range(0): the part (0 backbone, 1 interface, 2 expert), range(1): the batch
+void BM_Attention(benchmark::State& state) {
+    auto& f = fixture();
+    const auto& c = f.policy->config();
+    const int d = c.d_model, B = int(state.range(1));
+    const auto calls = attention_calls(c, Part(state.range(0)));
+    std::vector<AttentionOperands> ops;
+    for (const auto& a : calls) ops.emplace_back(a, B, d);
+    for (auto _ : state) {
+        for (size_t i = 0; i < calls.size(); ++i) {
+            const auto& a = calls[i];
+            auto& o = ops[i];
+            const auto q = o.qkv.leftCols(d);
+            const lit::Segments& kv_seg = a.self ? o.q_seg : o.kv_seg;
+            for (int n = 0; n < a.calls; ++n) {
+                if (a.self) lit::attention(q, o.q_seg, o.qkv.middleCols(d, d), o.qkv.rightCols(d), kv_seg, c.n_heads, o.out);
+                else lit::attention(q, o.q_seg, o.kv.leftCols(d), o.kv.rightCols(d), kv_seg, c.n_heads, o.out);
+            }
+        }
+        benchmark::DoNotOptimize(ops.back().out.data());
+    }
+    state.counters["GFLOPs"] =
+        benchmark::Counter(attention_flops(calls, B, d) * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
+}
+
+#ifdef LIT_BENCH_DNNL
+// the same attention as two batched oneDNN matmuls over (request, head) with strided views of the engine's
+// operands, the 1/sqrt(hd) scale folded into the first, and the engine's softmax between them
+void BM_DnnlAttention(benchmark::State& state) {
+    using dt = dnnl::memory::data_type;
+    using dims = dnnl::memory::dims;
+    auto& f = fixture();
+    const auto& c = f.policy->config();
+    const int d = c.d_model, B = int(state.range(1));
+    const int64_t heads = c.n_heads, hd = d / c.n_heads;
+    const auto calls = attention_calls(c, Part(state.range(0)));
+    dnnl::engine engine(dnnl::engine::kind::cpu, 0);
+    dnnl::stream stream(engine);
+    struct Batched {
+        dnnl::matmul scores, weighted;
+        dnnl::memory q, k, s, v, o;
+        lit::RowMat s_rows;
+    };
+    std::vector<AttentionOperands> ops;
+    std::vector<Batched> batched;
+    double max_error = 0;
+    for (const auto& a : calls) {
+        auto& o = ops.emplace_back(a, B, d);
+        const int64_t nq = a.nq, nk = a.nk, ldq = 3 * d, ldk = o.kv_stride(a, d);
+        // (B, heads, rows, hd) views: request b's rows start at b rows * ld, head h at column h hd
+        const dnnl::memory::desc qd({B, heads, nq, hd}, dt::f32, dims{nq * ldq, hd, ldq, 1});
+        const dnnl::memory::desc kd({B, heads, hd, nk}, dt::f32, dims{nk * ldk, hd, 1, ldk});  // K^T
+        const dnnl::memory::desc sd({B, heads, nq, nk}, dt::f32, dims{heads * nq * nk, nq * nk, nk, 1});
+        const dnnl::memory::desc vd({B, heads, nk, hd}, dt::f32, dims{nk * ldk, hd, ldk, 1});
+        const dnnl::memory::desc od({B, heads, nq, hd}, dt::f32, dims{nq * d, hd, d, 1});
+        dnnl::primitive_attr scaled;
+        scaled.set_output_scales(0, {1.0f / std::sqrt(float(hd))});
+        const dnnl::matmul::primitive_desc scores_pd(dnnl::matmul::desc(qd, kd, sd), scaled, engine);
+        Batched p{dnnl::matmul(scores_pd), dnnl::matmul({dnnl::matmul::desc(sd, vd, od), engine}), {}, {}, {}, {}, {},
+                  lit::RowMat(B * heads * nq, nk)};
+        p.q = dnnl::memory(qd, engine, o.qkv.data());
+        p.k = dnnl::memory(kd, engine, const_cast<float*>(o.keys(a, d)));
+        p.s = dnnl::memory(sd, engine, p.s_rows.data());
+        p.v = dnnl::memory(vd, engine, const_cast<float*>(o.values(a, d)));
+        p.o = dnnl::memory(od, engine, o.out.data());
+        // checked once against the engine's attention on the same operands
+        p.scores.execute(stream, {{DNNL_ARG_SRC, p.q}, {DNNL_ARG_WEIGHTS, p.k}, {DNNL_ARG_DST, p.s}});
+        lit::softmax_rows(p.s_rows);
+        p.weighted.execute(stream, {{DNNL_ARG_SRC, p.s}, {DNNL_ARG_WEIGHTS, p.v}, {DNNL_ARG_DST, p.o}});
+        stream.wait();
+        lit::RowMat reference(o.out.rows(), d);
+        if (a.self) lit::attention(o.qkv.leftCols(d), o.q_seg, o.qkv.middleCols(d, d), o.qkv.rightCols(d), o.q_seg, c.n_heads, reference);
+        else lit::attention(o.qkv.leftCols(d), o.q_seg, o.kv.leftCols(d), o.kv.rightCols(d), o.kv_seg, c.n_heads, reference);
+        max_error = std::max(max_error, double((reference - o.out).cwiseAbs().maxCoeff()));
+        state.SetLabel(scores_pd.impl_info_str());
+        batched.push_back(std::move(p));
+    }
+    for (auto _ : state) {
+        for (size_t i = 0; i < calls.size(); ++i)
+            for (int n = 0; n < calls[i].calls; ++n) {
+                auto& p = batched[i];
+                p.scores.execute(stream, {{DNNL_ARG_SRC, p.q}, {DNNL_ARG_WEIGHTS, p.k}, {DNNL_ARG_DST, p.s}});
+                lit::softmax_rows(p.s_rows);
+                p.weighted.execute(stream, {{DNNL_ARG_SRC, p.s}, {DNNL_ARG_WEIGHTS, p.v}, {DNNL_ARG_DST, p.o}});
+            }
+        stream.wait();
+        benchmark::DoNotOptimize(ops.back().out.data());
+    }
+    state.counters["max_abs_diff"] = max_error;  // against the engine's attention
+    state.counters["GFLOPs"] =
+        benchmark::Counter(attention_flops(calls, B, d) * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
+}
+#endif
+
 #ifdef LIT_BENCH_TORCH
 // the same checkpoint through LibTorch: the trainer's model (models/train/model.h) with the checkpoint's tensors,
 // sampled under NoGradGuard (TorchPolicy::sample: encode once, N Euler steps) on a batch already in model units.
@@ -193,7 +332,9 @@ void BM_LibTorch(benchmark::State& state) {
 BENCHMARK(BM_EigenGemm)->Arg(1)->Arg(4)->Arg(8)->Arg(16)->Arg(64)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_Engine)->Arg(1)->Arg(4)->Arg(8)->Arg(16)->Arg(64)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_Sgemm)->Arg(1)->Arg(4)->Arg(8)->Arg(16)->Arg(64)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_Attention)->ArgsProduct({{0, 1, 2}, {1, 8, 64}})->Unit(benchmark::kMillisecond)->UseRealTime();
 #ifdef LIT_BENCH_DNNL
+BENCHMARK(BM_DnnlAttention)->ArgsProduct({{0, 1, 2}, {1, 8, 64}})->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_DnnlGemm<false>)->Arg(1)->Arg(8)->Arg(64)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_DnnlGemm<true>)->Arg(1)->Arg(8)->Arg(64)->Unit(benchmark::kMillisecond)->UseRealTime();
 #endif

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# issue 12: capacity with --repeats 3, fp32 vs bf16, pinned vs unpinned (docs/eval/capacity/protocol_2026-12-21.md)
+# issue 12: capacity with --repeats 3, fp32 vs bf16, pinned vs unpinned (docs/eval/capacity/protocol_2026-12-20_repeats.md)
 set -uo pipefail
 cd /work/main
 out=runs/capacity_repeats
