@@ -22,9 +22,11 @@ batching:                     # Triton's dynamic batcher semantics
   max_batch_size: 16
   max_queue_delay_us: 100     # a lone request waits this long for company; under load batches form anyway
   max_queue_size: 256         # BUSY beyond this many waiting for a batch (and as many waiting to be prepared)
-  instances: 1                # batch worker threads; the engine already uses every core in one batch
-  engine_threads: auto        # OpenMP threads per batch: auto = the cores other processes leave free (re-measured
-                              # every second); a count fixes it, as OMP_NUM_THREADS does
+  instances: 1                # batch worker threads, each running its batch on engine_threads
+  engine_threads: 1           # OpenMP threads per batch. One: the shipped policy's batches below 16 are faster on
+                              # one thread (16 within 6%), and beside robots on the same host `auto` (the cores others
+                              # leave free, re-measured every second) halved its capacity (docs/performance.md,
+                              # "Precision and pinning"). Raise it for bigger models or batches on a host of its own.
 preparing:                    # decoding, resizing, tokenising, before a request joins the batch queue
   threads: 2                  # the clients are served round-robin, one request of a client at a time, so one
                               # client's slow-to-decode flood holds one thread and the others get the rest

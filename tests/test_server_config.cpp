@@ -340,6 +340,7 @@ TEST_F(ServerConfig, TheShippedConfigsLoad) {
     EXPECT_EQ(o.batching.max_queue_size, 256u);
     EXPECT_EQ(o.preparing.threads, 2);
     EXPECT_EQ(o.preparing.max_per_client, 32u);
+    EXPECT_EQ(o.engine_threads, 1);  // not auto: docs/performance.md, "Precision and pinning"
 }
 
 }  // namespace
