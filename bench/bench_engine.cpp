@@ -196,6 +196,13 @@ struct AttentionOperands {
     int64_t kv_stride(const AttentionCall& a, int d) const { return a.self ? 3 * d : 2 * d; }
 };
 
+// the engine's attention of one call on its operands, into out
+void engine_attention(const AttentionCall& a, const AttentionOperands& o, int d, int heads, lit::MatRef out) {
+    const auto q = o.qkv.leftCols(d);
+    if (a.self) lit::attention(q, o.q_seg, o.qkv.middleCols(d, d), o.qkv.rightCols(d), o.q_seg, heads, out);
+    else lit::attention(q, o.q_seg, o.kv.leftCols(d), o.kv.rightCols(d), o.kv_seg, heads, out);
+}
+
 double attention_flops(const std::vector<AttentionCall>& calls, int B, int d) {
     double f = 0;
     for (const auto& a : calls) f += a.calls * 4.0 * B * a.nq * a.nk * d;  // scores + weighted sum
@@ -211,16 +218,8 @@ void BM_Attention(benchmark::State& state) {
     std::vector<AttentionOperands> ops;
     for (const auto& a : calls) ops.emplace_back(a, B, d);
     for (auto _ : state) {
-        for (size_t i = 0; i < calls.size(); ++i) {
-            const auto& a = calls[i];
-            auto& o = ops[i];
-            const auto q = o.qkv.leftCols(d);
-            const lit::Segments& kv_seg = a.self ? o.q_seg : o.kv_seg;
-            for (int n = 0; n < a.calls; ++n) {
-                if (a.self) lit::attention(q, o.q_seg, o.qkv.middleCols(d, d), o.qkv.rightCols(d), kv_seg, c.n_heads, o.out);
-                else lit::attention(q, o.q_seg, o.kv.leftCols(d), o.kv.rightCols(d), kv_seg, c.n_heads, o.out);
-            }
-        }
+        for (size_t i = 0; i < calls.size(); ++i)
+            for (int n = 0; n < calls[i].calls; ++n) engine_attention(calls[i], ops[i], d, c.n_heads, ops[i].out);
         benchmark::DoNotOptimize(ops.back().out.data());
     }
     state.counters["GFLOPs"] =
@@ -273,8 +272,7 @@ void BM_DnnlAttention(benchmark::State& state) {
         p.weighted.execute(stream, {{DNNL_ARG_SRC, p.s}, {DNNL_ARG_WEIGHTS, p.v}, {DNNL_ARG_DST, p.o}});
         stream.wait();
         lit::RowMat reference(o.out.rows(), d);
-        if (a.self) lit::attention(o.qkv.leftCols(d), o.q_seg, o.qkv.middleCols(d, d), o.qkv.rightCols(d), o.q_seg, c.n_heads, reference);
-        else lit::attention(o.qkv.leftCols(d), o.q_seg, o.kv.leftCols(d), o.kv.rightCols(d), o.kv_seg, c.n_heads, reference);
+        engine_attention(a, o, d, c.n_heads, reference);
         max_error = std::max(max_error, double((reference - o.out).cwiseAbs().maxCoeff()));
         state.SetLabel(scores_pd.impl_info_str());
         batched.push_back(std::move(p));

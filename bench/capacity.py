@@ -65,6 +65,10 @@ def pinned(cpus):
     return None if cpus is None else (lambda: os.sched_setaffinity(0, cpus))
 
 
+# lit-load's p99_tail: the slowest 1%'s mean time in the server's queue, in the engine, elsewhere, and their batch
+TAIL_PARTS = ("queue_ms", "engine_ms", "other_ms", "batch_size")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--checkpoint", required=True)
@@ -120,13 +124,13 @@ def main():
         return {"requests": r["requests"], "not_ok": r["requests"] - r["status"]["OK"],
                 "throughput_rps": r["throughput_rps"], "p50_ms": r["p50_ms"], "p99_ms": r["p99_ms"],
                 "mean_batch_size": r["mean_batch_size"], "server_cpu_cores": cpu, **memory_mib(server.pid),
-                **{f"tail_{k}": r["p99_tail"][k] for k in ("queue_ms", "engine_ms", "other_ms", "batch_size")}}
+                **{f"tail_{part}": r["p99_tail"][part] for part in TAIL_PARTS}}
 
     def probe(rate):
         runs = [probe_once(rate) for _ in range(a.repeats)]
         med = {k: statistics.median(run[k] for run in runs)
                for k in ("throughput_rps", "p50_ms", "p99_ms", "mean_batch_size", "server_cpu_cores",
-                         "tail_queue_ms", "tail_engine_ms", "tail_other_ms", "tail_batch_size")}
+                         *(f"tail_{part}" for part in TAIL_PARTS))}
         not_ok = sum(run["not_ok"] for run in runs)
         ok = not_ok == 0 and med["throughput_rps"] >= 0.95 * rate and med["p99_ms"] < a.p99_ms
         p99s = [run["p99_ms"] for run in runs]
