@@ -3,6 +3,7 @@
 #include "distributed.h"
 #include "model.h"
 #include "precision.h"
+#include "probe.h"
 #include "synthetic.h"
 #include "trainer.h"
 
@@ -634,6 +635,53 @@ TEST(TrainRun, Stage1FreezesTheBackboneAndNeedsNoImages) {
     EXPECT_EQ(ck.tensors().count("goal_encoder.fc3.weight"), 1u);
     // the full lit run needs the cameras for Stage 2 and says so
     EXPECT_THROW(run_training(tiny_variant("lit", 9), quiet(files, dir / "run2")), Error);
+}
+
+TEST(TrainRun, Stage1LearnsTheChunkFromTheGoalAndCannotWithoutIt) {
+    // synthetic reaching (synthetic.h): each demo drives towards its own random target, which no state, word or
+    // (here absent) image shows. Given s_t and g = s_{t+H}, the chunk is determined (the hand closes a fixed
+    // fraction of the way per step, so g fixes the target); without g it is not. LIT's Stage 1 must fit it nearly
+    // exactly; the goal-free LA4VLA Stage 1, trained the same way, must not; and the goal-conditioned model must
+    // lose its fit when g is withheld at probe time.
+    TempDir dir;
+    auto reach_files = [&](const std::string& name, uint64_t seed) {
+        SyntheticSpec s;
+        s.demos = 64, s.steps = 16, s.seed = seed, s.omit = {"obs/agentview_rgb", "obs/eye_in_hand_rgb"};
+        write_synthetic_libero(dir / name, s);
+        return std::vector<std::string>{dir / name};
+    };
+    const auto train_files = reach_files("train.hdf5", 11), heldout_files = reach_files("heldout.hdf5", 9011);
+    auto stage1 = [&](const std::string& variant) {
+        TrainConfig cfg = tiny_variant(variant, 800);
+        cfg.stages.resize(1), cfg.stages[0].fraction = 1.0;
+        cfg.lr = 3e-3, cfg.warmup_steps = 40, cfg.batch_size = 32, cfg.log_every = 100;
+        const TrainResult r = run_training(cfg, quiet(train_files, dir / variant));
+        return r.stage_checkpoints.at(0);
+    };
+    const std::string lit = stage1("lit"), la4vla = stage1("la4vla");
+    auto probe = [&](const std::string& ckpt, ProbeGoal goal) {
+        LoadedPolicy p = load_torch_policy(ckpt);
+        Dataset d = Dataset::load(heldout_files, {}, p.policy->c, false);
+        d.set_vocabulary(p.vocabulary);
+        ProbeOptions o;
+        o.samples = 512, o.goal = goal;
+        return probe_policy(p.policy, d, p.norm, o);
+    };
+    const ProbeResult with_goal = probe(lit, ProbeGoal::given), withheld = probe(lit, ProbeGoal::withheld);
+    const ProbeResult goal_free = probe(la4vla, ProbeGoal::given);
+    for (const auto* r : {&with_goal, &withheld, &goal_free})
+        std::printf("held-out: flow loss %.4f (tau bands %.4f %.4f %.4f %.4f), sampled chunk mse %.4f (x %.4f y %.4f z %.4f grip %.4f)\n",
+                    r->flow_loss_mean, r->flow_loss_by_tau[0], r->flow_loss_by_tau[1], r->flow_loss_by_tau[2],
+                    r->flow_loss_by_tau[3], r->chunk_mse_mean, r->chunk_mse[0], r->chunk_mse[1], r->chunk_mse[2], r->chunk_mse[6]);
+    // x, y, z carry the target; the goal-free model can only guess them
+    for (int a = 0; a < 3; ++a) {
+        EXPECT_LT(with_goal.chunk_mse[size_t(a)], 0.2 * goal_free.chunk_mse[size_t(a)]) << "dimension " << a;
+        EXPECT_LT(with_goal.chunk_mse[size_t(a)], 0.2 * withheld.chunk_mse[size_t(a)]) << "dimension " << a;
+    }
+    EXPECT_LT(with_goal.chunk_mse_mean, 0.1);
+    // the flow loss falls with g too, but not to zero: its tau -> 1 band magnifies what error is left
+    EXPECT_LT(with_goal.flow_loss_mean, 0.8 * goal_free.flow_loss_mean);
+    EXPECT_GT(with_goal.flow_loss_by_tau[3], 2 * with_goal.flow_loss_by_tau[0]);
 }
 
 TEST(TrainRun, Stage2StartsFromTheStage1Expert) {

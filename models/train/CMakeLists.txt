@@ -12,6 +12,7 @@ add_library(lit_train
   pretrain.cpp
   report.cpp
   distributed.cpp
+  probe.cpp
 )
 target_include_directories(lit_train PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})  # the engine only through its public headers
 target_link_libraries(lit_train

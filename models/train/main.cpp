@@ -3,7 +3,9 @@
 //   lit-train train --config configs/train/lit.yaml --data task1.hdf5 task2.hdf5 --out runs/lit
 //   lit-train train --config configs/train/lit.yaml --data ... --out runs/lit --resume
 //   lit-train synth --out demo.hdf5 --demos 20 --steps 40
+//   lit-train probe --checkpoint runs/lit/stage1.safetensors --data task1.hdf5 task2.hdf5 --json probe.json
 #include "pretrain.h"
+#include "probe.h"
 #include "synthetic.h"
 #include "trainer.h"
 
@@ -15,6 +17,7 @@
 #include <csignal>
 #include <cstdlib>
 #include <exception>
+#include <fstream>
 #include <limits>
 #include <string>
 #include <vector>
@@ -158,6 +161,21 @@ int main(int argc, char** argv) {
     pre_cmd->add_flag("--resume", pre.resume, "continue the interrupted run in --out");
     pre_cmd->add_flag("--no-progress", pre_quiet, "no log line per logged step on stderr");
 
+    auto* probe_cmd = app.add_subcommand("probe", "per-dimension flow loss and sampled-chunk error of a checkpoint on fixed draws");
+    std::string probe_ckpt, probe_json;
+    std::vector<std::string> probe_data;
+    lit::train::ProbeOptions probe;
+    bool probe_withhold = false;
+    int probe_threads = 0;
+    probe_cmd->add_option("--checkpoint", probe_ckpt, "policy checkpoint of any stage (stage1.safetensors keeps its goal encoder)")
+        ->required()->check(CLI::ExistingFile);
+    probe_cmd->add_option("--data", probe_data, "HDF5 demonstrations, one file per task")->required()->check(CLI::ExistingFile);
+    probe_cmd->add_option("--samples", probe.samples, "samples drawn (fixed by --seed)")->capture_default_str();
+    probe_cmd->add_option("--seed", probe.seed, "seed of the samples, tau, eps and the sampler's noise")->capture_default_str();
+    probe_cmd->add_flag("--withhold-goal", probe_withhold, "replace g by the mean state (a goal-conditioned policy only)");
+    probe_cmd->add_option("--json", probe_json, "write the result here (else stdout)");
+    probe_cmd->add_option("--threads", probe_threads, "intra-op threads (0: one per core)");
+
     LIT_CLI_PARSE(app, argc, argv);
     try {
         if (*pre_cmd) {
@@ -174,6 +192,21 @@ int main(int argc, char** argv) {
             const auto r = lit::train::run_pretraining(cfg, pre_train, pre_heldout, pre);
             if (r.stopped) return 130;
             spdlog::info("pretrained backbone: {}; held out: {}", r.checkpoint, r.report["heldout"].dump());
+            return 0;
+        }
+        if (*probe_cmd) {
+            if (probe_threads > 0) at::set_num_threads(probe_threads);
+            auto loaded = lit::train::load_torch_policy(probe_ckpt);
+            if (probe_withhold && !loaded.policy->goal_encoder)
+                throw lit::Error("--withhold-goal: " + probe_ckpt + " has no goal encoder (not a Stage-1 checkpoint)");
+            probe.goal = probe_withhold ? lit::train::ProbeGoal::withheld : lit::train::ProbeGoal::given;
+            lit::train::Dataset data = lit::train::Dataset::load(probe_data, {}, loaded.policy->c, loaded.policy->c.uses_images());
+            data.set_vocabulary(loaded.vocabulary);
+            const auto r = lit::train::probe_policy(loaded.policy, data, loaded.norm, probe);
+            nlohmann::json j = r.to_json();
+            j["checkpoint"] = probe_ckpt, j["goal"] = probe_withhold ? "withheld" : "given", j["seed"] = probe.seed;
+            if (probe_json.empty()) std::printf("%s\n", j.dump(1).c_str());
+            else std::ofstream(probe_json) << j.dump(1) << "\n";
             return 0;
         }
         if (*synth_cmd) {
