@@ -42,6 +42,7 @@ Metrics::Metrics()
       preprocess_s_(P::BuildHistogram().Name("lit_preprocess_duration_seconds").Help("Decoding, resizing and tokenising of one request").Register(*registry_)),
       inference_s_(P::BuildHistogram().Name("lit_inference_duration_seconds").Help("Forward pass of the request's batch").Register(*registry_)),
       batch_size_(P::BuildHistogram().Name("lit_batch_size").Help("Requests per engine pass").Register(*registry_)),
+      non_finite_(P::BuildCounter().Name("lit_non_finite_chunks_total").Help("Computed chunks with a NaN or infinite value, answered INTERNAL instead of OK").Register(*registry_)),
       queue_depth_(P::BuildGauge().Name("lit_queue_depth").Help("Requests waiting for a batch").Register(*registry_)),
       in_flight_(P::BuildGauge().Name("lit_in_flight").Help("Requests in a batch being computed").Register(*registry_)),
       loads_(P::BuildCounter().Name("lit_model_loads_total").Help("Checkpoints loaded, swaps included").Register(*registry_)),
@@ -67,6 +68,8 @@ void Metrics::computed(const std::string& model, double queue_s, double preproce
 void Metrics::batch(const std::string& model, size_t size) {
     batch_size_.Add({{"model", model}}, batch_buckets()).Observe(double(size));
 }
+
+void Metrics::non_finite(const std::string& model) { non_finite_.Add({{"model", model}}).Increment(); }
 
 void Metrics::loaded(const std::string& model, const std::string& version, bool swap) {
     loads_.Add({{"model", model}}).Increment();

@@ -1,13 +1,16 @@
 // metrics.h - what lit-server tells Prometheus, in Triton's vocabulary where it fits, kept by prometheus-cpp.
 //
-//   lit_requests_total{model, version, status}       replies written, by the model asked for, the version that
-//                                                     answered ("" when none did) and the status; openpi frames
-//                                                     refused before decoding count as INVALID_ARGUMENT
+//   lit_requests_total{model, version, status}       replies written, by the model that answered or was asked
+//                                                     for ("unknown" when the name is none served: a client's
+//                                                     names never become label sets), the version that answered
+//                                                     ("" when none did) and the status; openpi frames refused
+//                                                     before decoding count as INVALID_ARGUMENT
 //   lit_request_duration_seconds{model}              arrival -> reply written, every reply
 //   lit_queue_duration_seconds{model}                waiting to be prepared and for its batch, computed requests
 //   lit_preprocess_duration_seconds{model}           decoding, resizing, tokenising of one request
 //   lit_inference_duration_seconds{model}            the forward pass of the request's batch
 //   lit_batch_size{model}                            requests per engine pass (a histogram)
+//   lit_non_finite_chunks_total{model}               chunks with a NaN or infinite value, answered INTERNAL, not OK
 //   lit_queue_depth, lit_in_flight                   requests waiting (to be prepared or for a batch), and being
 //                                                     computed, at the scrape
 //   lit_model_loads_total{model}, lit_model_swaps_total{model}, lit_model_load_failures_total{model}
@@ -41,6 +44,8 @@ public:
     // one computed request of a batch of `batch_size`
     void computed(const std::string& model, double queue_s, double preprocess_s, double inference_s);
     void batch(const std::string& model, size_t size);
+    // a computed chunk with a NaN or infinite value, answered INTERNAL instead of OK
+    void non_finite(const std::string& model);
     // a checkpoint loaded as `model` (a swap when the model already served another version), or refused
     void loaded(const std::string& model, const std::string& version, bool swap);
     void load_failed(const std::string& model);
@@ -58,6 +63,7 @@ private:
     prometheus::Family<prometheus::Histogram>& preprocess_s_;
     prometheus::Family<prometheus::Histogram>& inference_s_;
     prometheus::Family<prometheus::Histogram>& batch_size_;
+    prometheus::Family<prometheus::Counter>& non_finite_;
     prometheus::Family<prometheus::Gauge>& queue_depth_;
     prometheus::Family<prometheus::Gauge>& in_flight_;
     prometheus::Family<prometheus::Counter>& loads_;

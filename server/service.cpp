@@ -7,6 +7,8 @@
 #include <spdlog/spdlog.h>
 #include <unistd.h>
 
+#include <cmath>
+
 namespace lit::server {
 
 namespace {
@@ -23,6 +25,15 @@ std::string default_server_id() {
     char host[256] = {};
     gethostname(host, sizeof host - 1);
     return std::string(host) + "-" + std::to_string(getpid());
+}
+
+// "" when every number of the chunk is finite; else which one is not, for the INTERNAL reply that replaces it
+std::string non_finite_value(const ActionChunk& c) {
+    for (const auto& [what, values] : {std::pair{"actions", &c.actions}, std::pair{"goal_pose", &c.goal_pose}})
+        for (size_t i = 0; i < values->size(); ++i)
+            if (!std::isfinite((*values)[i]))
+                return std::string(what) + "[" + std::to_string(i) + "] = " + std::to_string((*values)[i]);
+    return "";
 }
 
 std::string joined(const std::vector<std::string>& v) {
@@ -242,6 +253,15 @@ void Server::run_pass(const Model& model, std::vector<Queue::Item*>& items, Cloc
         const Queue::Item& item = *items[k];
         const msg::Request& rq = item.job.request;
         ActionChunk& res = results[k];
+        // a robot that trusts OK would execute it: this request alone is answered INTERNAL, its batch goes on
+        if (const std::string bad = res.ok() ? non_finite_value(res) : ""; !bad.empty()) {
+            metrics_.non_finite(model.name);
+            spdlog::error("model {} version {}: non-finite chunk for {}/{} ({}), answered INTERNAL", model.name,
+                          model.version, rq.client_id(), rq.request_id(), bad);
+            reply_error(rq, item.job.reply_to, msg::INTERNAL,
+                        "the model computed a non-finite chunk (" + bad + "); not sent as OK", item.arrival, model.name);
+            continue;
+        }
         msg::Reply r;
         r.client_id(rq.client_id());
         r.request_id(rq.request_id());

@@ -420,6 +420,12 @@ TEST_F(PolicyTest, BadObservationsAreRefusedPerRequest) {
         {"given twice", [](OwnedObs& o) { o.obs.images[1].camera = "agentview"; }},
         {"state has 7 values, expected 8", [](OwnedObs& o) { o.obs.state.pop_back(); }},
         {"state[2] is not finite", [](OwnedObs& o) { o.obs.state[2] = std::nanf(""); }},
+        // finite, but far beyond anything the checkpoint's statistics describe (identity here: mean 0, std 1):
+        // 3e38 overflowed inside the network and came back as NaN actions, 1e30 as a saturated chunk
+        {"state[2] = 3e+38 is 3e+38 standard deviations from the checkpoint's mean",
+         [](OwnedObs& o) { o.obs.state[2] = 3e38f; }},
+        {"state[5] = -1e+30", [](OwnedObs& o) { o.obs.state[5] = -1e30f; }},
+        {"state[0] = 20000", [](OwnedObs& o) { o.obs.state[0] = 2e4f; }},
         {"instruction is empty", [](OwnedObs& o) { o.obs.instruction = ""; }},
         {"instruction is empty", [](OwnedObs& o) { o.obs.instruction = " ?! "; }},
         {"needs 768 bytes, got 767", [](OwnedObs& o) { o.bytes[0].pop_back(); }},
@@ -493,6 +499,42 @@ TEST_F(PolicyTest, BadObservationsAreRefusedPerRequest) {
     const auto r = stage1->infer(o.obs);
     EXPECT_EQ(r.status, lit::Status::invalid_argument);
     EXPECT_NE(r.error.find("needs a goal pose"), std::string::npos);
+    o.obs.goal = std::vector<float>(8, 0.0f);
+    (*o.obs.goal)[7] = 1e38f;
+    EXPECT_NE(stage1->check(o.obs).find("goal[7] = 1e+38"), std::string::npos) << stage1->check(o.obs);
+}
+
+// the state bound is in the checkpoint's units: lit::max_state_deviations of its standard deviations around its
+// mean, so a state just inside is served (finite) and one just outside is refused
+TEST_F(PolicyTest, StateBoundFollowsTheCheckpointsStatistics) {
+    const std::string p = (dir_ / "n.safetensors").string(), q = (dir_ / "m.safetensors").string();
+    lit::write_random_checkpoint(p, tiny_config(), vocab, 5);
+    lit::Normalization norm;
+    norm.state_mean = std::vector<float>(8, 100.0f);
+    norm.state_std = std::vector<float>(8, 0.01f);
+    norm.action_mean = std::vector<float>(7, 0.0f);
+    norm.action_std = std::vector<float>(7, 1.0f);
+    {
+        const auto ck = lit::Checkpoint::open(p);
+        std::vector<lit::TensorData> t;
+        for (const auto& [n, v] : ck.tensors()) t.push_back({n, v.shape, {v.data, v.numel}});
+        auto meta = ck.metadata();
+        meta["normalization"] = lit::to_json(norm).dump();
+        lit::write_checkpoint(q, t, meta);
+    }
+    const auto policy = lit::Policy::load(q);
+    auto o = make_obs(2);
+    rebind(o);
+    const float reach = lit::max_state_deviations * 0.01f;  // in state units
+    o.obs.state.assign(8, 100.0f);
+    o.obs.state[3] = 100.0f + 0.99f * reach;
+    const auto inside = policy->infer(o.obs);
+    ASSERT_TRUE(inside.ok()) << inside.error;
+    for (float a : inside.actions) ASSERT_TRUE(std::isfinite(a));
+    o.obs.state[3] = 100.0f - 1.5f * reach;
+    const std::string outside = policy->check(o.obs);
+    EXPECT_NE(outside.find("state[3] = -50 is 15000 standard deviations"), std::string::npos) << outside;
+    EXPECT_NE(outside.find("mean 100, std 0.01"), std::string::npos) << outside;
 }
 
 // the sizes OpenCV's encoders wrote, read back from the headers alone; cut-short and foreign bytes give none

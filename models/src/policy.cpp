@@ -13,6 +13,7 @@
 #include <chrono>
 #include <cmath>
 #include <mutex>
+#include <sstream>
 
 namespace lit {
 
@@ -96,19 +97,11 @@ struct Policy::Impl {
         if (p.tokens.empty()) throw Error("instruction is empty (no word in '" + obs.instruction + "')");
         if (int(obs.state.size()) != S)
             throw Error("state has " + std::to_string(obs.state.size()) + " values, expected " + std::to_string(S));
-        p.state.resize(S);
-        for (int i = 0; i < S; ++i) {
-            if (!std::isfinite(obs.state[i])) throw Error("state[" + std::to_string(i) + "] is not finite");
-            p.state[i] = (obs.state[i] - norm.state_mean[i]) / norm.state_std[i];
-        }
+        p.state = normalised_state(obs.state, "state");
         if (config.conditioning == Conditioning::stage1) {
             if (!obs.goal || int(obs.goal->size()) != S)
                 throw Error("a stage1 policy needs a goal pose of " + std::to_string(S) + " values");
-            p.goal.resize(S);
-            for (int i = 0; i < S; ++i) {
-                if (!std::isfinite((*obs.goal)[i])) throw Error("goal[" + std::to_string(i) + "] is not finite");
-                p.goal[i] = ((*obs.goal)[i] - norm.state_mean[i]) / norm.state_std[i];
-            }
+            p.goal = normalised_state(*obs.goal, "goal");
         }
         check_cameras(obs);
         if (config.uses_images()) {
@@ -122,6 +115,28 @@ struct Policy::Impl {
         p.noise.resize(config.horizon, config.action_dim);
         gaussian_noise(obs.seed, p.noise.data(), p.noise.size());
         return p;
+    }
+
+    // a state-sized vector (state, goal pose) in model units; throws Error naming the first value that is not
+    // finite or lies beyond max_state_deviations (policy.h)
+    std::vector<float> normalised_state(const std::vector<float>& v, const char* what) const {
+        std::vector<float> z(v.size());
+        for (size_t i = 0; i < v.size(); ++i) {
+            const std::string name = std::string(what) + "[" + std::to_string(i) + "]";
+            if (!std::isfinite(v[i])) throw Error(name + " is not finite");
+            z[i] = (v[i] - norm.state_mean[i]) / norm.state_std[i];
+            if (!(std::abs(z[i]) <= max_state_deviations))  // also an overflow to inf
+                throw Error(name + " = " + number(v[i]) + " is " + number(std::abs(z[i])) +
+                            " standard deviations from the checkpoint's mean (mean " + number(norm.state_mean[i]) +
+                            ", std " + number(norm.state_std[i]) + "); at most " + number(max_state_deviations) +
+                            " are served (lit::max_state_deviations)");
+        }
+        return z;
+    }
+    static std::string number(float x) {
+        std::ostringstream s;
+        s << x;
+        return s.str();
     }
 
     void check_cameras(const Observation& obs) const {

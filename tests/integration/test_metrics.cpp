@@ -186,4 +186,75 @@ TEST(Metrics, ReadyzSaysDrainingWhileTheQueueEmpties) {
     EXPECT_EQ(answered, 120);
 }
 
+// a checkpoint whose action statistics overflow float for some observations (action 0 = a * 1e38 + 3e38): the
+// engine's own chunk is then infinite. Those requests are answered INTERNAL, counted, and the others of the same
+// engine pass get their chunks. Before, the infinite chunks went out with status OK.
+TEST(Metrics, NonFiniteChunksAreAnsweredInternalCountedAndSpareTheirBatch) {
+    constexpr int domain = 223, port = 18223, n_each = 3;
+    TempDir dir;
+    const std::string path = dir.file("tiny.safetensors");
+    {
+        const std::string plain = dir.file("plain.bin");
+        write_random_checkpoint(plain, tiny_config(), vocab, 1);
+        const auto ck = Checkpoint::open(plain);
+        std::vector<TensorData> t;
+        for (const auto& [n, v] : ck.tensors()) t.push_back({n, v.shape, {v.data, v.numel}});
+        Normalization norm = normalization_from_json(nlohmann::json::parse(ck.metadata().at("normalization")));
+        norm.action_mean[0] = 3e38f, norm.action_std[0] = 1e38f;
+        auto meta = ck.metadata();
+        meta["normalization"] = lit::to_json(norm).dump();
+        write_checkpoint(path, t, meta);
+        fs::remove(plain);
+    }
+    const auto engine = Policy::load(path);
+    auto finite = [](const ActionChunk& c) {
+        return std::all_of(c.actions.begin(), c.actions.end(), [](float a) { return std::isfinite(a); });
+    };
+    std::vector<unsigned> good, bad;  // observations whose engine chunk is finite, and not
+    for (unsigned s = 0; s < 200 && (good.size() < n_each || bad.size() < n_each); ++s) {
+        const ActionChunk c = engine->infer(make_obs(s).obs);
+        ASSERT_TRUE(c.ok()) << c.error;
+        auto& kind = finite(c) ? good : bad;
+        if (kind.size() < n_each) kind.push_back(s);
+    }
+    ASSERT_EQ(good.size(), size_t(n_each));
+    ASSERT_EQ(bad.size(), size_t(n_each));
+
+    // one engine pass of all six: the batch runs when it is full
+    ServerProcess server({"--config", "configs/server.yaml", "--vendor", "cyclone", "--domain", std::to_string(domain),
+                          "--repository", dir.str(), "--log-level", "error", "--http-port", std::to_string(port),
+                          "--max-batch-size", std::to_string(2 * n_each), "--max-queue-delay-us", "60000000"});
+    auto dds = wire::Participant::create(loopback(Vendor::cyclone, domain));
+    RawPeer peer(dds, "overflow");
+    ASSERT_TRUE(peer.matched(20000ms));
+    std::vector<unsigned> order;
+    for (int k = 0; k < n_each; ++k) order.push_back(good[size_t(k)]), order.push_back(bad[size_t(k)]);
+    for (size_t k = 0; k < order.size(); ++k) peer.send(k + 1, make_obs(order[k]));
+    for (size_t k = 0; k < order.size(); ++k) {
+        const auto r = peer.wait(k + 1);
+        ASSERT_TRUE(r);
+        SCOPED_TRACE("observation " + std::to_string(order[k]));
+        if (k % 2 == 0) {
+            const ActionChunk want = engine->infer(make_obs(order[k]).obs);
+            ASSERT_EQ(r->status(), msg::OK) << r->message();
+            ASSERT_EQ(r->actions().size(), want.actions.size());
+            for (size_t i = 0; i < want.actions.size(); ++i)  // action 0 is near 3e38: relative
+                EXPECT_NEAR(r->actions()[i], want.actions[i], 1e-4 * std::max(1.0f, std::abs(want.actions[i])));
+            EXPECT_EQ(r->timings().batch_size(), uint32_t(2 * n_each));
+        } else {
+            EXPECT_EQ(r->status(), msg::INTERNAL);
+            EXPECT_NE(r->message().find("non-finite"), std::string::npos) << r->message();
+            EXPECT_TRUE(r->actions().empty());
+        }
+    }
+    std::string text;
+    ASSERT_TRUE(eventually([&] {
+        text = get(port, "/metrics");
+        return sample_sum(text, "lit_requests_total") == 2 * n_each;
+    }, 10s)) << text;
+    EXPECT_EQ(sample_sum(text, "lit_non_finite_chunks_total", {{"model", "tiny"}}), n_each) << text;
+    EXPECT_EQ(sample_sum(text, "lit_requests_total", {{"model", "tiny"}, {"status", "INTERNAL"}}), n_each);
+    EXPECT_EQ(sample_sum(text, "lit_requests_total", {{"model", "tiny"}, {"status", "OK"}}), n_each);
+}
+
 }  // namespace

@@ -375,6 +375,19 @@ TEST(Server, EveryBadRequestGetsItsOwnError) {
     expect_same_chunk(rg2.reply, repo.policy->infer(good2.obs));
     EXPECT_EQ(rg.reply.timings().batch_size(), 2u);
     EXPECT_EQ(rg2.reply.timings().batch_size(), 2u);
+    // a finite state far beyond the checkpoint's statistics is refused naming it, and the two good requests around
+    // it make their batch; it used to be computed, and answered OK with NaN actions
+    Obs good3 = make_obs(10), huge = make_obs(11), good4 = make_obs(12);
+    huge.obs.state[2] = 3e38f;
+    auto f3 = client.infer_async(good3.obs);
+    auto fh = client.infer_async(huge.obs);
+    auto f4 = client.infer_async(good4.obs);
+    const auto rh = fh.get(), r3 = f3.get(), r4 = f4.get();
+    EXPECT_EQ(rh.reply.status(), msg::INVALID_ARGUMENT);
+    EXPECT_NE(rh.reply.message().find("state[2] = 3e+38"), std::string::npos) << rh.reply.message();
+    expect_same_chunk(r3.reply, repo.policy->infer(good3.obs));
+    expect_same_chunk(r4.reply, repo.policy->infer(good4.obs));
+    EXPECT_EQ(r3.reply.timings().batch_size(), 2u);
 }
 
 TEST(Server, BusyDeadlineExceededAndGracefulDrain) {

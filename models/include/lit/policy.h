@@ -47,6 +47,12 @@ struct AttentionReadout {
     ActionChunk chunk;  // this pass's chunk, the same infer() returns for the observation
 };
 
+// the farthest a state (or goal) value may lie from the checkpoint's mean, in its standard deviations (the
+// normalisation statistics of its training data); prepare() refuses one beyond, naming it. Far enough for any
+// state a robot reaches (a dimension constant in training has std 1e-4: 1 unit), near enough that no value
+// overflows inside the network: 3e38 came back as NaN actions, 1e30 to 1e37 as one saturated chunk.
+constexpr float max_state_deviations = 1e4f;
+
 class Policy {
 public:
     // maps and validates the checkpoint; throws Error naming the problem.
