@@ -32,6 +32,7 @@ preparing:                    # decoding, resizing, tokenising, before a request
                               # client's slow-to-decode flood holds one thread and the others get the rest
   max_per_client: 32          # requests of one client waiting to be prepared; BUSY beyond
 limits:                       # checked on arrival, before any decoding: INVALID_ARGUMENT naming the bound
+  max_name_bytes: 128           # client_id, server_id, model and camera names, checked before anything is kept
   max_instruction_bytes: 1024
   max_image_bytes: 4194304      # per camera, encoded or raw
   max_image_side: 1024          # width and height of a raw RGB8 image

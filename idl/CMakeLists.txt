@@ -25,7 +25,7 @@ target_include_directories(lit_wire PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOU
 # then the share folder of the prefix the executable is installed in (cmake --install, the .debs)
 target_compile_definitions(lit_wire PRIVATE LIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
   LIT_WITH_FASTDDS=$<BOOL:${LIT_WITH_FASTDDS}> LIT_WITH_CYCLONE=$<BOOL:${LIT_WITH_CYCLONE}>)
-target_link_libraries(lit_wire PRIVATE lit_image spdlog::spdlog)
+target_link_libraries(lit_wire PRIVATE lit_image lit_types spdlog::spdlog)
 if(LIT_WITH_FASTDDS)
   target_link_libraries(lit_wire PRIVATE fastrtps fastcdr)
 endif()

@@ -7,6 +7,7 @@ target_include_directories(lit_image PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SO
 # header-only, shared by the engine, the client library and the server: a client needs no engine header
 add_library(lit_types INTERFACE)
 target_include_directories(lit_types INTERFACE $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>)
+target_link_libraries(lit_types INTERFACE nlohmann_json::nlohmann_json)  # lit/quote.h
 
 # lit_engine: checkpoint format, preprocessing and the Eigen forward pass of the LIT policy.
 add_library(lit_engine

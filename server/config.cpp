@@ -140,7 +140,9 @@ ServerOptions load_server_options(const std::string& path, const std::vector<std
                     openpi_keys(kv.second, ws_where + ".model_keys." + kv.first.as<std::string>(), ws.keys);
         }
         if (const auto l = y["limits"]) {
-            refuse_unknown(l, where + ": limits", {"max_instruction_bytes", "max_image_bytes", "max_image_side", "max_images"});
+            refuse_unknown(l, where + ": limits",
+                           {"max_name_bytes", "max_instruction_bytes", "max_image_bytes", "max_image_side", "max_images"});
+            o.limits.max_name_bytes = value_or(l, "max_name_bytes", o.limits.max_name_bytes);
             o.limits.max_instruction_bytes = value_or(l, "max_instruction_bytes", o.limits.max_instruction_bytes);
             o.limits.max_image_bytes = value_or(l, "max_image_bytes", o.limits.max_image_bytes);
             o.limits.max_image_side = value_or(l, "max_image_side", o.limits.max_image_side);

@@ -1,6 +1,8 @@
 // control.cpp - model-control commands, their replies for resent copies, and the repository watch.
 #include "control.h"
 
+#include "lit/quote.h"
+
 #include <spdlog/spdlog.h>
 
 namespace lit::server {
@@ -34,7 +36,7 @@ msg::ControlReply handle_control(Registry& registry, const std::string& reposito
                 r.message("unloaded " + rq.model());
             } else {
                 r.status(msg::UNKNOWN_MODEL);
-                r.message("unknown model '" + rq.model() + "'");
+                r.message("unknown model " + quote(rq.model()));
             }
             break;
         default:
@@ -62,8 +64,8 @@ msg::ControlReply Controller::run(const msg::ControlRequest& c, bool& changed) {
         answered_order_.pop_front();
     }
     // clients ping with LIST while they connect: only changes are worth an info line
-    if (c.op() == msg::LIST) spdlog::debug("control from {}: list", c.client_id());
-    else spdlog::info("control from {}: {}", c.client_id(), r.message());
+    if (c.op() == msg::LIST) spdlog::debug("control from {}: list", quote(c.client_id()));
+    else spdlog::info("control from {}: {}", quote(c.client_id()), r.message());
     return r;
 }
 

@@ -3,6 +3,8 @@
 
 #include "request.h"
 
+#include "lit/quote.h"
+
 #include <nlohmann/json.hpp>
 #include <spdlog/spdlog.h>
 #include <unistd.h>
@@ -147,6 +149,9 @@ void Server::shutdown() {
 void Server::on_request(msg::Request r, ReplySink reply_to) {
     const auto arrival = Clock::now();
     if (addressed_elsewhere(r, o_.server_id)) return;
+    // before anything of the request is kept (duplicate memory, labels) or echoed
+    if (auto problem = wire::check_strings(r, o_.limits); !problem.empty())
+        return reply_error(r, reply_to, msg::INVALID_ARGUMENT, std::move(problem), arrival);
     if (!reply_to && is_ping(r)) {  // a DDS handshake (openpi frames without inputs are refused when decoded)
         msg::Reply ping;
         ping.client_id(r.client_id());
@@ -164,14 +169,14 @@ void Server::on_request(msg::Request r, ReplySink reply_to) {
         case Dedup::Seen::answered:
             metrics_.duplicate(true);
             stored.timings(msg::TimingBreakdown{});  // zero: not computed again (batch_size 0 says so)
-            return write_reply(stored, reply_to, arrival);
+            return write_reply(stored, reply_to, arrival, stored.model());
         }
     }
-    if (closed_) return reply_error(r, reply_to, msg::BUSY, "server is shutting down", arrival);
     const auto model = registry_.get(r.model());
+    if (closed_) return reply_error(r, reply_to, msg::BUSY, "server is shutting down", arrival, model ? model->name : "");
     if (!model)
         return reply_error(r, reply_to, msg::UNKNOWN_MODEL,
-                           "unknown model '" + r.model() + "' (serving: " + joined(registry_.names()) + ")", arrival);
+                           "unknown model " + quote(r.model()) + " (serving: " + joined(registry_.names()) + ")", arrival);
     auto deadline = Clock::time_point::max();
     if (r.deadline_ns() != 0) {
         const int64_t left_ns = r.deadline_ns() - wire::now_ns();
@@ -257,7 +262,7 @@ void Server::run_pass(const Model& model, std::vector<Queue::Item*>& items, Cloc
         if (const std::string bad = res.ok() ? non_finite_value(res) : ""; !bad.empty()) {
             metrics_.non_finite(model.name);
             spdlog::error("model {} version {}: non-finite chunk for {}/{} ({}), answered INTERNAL", model.name,
-                          model.version, rq.client_id(), rq.request_id(), bad);
+                          model.version, quote(rq.client_id()), rq.request_id(), bad);
             reply_error(rq, item.job.reply_to, msg::INTERNAL,
                         "the model computed a non-finite chunk (" + bad + "); not sent as OK", item.arrival, model.name);
             continue;
@@ -279,20 +284,20 @@ void Server::run_pass(const Model& model, std::vector<Queue::Item*>& items, Cloc
         r.timings().inference_ms(res.inference_ms);
         r.timings().batch_size(uint32_t(items.size()));
         metrics_.computed(model.name, r.timings().queue_ms() / 1e3, res.preprocess_ms / 1e3, res.inference_ms / 1e3);
-        write_reply(r, item.job.reply_to, item.arrival);
+        write_reply(r, item.job.reply_to, item.arrival, model.name);
     }
 }
 
 std::string Server::unknown_words_warning(const std::string& model, const std::vector<std::string>& words) {
     if (words.empty()) return "";
     std::string list;
-    for (const auto& w : words) list += (list.empty() ? "'" : ", '") + w + "'";
+    for (const auto& w : words) list += (list.empty() ? "" : ", ") + quote(w);
     {
         std::lock_guard lock(warned_mutex_);
         for (const auto& w : words)
             if (warned_words_.emplace(model, w).second)
-                spdlog::warn("model {}: instruction word '{}' is not in its vocabulary; read as <unk> (said once per word)",
-                             model, w);
+                spdlog::warn("model {}: instruction word {} is not in its vocabulary; read as <unk> (said once per word)",
+                             model, quote(w));
     }
     return std::to_string(words.size()) + " instruction word" + (words.size() == 1 ? "" : "s") +
            " not in the model's vocabulary, read as <unk>: " + list;
@@ -305,19 +310,20 @@ void Server::reply_error(const msg::Request& rq, const ReplySink& reply_to, msg:
     r.request_id(rq.request_id());
     r.status(status);
     r.message(std::move(message));
-    r.model(model.empty() ? rq.model() : model);
-    spdlog::debug("{} {}/{}: {}", wire::to_string(status), rq.client_id(), rq.request_id(), r.message());
-    write_reply(r, reply_to, arrival);
+    // the name asked for, where it is within its bound
+    r.model(!model.empty() ? model : rq.model().size() <= o_.limits.max_name_bytes ? rq.model() : "");
+    spdlog::debug("{} {}/{}: {}", wire::to_string(status), quote(rq.client_id()), rq.request_id(), r.message());
+    write_reply(r, reply_to, arrival, model.empty() ? "unknown" : model);
 }
 
-void Server::write_reply(msg::Reply& r, const ReplySink& reply_to, Clock::time_point arrival) {
+void Server::write_reply(msg::Reply& r, const ReplySink& reply_to, Clock::time_point arrival, const std::string& counted_as) {
     r.server_id(o_.server_id);
     if (reply_to) reply_to(r);
     else {
         dedup_.replied(r);  // before the write: a resend arriving after it finds the reply
         replies_->write(r);
     }
-    count_reply(r.model(), r.version(), r.status(), ms_between(arrival, Clock::now()));
+    count_reply(counted_as, r.version(), r.status(), ms_between(arrival, Clock::now()));
 }
 
 void Server::count_reply(const std::string& model, const std::string& version, msg::StatusCode status, double ms) {

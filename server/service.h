@@ -91,10 +91,12 @@ private:
     void run_batch(std::vector<Queue::Item>&& batch);
     // one engine pass over items prepared by the same model version
     void run_pass(const Model& model, std::vector<Queue::Item*>& items, Clock::time_point start);
-    // model: the model the request resolved to, when it did ("": the name the request gave)
+    // model: the model the request resolved to, when it did ("": none; the reply then names the model asked for
+    // and is counted as "unknown")
     void reply_error(const msg::Request& r, const ReplySink& reply_to, msg::StatusCode status, std::string message,
                      Clock::time_point arrival, const std::string& model = "");
-    void write_reply(msg::Reply& reply, const ReplySink& reply_to, Clock::time_point arrival);
+    // counted_as: a served model's name or "unknown", never a name only a client gave
+    void write_reply(msg::Reply& reply, const ReplySink& reply_to, Clock::time_point arrival, const std::string& counted_as);
     // every reply's count and latency, in lit/status and /metrics (also for openpi frames refused undecoded)
     void count_reply(const std::string& model, const std::string& version, msg::StatusCode status, double ms);
     // "" or the OK reply's warning about instruction words the model does not know; logs each once per model

@@ -2,6 +2,7 @@
 #include "websocket.h"
 
 #include "lit/config.h"
+#include "lit/quote.h"
 
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/asio/post.hpp>
@@ -76,7 +77,7 @@ private:
         }
         const std::string model = target.size() > 1 ? target.substr(1) : "";
         const auto info = h_.resolve(model);
-        if (!info) return respond(http::status::not_found, "unknown model '" + model + "'\n");
+        if (!info) return respond(http::status::not_found, "unknown model " + quote(model) + "\n");
         model_ = model, model_name_ = info->name();
         const auto keys = o_.model_keys.find(info->name());
         keys_ = keys == o_.model_keys.end() ? o_.keys : keys->second;
@@ -92,7 +93,7 @@ private:
                                   beast::error_code ec) mutable {
             if (ec) return;
             self->open_ = true;
-            spdlog::debug("websocket {}: open, model '{}'", self->client_id_, self->model_);
+            spdlog::debug("websocket {}: open, model {}", self->client_id_, quote(self->model_));
             self->send(false, std::move(metadata));
             self->read();
         });

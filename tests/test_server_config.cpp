@@ -2,12 +2,17 @@
 // and bad value refused with the file and the key named.
 #include "service.h"
 
+#include "lit/quote.h"
+
+#include <nlohmann/json.hpp>
+
 #include <gtest/gtest.h>
 #include <spdlog/sinks/ostream_sink.h>
 #include <spdlog/spdlog.h>
 #include <unistd.h>
 
 #include <filesystem>
+#include <functional>
 #include <fstream>
 #include <sstream>
 
@@ -69,6 +74,7 @@ batching:
   engine_threads: 2
 preparing: {threads: 4, max_per_client: 9}
 limits:
+  max_name_bytes: 40
   max_instruction_bytes: 64
   max_image_bytes: 1000
   max_image_side: 20
@@ -113,6 +119,7 @@ status_period_ms: 4321
     EXPECT_EQ(o.engine_threads, 2);
     EXPECT_EQ(o.preparing.threads, 4);
     EXPECT_EQ(o.preparing.max_per_client, 9u);
+    EXPECT_EQ(o.limits.max_name_bytes, 40u);
     EXPECT_EQ(o.limits.max_instruction_bytes, 64u);
     EXPECT_EQ(o.limits.max_image_bytes, 1000u);
     EXPECT_EQ(o.limits.max_image_side, 20u);
@@ -172,6 +179,7 @@ TEST(RequestLimits, EachBoundIsCheckedBeforeAnyWorkAndNamed) {
     info.state_dim(8), info.cameras({"agentview", "wrist"});
     lit::wire::RequestLimits lim;
     lim.max_instruction_bytes = 32, lim.max_image_bytes = 16 * 16 * 3, lim.max_image_side = 16, lim.max_images = 2;
+    lim.max_name_bytes = 24;
     EXPECT_EQ(lit::wire::check_request(info, good_request(), lim), "");  // exactly at every bound passes
     auto r = good_request();
     r.instruction(std::string(33, 'a'));
@@ -180,6 +188,22 @@ TEST(RequestLimits, EachBoundIsCheckedBeforeAnyWorkAndNamed) {
     r = good_request();
     r.images().push_back(r.images()[0]);
     EXPECT_NE(lit::wire::check_request(info, r, lim).find("3 images, over the limit of 2"), std::string::npos);
+    // every name a client sends is bounded, before anything else is looked at
+    for (auto set : std::vector<std::function<void(lit::msg::Request&, std::string)>>{
+             [](lit::msg::Request& q, std::string s) { q.client_id(std::move(s)); },
+             [](lit::msg::Request& q, std::string s) { q.server_id(std::move(s)); },
+             [](lit::msg::Request& q, std::string s) { q.model(std::move(s)); }}) {
+        r = good_request();
+        set(r, std::string(24, 'n'));
+        EXPECT_EQ(lit::wire::check_request(info, r, lim), "");
+        set(r, std::string(25, 'n'));
+        EXPECT_NE(lit::wire::check_request(info, r, lim).find("of 25 bytes, over the limit of 24 (limits.max_name_bytes)"),
+                  std::string::npos) << lit::wire::check_request(info, r, lim);
+        EXPECT_EQ(lit::wire::check_strings(r, lim), lit::wire::check_request(info, r, lim));
+    }
+    r = good_request();
+    r.images()[0].camera(std::string(25, 'c'));
+    EXPECT_NE(lit::wire::check_request(info, r, lim).find("camera name of 25 bytes"), std::string::npos);
     r = good_request();
     r.images()[1].encoding(lit::msg::PNG), r.images()[1].data(std::vector<uint8_t>(16 * 16 * 3 + 1, 0));
     EXPECT_NE(lit::wire::check_request(info, r, lim).find("camera 'wrist': 769 bytes of image data, over the limit of 768"),
@@ -201,6 +225,18 @@ TEST(RequestLimits, EachBoundIsCheckedBeforeAnyWorkAndNamed) {
     EXPECT_EQ(lit::wire::check_request(info, r), "");
     r.instruction(std::string(10 << 20, 'a'));
     EXPECT_NE(lit::wire::check_request(info, r).find("limits.max_instruction_bytes"), std::string::npos);
+}
+
+// a client's string in a message: quoted, escaped, valid UTF-8 (nlohmann's own check agrees), a short prefix
+TEST(Quoted, EscapesReplacesInvalidUtf8AndCutsLongStrings) {
+    EXPECT_EQ(lit::quote("top"), "'top'");
+    EXPECT_EQ(lit::quote("a\nb\"c\x01"), "'a\\nb\\\"c\\u0001'");
+    EXPECT_EQ(lit::quote("caf\xc3\xa9"), "'caf\xc3\xa9'");        // valid UTF-8 kept
+    EXPECT_EQ(lit::quote("ab\xff\xfe"), "'ab\xef\xbf\xbd\xef\xbf\xbd'");  // each bad byte U+FFFD
+    const std::string cut = lit::quote(std::string(1000, 'x'));
+    EXPECT_EQ(cut, "'" + std::string(lit::max_quote_bytes, 'x') + "'... (1000 bytes)");
+    for (const std::string& s : {std::string("\xc3"), std::string(63, 'y') + "\xc3\xa9", std::string("\xed\xa0\x80")})
+        EXPECT_NO_THROW((void)nlohmann::json(lit::quote(s)).dump()) << lit::quote(s);  // strict: throws on bad UTF-8
 }
 
 TEST_F(ServerConfig, AbsentKeysKeepTheBuiltInDefaults) {

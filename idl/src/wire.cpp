@@ -4,6 +4,7 @@
 #include "adapters.h"
 
 #include "lit/image.h"
+#include "lit/quote.h"
 
 #include <algorithm>
 #include <chrono>
@@ -110,20 +111,34 @@ const char* to_string(msg::StatusCode s) {
     return "?";
 }
 
-std::string check_request(const msg::ModelInfo& model, const msg::Request& r, const RequestLimits& limits) {
+std::string check_strings(const msg::Request& r, const RequestLimits& limits) {
+    const auto too_long = [&](const std::string& what, const std::string& s) {
+        return what + " of " + std::to_string(s.size()) + " bytes, over the limit of " +
+               std::to_string(limits.max_name_bytes) + " (limits.max_name_bytes)";
+    };
+    if (r.client_id().size() > limits.max_name_bytes) return too_long("client_id", r.client_id());
+    if (r.server_id().size() > limits.max_name_bytes) return too_long("server_id", r.server_id());
+    if (r.model().size() > limits.max_name_bytes) return too_long("model name", r.model());
+    for (const auto& img : r.images())
+        if (img.camera().size() > limits.max_name_bytes) return too_long("camera name", img.camera());
     if (r.instruction().size() > limits.max_instruction_bytes)
         return "the instruction has " + std::to_string(r.instruction().size()) + " bytes, over the limit of " +
                std::to_string(limits.max_instruction_bytes) + " (limits.max_instruction_bytes)";
+    return {};
+}
+
+std::string check_request(const msg::ModelInfo& model, const msg::Request& r, const RequestLimits& limits) {
+    if (auto problem = check_strings(r, limits); !problem.empty()) return problem;
     if (r.images().size() > limits.max_images)
         return std::to_string(r.images().size()) + " images, over the limit of " + std::to_string(limits.max_images) +
                " (limits.max_images)";
     for (const auto& img : r.images()) {
         if (img.data().size() > limits.max_image_bytes)
-            return "camera '" + img.camera() + "': " + std::to_string(img.data().size()) +
+            return "camera " + quote(img.camera()) + ": " + std::to_string(img.data().size()) +
                    " bytes of image data, over the limit of " + std::to_string(limits.max_image_bytes) +
                    " (limits.max_image_bytes)";
         if (img.encoding() == msg::RAW_RGB8 && (img.width() > limits.max_image_side || img.height() > limits.max_image_side))
-            return "camera '" + img.camera() + "': raw image of " + std::to_string(img.width()) + "x" +
+            return "camera " + quote(img.camera()) + ": raw image of " + std::to_string(img.width()) + "x" +
                    std::to_string(img.height()) + ", over the limit of " + std::to_string(limits.max_image_side) +
                    " pixels a side (limits.max_image_side)";
         // an encoded image's header says how large it decodes (a 1 MB PNG can hold 20000x20000 pixels);
@@ -131,7 +146,7 @@ std::string check_request(const msg::ModelInfo& model, const msg::Request& r, co
         if (img.encoding() != msg::RAW_RGB8)
             if (const auto size = encoded_image_size(img.data());
                 size && (uint32_t(size->width) > limits.max_image_side || uint32_t(size->height) > limits.max_image_side))
-                return "camera '" + img.camera() + "': " + (img.encoding() == msg::PNG ? "PNG" : "JPEG") + " of " +
+                return "camera " + quote(img.camera()) + ": " + (img.encoding() == msg::PNG ? "PNG" : "JPEG") + " of " +
                        std::to_string(size->width) + "x" + std::to_string(size->height) + " pixels, over the limit of " +
                        std::to_string(limits.max_image_side) + " pixels a side (limits.max_image_side)";
     }
@@ -139,19 +154,19 @@ std::string check_request(const msg::ModelInfo& model, const msg::Request& r, co
         return "state has " + std::to_string(r.state().size()) + " values, expected " + std::to_string(model.state_dim());
     for (const auto& img : r.images()) {
         if (std::find(model.cameras().begin(), model.cameras().end(), img.camera()) == model.cameras().end())
-            return "unknown camera '" + img.camera() + "'";
-        if (img.data().empty()) return "camera '" + img.camera() + "' has no image data";
+            return "unknown camera " + quote(img.camera());
+        if (img.data().empty()) return "camera " + quote(img.camera()) + " has no image data";
         if (img.encoding() == msg::RAW_RGB8 && size_t(img.width()) * img.height() * 3 != img.data().size())
-            return "camera '" + img.camera() + "': raw RGB8 image of " + std::to_string(img.width()) + "x" +
+            return "camera " + quote(img.camera()) + ": raw RGB8 image of " + std::to_string(img.width()) + "x" +
                    std::to_string(img.height()) + " needs " + std::to_string(size_t(img.width()) * img.height() * 3) +
                    " bytes, got " + std::to_string(img.data().size());
-        if (img.encoding() > msg::PNG) return "camera '" + img.camera() + "': unknown encoding";
+        if (img.encoding() > msg::PNG) return "camera " + quote(img.camera()) + ": unknown encoding";
     }
     for (const auto& cam : model.cameras()) {
         const auto n = std::count_if(r.images().begin(), r.images().end(),
                                      [&](const msg::Image& i) { return i.camera() == cam; });
-        if (n == 0) return "camera '" + cam + "' is missing";
-        if (n > 1) return "camera '" + cam + "' is given twice";
+        if (n == 0) return "camera " + quote(cam) + " is missing";
+        if (n > 1) return "camera " + quote(cam) + " is given twice";
     }
     if (r.instruction().empty()) return "the instruction is empty";
     return {};

@@ -5,6 +5,7 @@
 #include "forward.h"
 #include "lit/noise.h"
 #include "preprocess.h"
+#include "lit/quote.h"
 #include "lit/tokenizer.h"
 
 #include <nlohmann/json.hpp>
@@ -94,7 +95,7 @@ struct Policy::Impl {
         const int S = config.state_dim;
         Prepared p;
         p.tokens = tokenizer.encode(obs.instruction, config.max_lang_tokens, unknown_words);
-        if (p.tokens.empty()) throw Error("instruction is empty (no word in '" + obs.instruction + "')");
+        if (p.tokens.empty()) throw Error("instruction is empty (no word in " + quote(obs.instruction) + ")");
         if (int(obs.state.size()) != S)
             throw Error("state has " + std::to_string(obs.state.size()) + " values, expected " + std::to_string(S));
         p.state = normalised_state(obs.state, "state");
@@ -143,9 +144,9 @@ struct Policy::Impl {
         for (const auto& img : obs.images) {
             int count = 0;
             for (const auto& other : obs.images) count += other.camera == img.camera;
-            if (count > 1) throw Error("camera '" + img.camera + "' is given twice");
+            if (count > 1) throw Error("camera " + quote(img.camera) + " is given twice");
             if (std::find(config.cameras.begin(), config.cameras.end(), img.camera) == config.cameras.end())
-                throw Error("unknown camera '" + img.camera + "'");
+                throw Error("unknown camera " + quote(img.camera));
         }
         for (const auto& cam : config.cameras) {
             bool found = false;

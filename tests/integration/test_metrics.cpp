@@ -73,7 +73,7 @@ TEST(Metrics, CountersAgreeWithTheClientsAndPromtoolAcceptsThem) {
     }, 10s)) << text;
     EXPECT_EQ(sample_sum(text, "lit_requests_total", {{"model", "tiny"}, {"version", repo.version}, {"status", "OK"}}), 12);
     EXPECT_EQ(sample_sum(text, "lit_requests_total", {{"model", "tiny"}, {"status", "INVALID_ARGUMENT"}}), 3);
-    EXPECT_EQ(sample_sum(text, "lit_requests_total", {{"model", "nobody"}, {"status", "UNKNOWN_MODEL"}}), 2);
+    EXPECT_EQ(sample_sum(text, "lit_requests_total", {{"model", "unknown"}, {"status", "UNKNOWN_MODEL"}}), 2);
     EXPECT_EQ(sample_sum(text, "lit_requests_total"), 17);
     EXPECT_EQ(sample_sum(text, "lit_inference_duration_seconds_count", {{"model", "tiny"}}), 12);
     EXPECT_EQ(sample_sum(text, "lit_batch_size_sum", {{"model", "tiny"}}), 12);  // every computed request once
@@ -255,6 +255,84 @@ TEST(Metrics, NonFiniteChunksAreAnsweredInternalCountedAndSpareTheirBatch) {
     EXPECT_EQ(sample_sum(text, "lit_non_finite_chunks_total", {{"model", "tiny"}}), n_each) << text;
     EXPECT_EQ(sample_sum(text, "lit_requests_total", {{"model", "tiny"}, {"status", "INTERNAL"}}), n_each);
     EXPECT_EQ(sample_sum(text, "lit_requests_total", {{"model", "tiny"}, {"status", "OK"}}), n_each);
+}
+
+// what a client names itself and its model by is bounded before anything is kept, quoted short, escaped:
+// 100 kB unknown model names used to become label sets (/metrics grew from 11 kB to 11 MB) echoed whole in the
+// reply; unknown names now share one label; invalid UTF-8 came back raw in the reply's message.
+TEST(Metrics, ClientStringsAreBoundedQuotedShortAndKeptOutOfLabels) {
+    constexpr int domain = 224, port = 18224;
+    Repo repo;
+    ServerProcess server(server_args(Vendor::cyclone, domain, repo, {"--http-port", std::to_string(port)}));
+    auto dds = wire::Participant::create(loopback(Vendor::cyclone, domain));
+    RawPeer peer(dds, "strings"), observer(dds, "");
+    ASSERT_TRUE(peer.matched(20000ms) && observer.matched());
+    ASSERT_TRUE(eventually([&] { return !get(port, "/metrics").empty(); }, 10s));
+    const size_t metrics_before = get(port, "/metrics").size();
+    const Obs o = make_obs(1);
+    uint64_t id = 0;
+    auto expect_reply = [&](msg::StatusCode code, const std::string& words) {
+        const auto r = peer.wait(id);
+        ASSERT_TRUE(r);
+        EXPECT_EQ(r->status(), code) << r->message();
+        EXPECT_NE(r->message().find(words), std::string::npos) << r->message().substr(0, 400);
+        EXPECT_LT(r->message().size(), 400u);  // a short prefix of what was sent, not all of it
+        EXPECT_NO_THROW((void)nlohmann::json(r->message()).dump()) << "not UTF-8";
+    };
+    for (int k = 0; k < 5; ++k) {
+        peer.send(++id, o, 0, std::string(100000, char('a' + k)));
+        expect_reply(msg::INVALID_ARGUMENT, "model name of 100000 bytes, over the limit of");
+    }
+    peer.send(++id, o, 0, "nobody");
+    expect_reply(msg::UNKNOWN_MODEL, "unknown model 'nobody'");
+    peer.send(++id, o, 0, "nobody\xff-else");
+    expect_reply(msg::UNKNOWN_MODEL, "unknown model 'nobody\xef\xbf\xbd-else'");  // U+FFFD for the bad byte
+    {
+        Obs long_camera = make_obs(2);
+        long_camera.obs.images[1].camera = std::string(50000, 'c');
+        peer.send(++id, long_camera);
+        expect_reply(msg::INVALID_ARGUMENT, "camera name of 50000 bytes, over the limit of");
+        long_camera.obs.images[1].camera = std::string(100, 'c') + "\x01";
+        peer.send(++id, long_camera);
+        expect_reply(msg::INVALID_ARGUMENT, "unknown camera '" + std::string(64, 'c') + "'... (101 bytes)");
+    }
+    {   // served, with a warning that quotes the unknown word, escaped
+        Obs odd_word = make_obs(3);
+        odd_word.obs.instruction = "pick up the \xfe\xff cube";
+        peer.send(++id, odd_word);
+        expect_reply(msg::OK, "read as <unk>: '\xef\xbf\xbd\xef\xbf\xbd'");
+    }
+    {   // a 1 MB client id is refused whole: no reply quotes it, the duplicate memory does not keep it
+        msg::Request r;
+        r.client_id(std::string(1 << 20, 'x'));
+        r.request_id(1);
+        r.state(o.obs.state);
+        r.instruction("pick up the cube");
+        peer.writer->write(r);
+        ASSERT_TRUE(eventually([&] {
+            std::lock_guard lock(observer.mutex);
+            return std::any_of(observer.all.begin(), observer.all.end(),
+                               [](const msg::Reply& x) { return x.client_id().size() == (1u << 20); });
+        }, 10000ms));
+        std::lock_guard lock(observer.mutex);
+        for (const auto& x : observer.all)
+            if (x.client_id().size() == (1u << 20)) {
+                EXPECT_EQ(x.status(), msg::INVALID_ARGUMENT);
+                EXPECT_NE(x.message().find("client_id of 1048576 bytes, over the limit of"), std::string::npos) << x.message().substr(0, 400);
+                EXPECT_LT(x.message().size(), 400u);
+            }
+    }
+    std::string text;
+    ASSERT_TRUE(eventually([&] {
+        text = get(port, "/metrics");
+        return sample_sum(text, "lit_requests_total") == double(id) + 1;
+    }, 10s)) << text.substr(0, 2000);
+    EXPECT_LT(text.size(), 30000u) << "grew from " << metrics_before;  // 11 MB before, with 100 kB labels
+    EXPECT_EQ(text.find("nobody"), std::string::npos);
+    EXPECT_EQ(text.find("aaaa"), std::string::npos);
+    EXPECT_EQ(sample_sum(text, "lit_requests_total", {{"model", "unknown"}, {"status", "UNKNOWN_MODEL"}}), 2);
+    EXPECT_EQ(sample_sum(text, "lit_requests_total", {{"model", "unknown"}, {"status", "INVALID_ARGUMENT"}}), 7);  // 5 model names, a camera, a client_id: too long
+    EXPECT_EQ(server.stop(SIGTERM), 0);
 }
 
 }  // namespace

@@ -123,15 +123,20 @@ constexpr int n_status_codes = 6;
 // bounds on what one request may ask of the server, checked on arrival before any work (decoding, tokenising),
 // so that one client cannot occupy the batch worker for everyone (configs/server.yaml, `limits`).
 struct RequestLimits {
+    size_t max_name_bytes = 128;           // client_id, server_id, model and camera names
     size_t max_instruction_bytes = 1024;   // instructions are a sentence; the model reads max_lang_tokens words
     size_t max_image_bytes = 4u << 20;     // per camera, encoded or raw
     uint32_t max_image_side = 1024;        // width and height of a raw image, or in an encoded image's header
     size_t max_images = 8;                 // camera images in one request
 };
 
-// checks a request against a model's metadata and the limits without decoding anything: sizes first, then
-// cameras, state length. Returns the problem (naming the bound) or empty. Clients run it before sending, the
-// server on arrival; the engine checks the rest.
+// the lengths of every string a request carries (names, instruction) against the limits: the problem (naming
+// the bound) or empty. The server checks them first, before it keeps anything of the request.
+std::string check_strings(const msg::Request& request, const RequestLimits& limits = {});
+
+// checks a request against a model's metadata and the limits without decoding anything: strings and sizes first,
+// then cameras, state length. Returns the problem (naming the bound) or empty. Clients run it before sending,
+// the server on arrival; the engine checks the rest. A client's strings are quoted (lit/quote.h).
 std::string check_request(const msg::ModelInfo& model, const msg::Request& request, const RequestLimits& limits = {});
 
 // nanoseconds since the epoch on the system clock, the time base of Request::deadline_ns.
