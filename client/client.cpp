@@ -32,6 +32,7 @@ Client::Client(ClientOptions options) : o_(std::move(options)) {
     if (o_.client_id.empty()) o_.client_id = default_client_id();
     dds_ = o_.participant ? o_.participant : wire::Participant::create(o_.dds);
     requests_ = dds_->writer<msg::Request>();
+    request_writer_ = requests_->guid();
     replies_ = dds_->reader<msg::Reply>([this](const msg::Reply& r) { on_reply(r); });
     metadata_ = dds_->reader<msg::Metadata>([this](const msg::Metadata& m) { on_metadata(m); });
     status_ = dds_->reader<msg::ServerStatus>([this](const msg::ServerStatus& s) { on_status(s); });
@@ -45,7 +46,8 @@ Client::~Client() {
 }
 
 void Client::on_reply(const msg::Reply& r) {
-    if (r.client_id() != o_.client_id) return;  // every client sees every reply; keep ours
+    // every client sees every reply; ours answer our request writer (another client may share our client_id)
+    if (r.requester() != request_writer_ || r.client_id() != o_.client_id) return;
     std::lock_guard lock(mutex_);
     auto it = pending_.find(r.request_id());
     if (it == pending_.end()) return;  // a late reply to an attempt we gave up on

@@ -2,11 +2,12 @@
 
 namespace lit::server {
 
-Dedup::Seen Dedup::admit(const std::string& client_id, uint64_t request_id, msg::Reply* stored, Clock::time_point now) {
+Dedup::Seen Dedup::admit(const msg::Guid& writer, const std::string& client_id, uint64_t request_id, msg::Reply* stored,
+                         Clock::time_point now) {
     if (o_.window.count() <= 0) return Seen::fresh;
     std::lock_guard lock(mutex_);
     expire(now);
-    auto [it, inserted] = entries_.try_emplace(Key{client_id, request_id});
+    auto [it, inserted] = entries_.try_emplace(Key{writer, client_id, request_id});
     if (inserted) return Seen::fresh;  // in flight from now on
     if (!it->second.reply) return Seen::in_flight;
     if (stored) *stored = *it->second.reply;
@@ -16,7 +17,7 @@ Dedup::Seen Dedup::admit(const std::string& client_id, uint64_t request_id, msg:
 void Dedup::replied(const msg::Reply& r, Clock::time_point now) {
     if (o_.window.count() <= 0) return;
     std::lock_guard lock(mutex_);
-    Key key{r.client_id(), r.request_id()};
+    Key key{r.requester(), r.client_id(), r.request_id()};
     if (r.status() != msg::OK) {  // an error is not a result: a resend is computed afresh
         entries_.erase(key);
         return;

@@ -74,7 +74,7 @@ Server::Server(ServerOptions options) : o_(std::move(options)) {
     queue_ = std::make_unique<Queue>(
         o_.batching, [this](std::vector<Queue::Item>&& b) { run_batch(std::move(b)); },
         [this](Queue::Item&& i) {
-            reply_error(i.job.request, i.job.reply_to, msg::DEADLINE_EXCEEDED,
+            reply_error(i.job.request, i.job.from, msg::DEADLINE_EXCEEDED,
                         "deadline passed after " + std::to_string(ms_between(i.arrival, Clock::now())) +
                             " ms in the queue",
                         i.arrival, i.model);
@@ -91,7 +91,7 @@ Server::Server(ServerOptions options) : o_(std::move(options)) {
         commands_.push_back(c);
         cv_.notify_all();
     });
-    requests_ = dds_->reader<msg::Request>([this](const msg::Request& r) { on_request(r, {}); });
+    requests_ = dds_->reader<msg::Request>([this](const msg::Request& r, const wire::Guid& writer) { on_request(r, {{}, writer}); });
     spdlog::info("{} ready on {} domain {}: max_batch_size {}, max_queue_delay {} us, max_queue_size {}, {} preparing "
                  "threads, {} waiting per client", o_.server_id, wire::to_string(o_.dds.vendor), o_.dds.domain,
                  o_.batching.max_batch_size, o_.batching.max_queue_delay.count(), o_.batching.max_queue_size,
@@ -109,7 +109,7 @@ Server::Server(ServerOptions options) : o_(std::move(options)) {
             const auto m = registry_.get(name);
             return m ? std::optional(m->info) : std::nullopt;
         };
-        h.submit = [this](msg::Request&& r, ReplySink reply_to) { on_request(std::move(r), std::move(reply_to)); };
+        h.submit = [this](msg::Request&& r, ReplySink reply_to) { on_request(std::move(r), {std::move(reply_to), {}}); };
         h.refused = [this](const std::string& model, double seconds) { count_reply(model, "", msg::INVALID_ARGUMENT, seconds * 1e3); };
         websocket_ = std::make_unique<WebsocketServer>(o_.websocket, std::move(h));
         spdlog::info("openpi WebSocket front end on ws://{}:{}/[model]{}", o_.websocket.address, o_.websocket.port,
@@ -146,52 +146,53 @@ void Server::shutdown() {
 }
 
 // listener (or WebSocket I/O) thread: cheap checks only, then queue. Never blocks.
-void Server::on_request(msg::Request r, ReplySink reply_to) {
+void Server::on_request(msg::Request r, Origin from) {
     const auto arrival = Clock::now();
     if (addressed_elsewhere(r, o_.server_id)) return;
     // before anything of the request is kept (duplicate memory, labels) or echoed
     if (auto problem = wire::check_strings(r, o_.limits); !problem.empty())
-        return reply_error(r, reply_to, msg::INVALID_ARGUMENT, std::move(problem), arrival);
-    if (!reply_to && is_ping(r)) {  // a DDS handshake (openpi frames without inputs are refused when decoded)
+        return reply_error(r, from, msg::INVALID_ARGUMENT, std::move(problem), arrival);
+    if (!from.reply_to && is_ping(r)) {  // a DDS handshake (openpi frames without inputs are refused when decoded)
         msg::Reply ping;
         ping.client_id(r.client_id());
         ping.request_id(r.request_id());
+        ping.requester(from.writer);
         ping.server_id(o_.server_id);
         ping.status(msg::OK);
         replies_->write(ping);
         return;
     }
-    if (!reply_to) {  // DDS: a resend of (client_id, request_id) is never computed twice (dedup.h)
+    if (!from.reply_to) {  // DDS: a resend of (writer, client_id, request_id) is never computed twice (dedup.h)
         msg::Reply stored;
-        switch (dedup_.admit(r.client_id(), r.request_id(), &stored)) {
+        switch (dedup_.admit(from.writer, r.client_id(), r.request_id(), &stored)) {
         case Dedup::Seen::fresh: break;
         case Dedup::Seen::in_flight: metrics_.duplicate(false); return;  // the first copy's reply answers it
         case Dedup::Seen::answered:
             metrics_.duplicate(true);
             stored.timings(msg::TimingBreakdown{});  // zero: not computed again (batch_size 0 says so)
-            return write_reply(stored, reply_to, arrival, stored.model());
+            return write_reply(stored, from, arrival, stored.model());
         }
     }
     const auto model = registry_.get(r.model());
-    if (closed_) return reply_error(r, reply_to, msg::BUSY, "server is shutting down", arrival, model ? model->name : "");
+    if (closed_) return reply_error(r, from, msg::BUSY, "server is shutting down", arrival, model ? model->name : "");
     if (!model)
-        return reply_error(r, reply_to, msg::UNKNOWN_MODEL,
+        return reply_error(r, from, msg::UNKNOWN_MODEL,
                            "unknown model " + quote(r.model()) + " (serving: " + joined(registry_.names()) + ")", arrival);
     auto deadline = Clock::time_point::max();
     if (r.deadline_ns() != 0) {
         const int64_t left_ns = r.deadline_ns() - wire::now_ns();
         if (left_ns <= 0)
-            return reply_error(r, reply_to, msg::DEADLINE_EXCEEDED,
+            return reply_error(r, from, msg::DEADLINE_EXCEEDED,
                                "deadline passed " + std::to_string(double(-left_ns) / 1e6) + " ms before arrival",
                                arrival, model->name);
         deadline = arrival + std::chrono::nanoseconds(left_ns);
     }
     if (auto problem = wire::check_request(model->info, r, o_.limits); !problem.empty())
-        return reply_error(r, reply_to, msg::INVALID_ARGUMENT, std::move(problem), arrival, model->name);
+        return reply_error(r, from, msg::INVALID_ARGUMENT, std::move(problem), arrival, model->name);
     const std::string client = r.client_id();
-    Queue::Item item{model->name, arrival, deadline, {std::move(r), std::move(reply_to), model, {}}};
+    Queue::Item item{model->name, arrival, deadline, {std::move(r), std::move(from), model, {}}};
     if (!preparing_->submit(client, item))  // refused: the item is left as it was
-        reply_error(item.job.request, item.job.reply_to, msg::BUSY,
+        reply_error(item.job.request, item.job.from, msg::BUSY,
                     closed_ ? "server is shutting down"
                             : "queue full (at most " + std::to_string(o_.preparing.max_per_client) + " requests of a client and " +
                                   std::to_string(o_.batching.max_queue_size) + " in all wait to be prepared)",
@@ -202,17 +203,17 @@ void Server::on_request(msg::Request r, ReplySink reply_to) {
 void Server::prepare(Queue::Item&& item) {
     Pending& p = item.job;
     if (Clock::now() >= item.deadline)
-        return reply_error(p.request, p.reply_to, msg::DEADLINE_EXCEEDED,
+        return reply_error(p.request, p.from, msg::DEADLINE_EXCEEDED,
                            "deadline passed after " + std::to_string(ms_between(item.arrival, Clock::now())) +
                                " ms waiting to be prepared",
                            item.arrival, item.model);
     p.prepared = p.model->policy->prepare(observation_of(p.request));
     p.request.images().clear();  // decoded into the prepared input: the bytes can go
     if (!p.prepared.ok())
-        return reply_error(p.request, p.reply_to, code_of(p.prepared.result.status), std::move(p.prepared.result.error),
+        return reply_error(p.request, p.from, code_of(p.prepared.result.status), std::move(p.prepared.result.error),
                            item.arrival, item.model);
     if (!queue_->submit(item))  // refused: the item is left as it was
-        reply_error(p.request, p.reply_to, msg::BUSY,
+        reply_error(p.request, p.from, msg::BUSY,
                     closed_ ? "server is shutting down"
                             : "queue full (" + std::to_string(o_.batching.max_queue_size) + " requests wait for a batch)",
                     item.arrival, item.model);
@@ -248,7 +249,7 @@ void Server::run_pass(const Model& model, std::vector<Queue::Item*>& items, Cloc
         results = model.policy->infer(std::span(prepared));
     } catch (const std::exception& e) {
         for (auto* i : items)
-            reply_error(i->job.request, i->job.reply_to, msg::INTERNAL, std::string("inference failed: ") + e.what(),
+            reply_error(i->job.request, i->job.from, msg::INTERNAL, std::string("inference failed: ") + e.what(),
                         i->arrival, i->model);
         return;
     }
@@ -263,7 +264,7 @@ void Server::run_pass(const Model& model, std::vector<Queue::Item*>& items, Cloc
             metrics_.non_finite(model.name);
             spdlog::error("model {} version {}: non-finite chunk for {}/{} ({}), answered INTERNAL", model.name,
                           model.version, quote(rq.client_id()), rq.request_id(), bad);
-            reply_error(rq, item.job.reply_to, msg::INTERNAL,
+            reply_error(rq, item.job.from, msg::INTERNAL,
                         "the model computed a non-finite chunk (" + bad + "); not sent as OK", item.arrival, model.name);
             continue;
         }
@@ -284,7 +285,7 @@ void Server::run_pass(const Model& model, std::vector<Queue::Item*>& items, Cloc
         r.timings().inference_ms(res.inference_ms);
         r.timings().batch_size(uint32_t(items.size()));
         metrics_.computed(model.name, r.timings().queue_ms() / 1e3, res.preprocess_ms / 1e3, res.inference_ms / 1e3);
-        write_reply(r, item.job.reply_to, item.arrival, model.name);
+        write_reply(r, item.job.from, item.arrival, model.name);
     }
 }
 
@@ -303,7 +304,7 @@ std::string Server::unknown_words_warning(const std::string& model, const std::v
            " not in the model's vocabulary, read as <unk>: " + list;
 }
 
-void Server::reply_error(const msg::Request& rq, const ReplySink& reply_to, msg::StatusCode status, std::string message,
+void Server::reply_error(const msg::Request& rq, const Origin& from, msg::StatusCode status, std::string message,
                          Clock::time_point arrival, const std::string& model) {
     msg::Reply r;
     r.client_id(rq.client_id());
@@ -313,12 +314,13 @@ void Server::reply_error(const msg::Request& rq, const ReplySink& reply_to, msg:
     // the name asked for, where it is within its bound
     r.model(!model.empty() ? model : rq.model().size() <= o_.limits.max_name_bytes ? rq.model() : "");
     spdlog::debug("{} {}/{}: {}", wire::to_string(status), quote(rq.client_id()), rq.request_id(), r.message());
-    write_reply(r, reply_to, arrival, model.empty() ? "unknown" : model);
+    write_reply(r, from, arrival, model.empty() ? "unknown" : model);
 }
 
-void Server::write_reply(msg::Reply& r, const ReplySink& reply_to, Clock::time_point arrival, const std::string& counted_as) {
+void Server::write_reply(msg::Reply& r, const Origin& from, Clock::time_point arrival, const std::string& counted_as) {
     r.server_id(o_.server_id);
-    if (reply_to) reply_to(r);
+    r.requester(from.writer);
+    if (from.reply_to) from.reply_to(r);
     else {
         dedup_.replied(r);  // before the write: a resend arriving after it finds the reply
         replies_->write(r);

@@ -78,25 +78,30 @@ public:
     std::string models_json() const;
 
 private:
+    // where a request came from: its reply goes back the same way
+    struct Origin {
+        ReplySink reply_to;  // empty: the DDS reply topic
+        wire::Guid writer;   // the DDS writer that sent it (sample info): the reply's requester, the duplicate key
+    };
     struct Pending {
         msg::Request request;  // its images are dropped once prepared
-        ReplySink reply_to;    // empty: the DDS reply topic
+        Origin from;
         std::shared_ptr<const Model> model;  // the version it resolved to on arrival
         PreparedObservation prepared;
     };
     using Queue = Batcher<Pending>;
 
-    void on_request(msg::Request r, ReplySink reply_to);
+    void on_request(msg::Request r, Origin from);
     void prepare(Queue::Item&& item);
     void run_batch(std::vector<Queue::Item>&& batch);
     // one engine pass over items prepared by the same model version
     void run_pass(const Model& model, std::vector<Queue::Item*>& items, Clock::time_point start);
     // model: the model the request resolved to, when it did ("": none; the reply then names the model asked for
     // and is counted as "unknown")
-    void reply_error(const msg::Request& r, const ReplySink& reply_to, msg::StatusCode status, std::string message,
+    void reply_error(const msg::Request& r, const Origin& from, msg::StatusCode status, std::string message,
                      Clock::time_point arrival, const std::string& model = "");
     // counted_as: a served model's name or "unknown", never a name only a client gave
-    void write_reply(msg::Reply& reply, const ReplySink& reply_to, Clock::time_point arrival, const std::string& counted_as);
+    void write_reply(msg::Reply& reply, const Origin& from, Clock::time_point arrival, const std::string& counted_as);
     // every reply's count and latency, in lit/status and /metrics (also for openpi frames refused undecoded)
     void count_reply(const std::string& model, const std::string& version, msg::StatusCode status, double ms);
     // "" or the OK reply's warning about instruction words the model does not know; logs each once per model

@@ -125,6 +125,9 @@ if(LIT_WITH_BOTH_VENDORS)
     add_dependencies(${t} lit-server lit-load lit-client lit-admin lit-echo stranger)
   endforeach()
   target_link_libraries(test_metrics PRIVATE PkgConfig::HTTPLIB)  # the test's own HTTP client
+  # a robot's own Cyclone reader of the metadata, from idlc's types
+  target_link_libraries(test_server_loopback PRIVATE CycloneDDS::ddsc)
+  target_include_directories(test_server_loopback PRIVATE ${PROJECT_BINARY_DIR}/idl/gen)
   target_link_libraries(test_fairness PRIVATE opencv_core opencv_imgcodecs)
   # the C robot of examples/c_client, which shares no code with the server
   target_compile_definitions(test_c_client PRIVATE LIT_C_ROBOT_BIN="$<TARGET_FILE:lit-c-robot>")

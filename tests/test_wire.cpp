@@ -3,7 +3,9 @@
 // tests/data/wire/<Type>.cdr are the payloads (encapsulation header + XCDR1) that fastddsgen 2.3's generated
 // TopicDataTypes, the adapter's encoding before lit/msg.h, wrote for the samples of wire_samples.h (filled by the
 // same functions through fastddsgen's classes). They are an independent reference: a field out of order, a
-// wrong width or a padding mistake changes the bytes. test_wire_cyclone checks the Cyclone adapter's
+// wrong width or a padding mistake changes the bytes. Reply.cdr ends with the 16 octets of Reply::requester, added
+// to the IDL later (issue 38) and appended to fastddsgen's bytes by hand: octets align to 1, so they follow
+// batch_size directly, as idlc's encoding in test_wire_cyclone agrees. test_wire_cyclone checks the Cyclone adapter's
 // conversions against the same bytes, and the cross-vendor tests both adapters on the wire.
 #include "fastdds_types.h"
 #include "lit/msg.h"
@@ -15,6 +17,8 @@
 #include <fastrtps/xmlparser/XMLProfileManager.h>
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cstdio>
 #include <cstring>
 #include <fstream>
 #include <iterator>
@@ -67,6 +71,34 @@ template <class T> void expect_golden(Topic topic, const std::string& name, cons
         T cut;
         EXPECT_FALSE(t.read(std::vector<uint8_t>(want.begin(), want.begin() + n), cut)) << name << " cut to " << n;
     }
+}
+
+// Metadata is keyed by server_id (lit.idl): its instance handle is the RTPS key hash, MD5 of the key fields in
+// big-endian CDR (the string's length with its NUL, then its bytes), here against openssl's MD5 of those bytes
+TEST(Wire, MetadataIsKeyedByServerIdWithTheRtpsKeyHash) {
+    Type t(Topic::metadata);
+    auto m = wire_samples::metadata();
+    ASSERT_EQ(m.server_id(), "replica-b");
+    eprosima::fastrtps::rtps::InstanceHandle_t handle;
+    ASSERT_TRUE(t.type->getKey(&m, &handle, false));
+    FILE* md5 = popen("printf '\\000\\000\\000\\012replica-b\\000' | openssl md5 -binary | od -An -v -tx1", "r");
+    ASSERT_TRUE(md5);
+    std::vector<uint8_t> want;
+    for (unsigned byte; std::fscanf(md5, "%x", &byte) == 1;) want.push_back(uint8_t(byte));
+    pclose(md5);
+    ASSERT_EQ(want.size(), 16u);
+    for (size_t i = 0; i < want.size(); ++i) EXPECT_EQ(handle.value[i], want[i]) << "byte " << i;
+    // other models, same server: the same instance; another server: another
+    eprosima::fastrtps::rtps::InstanceHandle_t same, other;
+    m.models().clear();
+    ASSERT_TRUE(t.type->getKey(&m, &same, false));
+    m.server_id("replica-c");
+    ASSERT_TRUE(t.type->getKey(&m, &other, false));
+    EXPECT_EQ(same, handle);
+    EXPECT_NE(other, handle);
+    Type reply(Topic::policy_reply);  // the other topics are keyless
+    auto r = wire_samples::reply();
+    EXPECT_FALSE(reply.type->getKey(&r, &other, false));
 }
 
 TEST(Wire, EveryTypeEncodesAsFastddsgenDid) {

@@ -57,6 +57,7 @@ inline lit::msg::Reply reply() {
     r.goal_pose({0.1f, 0.2f, 0.3f, 1.f, 0.f, 0.f, 0.f, 0.04f});
     r.timings().queue_ms(1.5), r.timings().preprocess_ms(0.25);
     r.timings().inference_ms(7.125), r.timings().batch_size(9);
+    r.requester({0x01, 0x0f, 0x2a, 0x00, 0x10, 0x20, 0x30, 0x40, 0x50, 0x60, 0x70, 0x80, 0x00, 0x00, 0x12, 0x03});
     return r;
 }
 

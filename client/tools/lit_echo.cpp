@@ -43,14 +43,14 @@ int main(int argc, char** argv) {
         metadata->write(m);
         std::mutex mutex;
         std::map<std::string, uint64_t> per_client;
-        auto requests = p->reader<lit::msg::Request>([&](const lit::msg::Request& r) {
+        auto requests = p->reader<lit::msg::Request>([&](const lit::msg::Request& r, const lit::wire::Guid& writer) {
             {
                 std::lock_guard lock(mutex);
                 ++per_client[r.client_id()];
             }
             lit::msg::Reply rep;
             rep.client_id(r.client_id()), rep.request_id(r.request_id()), rep.server_id(id), rep.model("echo"), rep.version(info.version());
-            rep.status(lit::msg::OK);
+            rep.status(lit::msg::OK), rep.requester(writer);
             replies->write(rep);
         });
         auto control = p->reader<lit::msg::ControlRequest>([&](const lit::msg::ControlRequest& c) {

@@ -6,6 +6,10 @@
     <Internal>
       <SocketReceiveBufferSize min="4MB"/>
       <SocketSendBufferSize min="4MB"/>
+      <!-- a key hash in every keyed sample, the disposes of a leaving endpoint's discovery data included: Fast DDS
+           takes an endpoint's key from it, and without one logs "Received change with no Key" and keeps the
+           endpoint until its lease expires -->
+      <GenerateKeyhash>true</GenerateKeyhash>
     </Internal>
   </Domain>
 </CycloneDDS>

@@ -110,7 +110,10 @@
       <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
     </data_reader>
     <data_writer profile_name="metadata_writer">
-      <topic><historyQos><kind>KEEP_LAST</kind><depth>1</depth></historyQos></topic>
+      <!-- keyed by server_id: one instance per server, up to 1024 servers (Fast DDS's default is 10; topic_qos) -->
+      <topic><historyQos><kind>KEEP_LAST</kind><depth>1</depth></historyQos>
+        <resourceLimitsQos><max_samples>1024</max_samples><max_instances>1024</max_instances>
+          <max_samples_per_instance>1</max_samples_per_instance></resourceLimitsQos></topic>
       <qos>
         <reliability><kind>RELIABLE</kind></reliability>
         <durability><kind>TRANSIENT_LOCAL</kind></durability>
@@ -122,7 +125,10 @@
       <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
     </data_writer>
     <data_reader profile_name="metadata_reader">
-      <topic><historyQos><kind>KEEP_LAST</kind><depth>1</depth></historyQos></topic>
+      <!-- keyed by server_id: one instance per server, up to 1024 servers (Fast DDS's default is 10; topic_qos) -->
+      <topic><historyQos><kind>KEEP_LAST</kind><depth>1</depth></historyQos>
+        <resourceLimitsQos><max_samples>1024</max_samples><max_instances>1024</max_instances>
+          <max_samples_per_instance>1</max_samples_per_instance></resourceLimitsQos></topic>
       <qos>
         <reliability><kind>RELIABLE</kind></reliability>
         <durability><kind>TRANSIENT_LOCAL</kind></durability>

@@ -5,7 +5,7 @@
 //
 // It reads the server's metadata (transient-local: it is there as soon as the reader matches), proves both
 // directions of the policy topics with a ping, then sends N requests whose cameras carry a fixed test pattern
-// (robot_pattern below) and prints one JSON line per reply, matched on (client_id, request_id).
+// (robot_pattern below) and prints one JSON line per reply, matched on (requester, client_id, request_id).
 #include "lit.h"
 
 #include <dds/dds.h>
@@ -44,9 +44,11 @@ static void fail(const char* what, dds_return_t rc) {
     exit(1);
 }
 
-// takes the reply to (client_id, id) within timeout_ms into *out (the caller frees it with lit_msg_Reply_free);
-// other clients' replies (every client's reader sees them all) are dropped
-static bool wait_reply(dds_entity_t reader, const char* client_id, uint64_t id, int timeout_ms, lit_msg_Reply* out) {
+// takes the reply to (client_id, id) from our request writer within timeout_ms into *out (the caller frees it with
+// lit_msg_Reply_free); other clients' replies (every client's reader sees them all, and another client may share
+// our client_id) are dropped
+static bool wait_reply(dds_entity_t reader, const dds_guid_t* writer, const char* client_id, uint64_t id, int timeout_ms,
+                       lit_msg_Reply* out) {
     const int64_t end = now_ms() + timeout_ms;
     while (now_ms() < end) {
         memset(out, 0, sizeof *out);
@@ -58,7 +60,9 @@ static bool wait_reply(dds_entity_t reader, const char* client_id, uint64_t id, 
             usleep(1000);
             continue;
         }
-        if (info.valid_data && strcmp(out->client_id, client_id) == 0 && out->request_id == id) return true;
+        if (info.valid_data && memcmp(out->requester, writer->v, sizeof writer->v) == 0 &&
+            strcmp(out->client_id, client_id) == 0 && out->request_id == id)
+            return true;
         lit_msg_Reply_free(out, DDS_FREE_CONTENTS);
     }
     return false;
@@ -129,7 +133,11 @@ int main(int argc, char** argv) {
     fprintf(stderr, "lit-c-robot: server %s, model %s: %u cameras %ux%u, state %u, chunk %ux%u\n", server_id, info.name,
             info.cameras._length, info.image_size, info.image_size, info.state_dim, info.horizon, info.action_dim);
 
-    // 2. a ping (no images, no state, no instruction) until the server answers: both directions are matched
+    // 2. a ping (no images, no state, no instruction) until the server answers: both directions are matched.
+    // Replies name the GUID of the writer that sent the request (the server reads it from the sample info).
+    dds_guid_t writer_guid;
+    const dds_return_t guid_rc = dds_get_guid(writer, &writer_guid);
+    if (guid_rc < 0) fail("get the request writer's GUID", guid_rc);
     uint64_t next_id = 1;
     lit_msg_Reply reply;
     for (int tries = 0;; ++tries) {
@@ -138,7 +146,7 @@ int main(int argc, char** argv) {
                                 .instruction = ""};
         const dds_return_t rc = dds_write(writer, &ping);
         if (rc < 0) fail("write ping", rc);
-        if (wait_reply(replies, client_id, next_id++, 100, &reply)) {
+        if (wait_reply(replies, &writer_guid, client_id, next_id++, 100, &reply)) {
             lit_msg_Reply_free(&reply, DDS_FREE_CONTENTS);
             break;
         }
@@ -168,7 +176,7 @@ int main(int argc, char** argv) {
                               .instruction = (char*)instruction, .deadline_ns = 0, .seed = 1000 + (uint64_t)i};
         const dds_return_t rc = dds_write(writer, &rq);
         if (rc < 0) fail("write request", rc);
-        if (!wait_reply(replies, client_id, id, 10000, &reply)) fail("no reply within 10 s", 0);
+        if (!wait_reply(replies, &writer_guid, client_id, id, 10000, &reply)) fail("no reply within 10 s", 0);
         printf("{\"request\": %d, \"status\": %d, \"message\": \"%s\", \"version\": \"%s\", \"horizon\": %u, "
                "\"action_dim\": %u, \"batch_size\": %u, \"actions\": [",
                i, (int)reply.status, reply.message, reply.version, reply.horizon, reply.action_dim, reply.timings.batch_size);

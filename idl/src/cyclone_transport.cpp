@@ -9,6 +9,7 @@
 #include <dds/dds.h>
 #include <dds/security/dds_security_api_defs.h>
 
+#include <algorithm>
 #include <cstdlib>
 #include <filesystem>
 #include <map>
@@ -108,6 +109,7 @@ void to_c(const msg::Reply& m, lit_msg_Reply& c, Arena&) {
     view(c.goal_pose, m.goal_pose());
     const auto& t = m.timings();
     c.timings = {t.queue_ms(), t.preprocess_ms(), t.inference_ms(), t.batch_size()};
+    std::copy(m.requester().begin(), m.requester().end(), c.requester);
 }
 void from_c(const lit_msg_Reply& c, msg::Reply& m) {
     m.client_id(str(c.client_id));
@@ -123,6 +125,7 @@ void from_c(const lit_msg_Reply& c, msg::Reply& m) {
     auto& t = m.timings();
     t.queue_ms(c.timings.queue_ms), t.preprocess_ms(c.timings.preprocess_ms);
     t.inference_ms(c.timings.inference_ms), t.batch_size(c.timings.batch_size);
+    std::copy(std::begin(c.requester), std::end(c.requester), m.requester().begin());
 }
 void to_c(const msg::ModelInfo& m, lit_msg_ModelInfo& c, Arena& a) {
     c.name = str(m.name());
@@ -281,6 +284,13 @@ public:
         b_.write(w_, sample);
         return true;
     }
+    Guid guid() const override {
+        dds_guid_t g{};
+        dds_get_guid(w_, &g);
+        Guid out;
+        std::copy(std::begin(g.v), std::end(g.v), out.begin());
+        return out;
+    }
     int matched() const override {
         dds_publication_matched_status_t s{};
         dds_get_publication_matched_status(w_, &s);
@@ -316,13 +326,23 @@ public:
             for (int i = 0; i < n; ++i)
                 if (infos[i].valid_data) {
                     self->b_.from(samples[i], self->sample_.get());
-                    self->cb_(self->sample_.get());
+                    self->cb_(self->sample_.get(), writer_of(reader, infos[i].publication_handle));
                 }
             dds_return_loan(reader, samples, n);
         }
     }
 
 private:
+    // the GUID of a matched writer, as the sample info names it by its local handle (zero if it left meanwhile)
+    static Guid writer_of(dds_entity_t reader, dds_instance_handle_t handle) {
+        Guid out{};
+        if (dds_builtintopic_endpoint_t* w = dds_get_matched_publication_data(reader, handle)) {
+            std::copy(std::begin(w->key.v), std::end(w->key.v), out.begin());
+            dds_builtintopic_free_endpoint(w);
+        }
+        return out;
+    }
+
     Binding b_;
     RawCallback cb_;
     std::shared_ptr<void> sample_;

@@ -17,6 +17,7 @@
 #include <fastrtps/xmlparser/XMLProfileManager.h>
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <map>
 #include <mutex>
 #include <set>
@@ -45,10 +46,17 @@ const char* profile_stem(Topic t) {
 class SpdlogConsumer : public dds::LogConsumer {
 public:
     void Consume(const dds::Log::Entry& e) override {
-        const auto level = e.kind == dds::Log::Kind::Error     ? spdlog::level::err
-                           : e.kind == dds::Log::Kind::Warning ? spdlog::level::warn
-                                                               : spdlog::level::debug;
+        const auto level = e.kind == dds::Log::Kind::Error                       ? spdlog::level::err
+                           : e.kind == dds::Log::Kind::Warning && !expected(e) ? spdlog::level::warn
+                                                                                 : spdlog::level::debug;
         spdlog::log(level, "fastdds [{}] {}", e.context.category ? e.context.category : "", e.message);
+    }
+
+private:
+    // a Cyclone endpoint that leaves sends its key twice: as a key hash (GenerateKeyhash, configs/qos/cyclone*.xml),
+    // which Fast DDS reads, and serialized, which it ignores with this warning every time
+    static bool expected(const dds::Log::Entry& e) {
+        return e.message.find("Ignoring Serialized Payload for too large key-only data") != std::string::npos;
     }
 };
 
@@ -89,11 +97,19 @@ void add_security(dds::DomainParticipantQos& qos, const EnclaveFiles& f) {
 
 class FastParticipant;
 
+Guid guid_of(const eprosima::fastrtps::rtps::GUID_t& g) {
+    Guid out;
+    std::copy(std::begin(g.guidPrefix.value), std::end(g.guidPrefix.value), out.begin());
+    std::copy(std::begin(g.entityId.value), std::end(g.entityId.value), out.begin() + 12);
+    return out;
+}
+
 class FastWriter final : public RawWriter {
 public:
     FastWriter(std::shared_ptr<FastParticipant> owner, dds::DataWriter* writer) : owner_(std::move(owner)), w_(writer) {}
     ~FastWriter() override;
     bool write(const void* sample) override { return w_->write(const_cast<void*>(sample)); }
+    Guid guid() const override { return guid_of(w_->guid()); }
     int matched() const override {
         dds::PublicationMatchedStatus s;
         w_->get_publication_matched_status(s);
@@ -123,7 +139,7 @@ public:
     void on_data_available(dds::DataReader* reader) override {
         dds::SampleInfo info;
         while (reader->take_next_sample(sample_, &info) == ReturnCode_t::RETCODE_OK)
-            if (info.valid_data) cb_(sample_);
+            if (info.valid_data) cb_(sample_, guid_of(info.sample_identity.writer_guid()));
     }
 
 private:
@@ -213,6 +229,11 @@ private:
         q.durability().kind = tq.transient_local ? dds::TRANSIENT_LOCAL_DURABILITY_QOS : dds::VOLATILE_DURABILITY_QOS;
         q.history().kind = dds::KEEP_LAST_HISTORY_QOS;
         q.history().depth = tq.depth;
+        if (tq.instances > 1) {  // Fast DDS keeps 10 instances unless told
+            q.resource_limits().max_instances = tq.instances;
+            q.resource_limits().max_samples_per_instance = tq.depth;
+            q.resource_limits().max_samples = tq.instances * tq.depth;
+        }
         return q;
     }
     static dds::DataWriterQos default_writer_qos(Topic t) { return qos_of(t, dds::DATAWRITER_QOS_DEFAULT); }

@@ -5,6 +5,7 @@
 #include <fastcdr/Cdr.h>
 #include <fastcdr/FastBuffer.h>
 #include <fastdds/dds/topic/TopicDataType.hpp>
+#include <fastrtps/utils/md5.h>
 
 #include <string>
 #include <tuple>
@@ -19,6 +20,7 @@ using eprosima::fastrtps::rtps::SerializedPayload_t;
 using Cdr = eprosima::fastcdr::Cdr;
 
 template <class T> concept Struct = requires(const T& t) { t.fields(); };
+template <class T> concept Keyed = requires(const T& t) { t.key(); };
 template <class T> struct is_vector : std::false_type {};
 template <class E> struct is_vector<std::vector<E>> : std::true_type {};
 // sequences of numbers are one block for Fast CDR; sequences of strings or structs go element by element.
@@ -88,7 +90,7 @@ public:
         // the payload pools start at an empty sample's size and grow to what is written (the profiles'
         // PREALLOCATED_WITH_REALLOC, Fast DDS's default): no worst-case preallocation
         m_typeSize = uint32_t(size_bound(T{})) + encapsulation_bytes;
-        m_isGetKeyDefined = false;  // keyless topics
+        m_isGetKeyDefined = Keyed<T>;
     }
     bool serialize(void* data, SerializedPayload_t* payload) override {
         eprosima::fastcdr::FastBuffer buffer(reinterpret_cast<char*>(payload->data), payload->max_size);
@@ -123,7 +125,23 @@ public:
     }
     void* createData() override { return new T(); }
     void deleteData(void* data) override { delete static_cast<T*>(data); }
-    bool getKey(void*, eprosima::fastrtps::rtps::InstanceHandle_t*, bool) override { return false; }
+    // the RTPS key hash: the key fields in big-endian CDR, through MD5 since a string key may exceed 16 bytes
+    bool getKey(void* data, eprosima::fastrtps::rtps::InstanceHandle_t* handle, bool) override {
+        if constexpr (Keyed<T>) {
+            const auto key = static_cast<const T*>(data)->key();
+            std::vector<char> bytes(std::apply([](const auto&... f) { return (size_t(0) + ... + size_bound(f)); }, key));
+            eprosima::fastcdr::FastBuffer buffer(bytes.data(), bytes.size());
+            Cdr cdr(buffer, Cdr::BIG_ENDIANNESS, Cdr::DDS_CDR);
+            std::apply([&cdr](const auto&... f) { (write(cdr, f), ...); }, key);
+            MD5 md5;  // Fast DDS's, in the global namespace
+            md5.update(bytes.data(), uint32_t(cdr.getSerializedDataLength()));
+            md5.finalize();
+            for (size_t i = 0; i < sizeof md5.digest; ++i) handle->value[i] = md5.digest[i];  // marks it set
+            return true;
+        } else {
+            return false;  // keyless
+        }
+    }
 };
 
 }  // namespace

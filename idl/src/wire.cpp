@@ -46,7 +46,7 @@ const char* topic_name(Topic t) {
 
 TopicQos topic_qos(Topic t) {
     switch (t) {
-        case Topic::metadata: return {true, true, 1};
+        case Topic::metadata: return {true, true, 1, 1024};  // keyed by server_id: up to 1024 servers
         case Topic::status: return {false, false, 8};  // published every second; a lost one is replaced soon
         default: return {true, false, 256};            // requests and replies: never lost, many in flight
     }

@@ -231,8 +231,9 @@ inline long rss_kib(pid_t pid) {
     return 0;
 }
 
-// raw requests on the request topic, with hand-made ids and deadlines, and the replies addressed to id.
-// An empty id makes an observer: it keeps every reply on the topic, whoever it is for.
+// raw requests on the request topic, with hand-made ids and deadlines, and the replies to them (addressed to id
+// and to this peer's writer, as lit::Client keeps them). An empty id makes an observer: it keeps every reply on
+// the topic, whoever it is for.
 struct RawPeer {
     std::string id;
     std::shared_ptr<wire::Participant> dds;
@@ -250,9 +251,10 @@ struct RawPeer {
         writer = dds->writer<msg::Request>();
         reader = dds->reader<msg::Reply>([this](const msg::Reply& r) {
             std::lock_guard lock(mutex);
-            if (r.request_id() >= first_ping_id) pinged |= r.client_id() == ping_client();  // anyone's: not counted
+            const bool ours = r.requester() == writer->guid();
+            if (r.request_id() >= first_ping_id) pinged |= ours && r.client_id() == ping_client();  // not counted
             else if (id.empty()) all.push_back(r);
-            else if (r.client_id() == id) replies[r.request_id()] = r;
+            else if (ours && r.client_id() == id) replies[r.request_id()] = r;
             cv.notify_all();
         });
     }

@@ -319,4 +319,31 @@ TEST(Faults, RepliesNeverCarryAnotherClientsRequest) {
     EXPECT_GT(largest, 1u);  // requests of several clients did share batches
 }
 
+// two robots configured with the same client_id (two participants, as two processes are, one per vendor) each
+// get the answer to their own request: replies and duplicate detection follow the DDS writer that sent it.
+// Before, the second robot's request id was taken for a resend of the first's and answered with its chunk.
+TEST(Faults, TwoClientsSharingAnIdEachGetTheAnswerToTheirOwnRequests) {
+    constexpr int domain = 222, rounds = 6;
+    Repo repo;
+    ServerProcess server(server_args(Vendor::fastdds, domain, repo));
+    lit::ClientOptions oa = client_options(Vendor::fastdds, domain), ob = client_options(Vendor::cyclone, domain);
+    oa.client_id = ob.client_id = "robot-7";
+    lit::Client ca(oa), cb(ob);
+    ASSERT_TRUE(ca.wait_for_server(20s));
+    ASSERT_TRUE(cb.wait_for_server(20s));
+    // both count their request ids from 1: every round, each sends an id the other has used or will use
+    for (unsigned i = 0; i < rounds; ++i) {
+        SCOPED_TRACE("round " + std::to_string(i));
+        const Obs a = make_obs(2 * i), b = make_obs(2 * i + 1);
+        auto fa = ca.infer_async(a.obs);
+        const auto rb = cb.infer(b.obs);
+        const auto ra = fa.get();
+        expect_same_chunk(ra.reply, repo.policy->infer(a.obs));
+        expect_same_chunk(rb.reply, repo.policy->infer(b.obs));
+        EXPECT_GT(ra.reply.timings().batch_size(), 0u);  // computed, not answered from the other robot's reply
+        EXPECT_GT(rb.reply.timings().batch_size(), 0u);
+    }
+    EXPECT_EQ(server.stop(SIGTERM), 0);
+}
+
 }  // namespace

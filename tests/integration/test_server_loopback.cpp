@@ -4,6 +4,8 @@
 #include "loopback.h"
 #include "registry.h"
 
+#include <cyclone/lit.h>
+#include <dds/dds.h>
 #include <fastdds/dds/domain/DomainParticipant.hpp>
 #include <fastdds/dds/domain/DomainParticipantFactory.hpp>
 #include <fastdds/dds/publisher/DataWriter.hpp>
@@ -454,6 +456,70 @@ TEST(Server, ReplicasShareTheLoad) {
     for (int i = 0; i < 500 && ok_count("replica-a") + ok_count("replica-b") < 8; ++i) std::this_thread::sleep_for(10ms);
     EXPECT_EQ(ok_count("replica-a"), uint64_t(answered["replica-a"]));
     EXPECT_EQ(ok_count("replica-b"), uint64_t(answered["replica-b"]));
+}
+
+// a Cyclone client that leaves disposes its endpoints; with the shipped Cyclone configs (GenerateKeyhash) the
+// disposes carry a key hash that a Fast DDS server reads, so it logs nothing. It used to log "Received change
+// with no Key" and "Ignoring Serialized Payload for too large key-only data" for each endpoint.
+TEST(Server, ACycloneClientLeavingAFastDdsServerLogsNoWarning) {
+    constexpr int domain = 225;
+    Repo repo;
+    TempDir logs;
+    const std::string log = logs.file("server.log");
+    std::string command = "exec " LIT_SERVER_BIN;
+    for (const auto& a : server_args(Vendor::fastdds, domain, repo, {"--http-port", "0"})) command += " '" + a + "'";
+    ServerProcess server({"-c", command + " > " + log + " 2>&1"}, "/bin/sh");
+    for (int i = 0; i < 2; ++i) {
+        lit::Client client(client_options(Vendor::cyclone, domain));
+        ASSERT_TRUE(client.wait_for_server(20s));
+        const Obs o = make_obs(unsigned(i));
+        expect_same_chunk(client.infer(o.obs).reply, repo.policy->infer(o.obs));
+    }
+    std::this_thread::sleep_for(2s);  // the disposes arrive
+    EXPECT_EQ(server.stop(SIGTERM), 0);
+    std::ifstream in(log);
+    const std::string text{std::istreambuf_iterator<char>(in), {}};
+    EXPECT_EQ(text.find("fastdds ["), std::string::npos) << text;  // the server's own lines are its business
+}
+
+// the servers whose metadata a robot's own Cyclone reader holds, with the QoS docs/serving.md prescribes (reliable,
+// transient-local, keep-last 1), read when the robot gets to it rather than as each sample arrives
+std::set<std::string> metadata_in_history(int domain, std::chrono::milliseconds after) {
+    const std::string config = "file://" LIT_SOURCE_DIR "/configs/qos/cyclone_loopback.xml";
+    dds_create_domain(dds_domainid_t(domain), config.c_str());  // or already made by an earlier participant
+    const dds_entity_t p = dds_create_participant(dds_domainid_t(domain), nullptr, nullptr);
+    const dds_entity_t topic = dds_create_topic(p, &lit_msg_Metadata_desc, "lit/metadata", nullptr, nullptr);
+    dds_qos_t* q = dds_create_qos();
+    dds_qset_reliability(q, DDS_RELIABILITY_RELIABLE, DDS_SECS(1));
+    dds_qset_durability(q, DDS_DURABILITY_TRANSIENT_LOCAL);
+    dds_qset_history(q, DDS_HISTORY_KEEP_LAST, 1);
+    const dds_entity_t reader = dds_create_reader(p, topic, q, nullptr);
+    dds_delete_qos(q);
+    std::this_thread::sleep_for(after);
+    std::set<std::string> seen;
+    void* samples[8] = {};
+    dds_sample_info_t infos[8];
+    const int n = dds_take(reader, samples, infos, 8, 8);
+    for (int i = 0; i < n; ++i)
+        if (infos[i].valid_data) seen.insert(static_cast<const lit_msg_Metadata*>(samples[i])->server_id);
+    if (n > 0) dds_return_loan(reader, samples, n);
+    dds_delete(p);
+    return seen;
+}
+
+// the metadata of every replica reaches every new client: each server's sample is its own instance (keyed by
+// server_id), so a keep-last-1 reader holds one of each. Unkeyed, it held whichever came last.
+TEST(Server, EveryNewClientSeesEveryReplica) {
+    constexpr int domain = 221;
+    Repo repo;
+    ServerProcess a(server_args(Vendor::fastdds, domain, repo, {"--server-id", "replica-a"}));
+    ServerProcess b(server_args(Vendor::cyclone, domain, repo, {"--server-id", "replica-b"}));
+    {
+        lit::Client first(client_options(Vendor::fastdds, domain));  // a Fast DDS keyed reader sees both too
+        ASSERT_TRUE(first.wait_for_server(20s, 2));
+    }
+    for (int join = 0; join < 3; ++join)
+        EXPECT_EQ(metadata_in_history(domain, 2000ms), (std::set<std::string>{"replica-a", "replica-b"})) << "join " << join;
 }
 
 TEST(Server, BrokerHandsOutTheServersChunkOneTickAtATime) {

@@ -96,6 +96,7 @@ private:
     ClientOptions o_;
     std::shared_ptr<wire::Participant> dds_;
     std::unique_ptr<wire::Writer<msg::Request>> requests_;
+    wire::Guid request_writer_;  // requests_'s GUID: the requester our replies name
     std::mutex control_mutex_;  // guards making the control endpoints
     std::unique_ptr<wire::Writer<msg::ControlRequest>> control_requests_;
 

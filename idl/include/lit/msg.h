@@ -10,6 +10,7 @@
 // non-const sample r.images() is a reference to change in place. Every field starts zero or empty.
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <string>
 #include <tuple>
@@ -32,7 +33,15 @@ public:                                                         \
     auto fields() const { return std::tie(__VA_ARGS__); }       \
     auto fields() { return std::tie(__VA_ARGS__); }
 
+// the @key fields in IDL order: samples with other values are other instances, each kept by a keep-last reader
+#define LIT_MSG_KEY(...)                                        \
+public:                                                         \
+    auto key() const { return std::tie(__VA_ARGS__); }
+
 namespace lit::msg {
+
+// an RTPS GUID as both vendors carry it: a 12-byte participant prefix, then a 4-byte entity id. Names one writer.
+using Guid = std::array<uint8_t, 16>;
 
 // enums travel as 4-byte unsigned values (XCDR1).
 enum Encoding : uint32_t { RAW_RGB8, JPEG, PNG };
@@ -50,7 +59,7 @@ class Image {
 
 // a Request with no images, no state and no instruction is a handshake ping (lit.idl).
 class Request {
-    LIT_MSG_FIELD(std::string, client_id)  // unique per client; replies are matched on (client_id, request_id)
+    LIT_MSG_FIELD(std::string, client_id)  // names the client; replies are matched on (requester, client_id, request_id)
     LIT_MSG_FIELD(uint64_t, request_id)
     LIT_MSG_FIELD(std::string, server_id)  // the replica that should answer; empty = every server answers
     LIT_MSG_FIELD(std::string, model)      // empty = the server's default model
@@ -83,8 +92,9 @@ class Reply {
     LIT_MSG_FIELD(std::vector<float>, actions)    // (horizon, action_dim) row-major
     LIT_MSG_FIELD(std::vector<float>, goal_pose)  // predicted terminal pose, empty without a pose decoder
     LIT_MSG_FIELD(TimingBreakdown, timings)
+    LIT_MSG_FIELD(Guid, requester)  // the DDS writer of the request (the server's sample info); zero over WebSocket
     LIT_MSG_FIELDS(client_id_, request_id_, server_id_, status_, message_, model_, version_, horizon_, action_dim_,
-                   actions_, goal_pose_, timings_)
+                   actions_, goal_pose_, timings_, requester_)
 };
 
 class ModelInfo {
@@ -103,6 +113,7 @@ class Metadata {
     LIT_MSG_FIELD(std::string, default_model)
     LIT_MSG_FIELD(std::vector<ModelInfo>, models)
     LIT_MSG_FIELDS(server_id_, default_model_, models_)
+    LIT_MSG_KEY(server_id_)  // one instance per server
 };
 
 class ServerStatus {
@@ -152,3 +163,4 @@ template <> inline constexpr const char* type_name<ServerStatus> = "lit::msg::Se
 
 #undef LIT_MSG_FIELD
 #undef LIT_MSG_FIELDS
+#undef LIT_MSG_KEY

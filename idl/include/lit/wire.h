@@ -3,6 +3,7 @@
 //   auto dds = lit::wire::Participant::create({.vendor = lit::wire::Vendor::cyclone, .domain = 7});
 //   auto requests = dds->writer<lit::msg::Request>();
 //   auto replies = dds->reader<lit::msg::Reply>([](const lit::msg::Reply& r) { ... });
+//   auto requests = dds->reader<lit::msg::Request>([](const lit::msg::Request& r, const lit::wire::Guid& writer) { ... });
 //
 // Samples are the IDL's C++ mapping (lit/msg.h, lit::msg::*), whichever vendor carries them. Each type travels
 // on exactly one topic with one QoS (configs/qos/), so the type alone picks both. Callbacks run on the vendor's
@@ -19,6 +20,7 @@
 namespace lit::wire {
 
 enum class Vendor { fastdds, cyclone };
+using msg::Guid;
 Vendor parse_vendor(const std::string& name);  // "fastdds" | "cyclone"; throws std::invalid_argument
 std::string to_string(Vendor v);
 bool vendor_built(Vendor v);  // whether this build has the vendor's adapter
@@ -57,7 +59,8 @@ const char* topic_name(Topic t);
 struct TopicQos {
     bool reliable;
     bool transient_local;  // metadata: late joiners get the last sample of every server
-    int depth;             // keep-last history depth
+    int depth;             // keep-last history depth, per instance
+    int instances = 1;     // keyed topics: instances a reader keeps (metadata: one per server)
 };
 TopicQos topic_qos(Topic t);
 
@@ -75,6 +78,7 @@ public:
     virtual ~RawWriter() = default;
     virtual bool write(const void* sample) = 0;
     virtual int matched() const = 0;  // matched readers
+    virtual Guid guid() const = 0;    // this writer's, as every reader sees it in its sample info
     // waits until every matched reliable reader acknowledged what was written (before a clean exit).
     virtual void flush(int timeout_ms) = 0;
 };
@@ -83,13 +87,15 @@ public:
     virtual ~RawReader() = default;
     virtual int matched() const = 0;  // matched writers
 };
-using RawCallback = std::function<void(const void* sample)>;
+// writer: the GUID of the DataWriter that wrote the sample, from the vendor's sample info
+using RawCallback = std::function<void(const void* sample, const Guid& writer)>;
 
 template <class T> class Writer {
 public:
     explicit Writer(std::unique_ptr<RawWriter> raw) : raw_(std::move(raw)) {}
     bool write(const T& sample) { return raw_->write(&sample); }
     int matched() const { return raw_->matched(); }
+    Guid guid() const { return raw_->guid(); }
     void flush(int timeout_ms) { raw_->flush(timeout_ms); }
 
 private:
@@ -107,9 +113,12 @@ public:
         return std::make_unique<Writer<T>>(raw_writer(topic_of<T>::value));
     }
     // the callback gets each valid sample; it must not outlive what it captures (destroy the reader first).
-    template <class T> std::unique_ptr<RawReader> reader(std::function<void(const T&)> on_sample) {
+    template <class T> std::unique_ptr<RawReader> reader(std::function<void(const T&, const Guid& writer)> on_sample) {
         return raw_reader(topic_of<T>::value,
-                          [cb = std::move(on_sample)](const void* s) { cb(*static_cast<const T*>(s)); });
+                          [cb = std::move(on_sample)](const void* s, const Guid& w) { cb(*static_cast<const T*>(s), w); });
+    }
+    template <class T> std::unique_ptr<RawReader> reader(std::function<void(const T&)> on_sample) {
+        return reader<T>([cb = std::move(on_sample)](const T& s, const Guid&) { cb(s); });
     }
 
     virtual std::unique_ptr<RawWriter> raw_writer(Topic topic) = 0;
