@@ -306,13 +306,14 @@ std::string Server::unknown_words_warning(const std::string& model, const std::v
 
 void Server::reply_error(const msg::Request& rq, const Origin& from, msg::StatusCode status, std::string message,
                          Clock::time_point arrival, const std::string& model) {
+    // a name over its bound is not echoed to every reader of the reply topic (the reply still names its requester)
+    const auto echoed = [this](const std::string& name) { return name.size() <= o_.limits.max_name_bytes ? name : ""; };
     msg::Reply r;
-    r.client_id(rq.client_id());
+    r.client_id(echoed(rq.client_id()));
     r.request_id(rq.request_id());
     r.status(status);
     r.message(std::move(message));
-    // the name asked for, where it is within its bound
-    r.model(!model.empty() ? model : rq.model().size() <= o_.limits.max_name_bytes ? rq.model() : "");
+    r.model(!model.empty() ? model : echoed(rq.model()));
     spdlog::debug("{} {}/{}: {}", wire::to_string(status), quote(rq.client_id()), rq.request_id(), r.message());
     write_reply(r, from, arrival, model.empty() ? "unknown" : model);
 }

@@ -97,6 +97,7 @@ void add_security(dds::DomainParticipantQos& qos, const EnclaveFiles& f) {
 
 class FastParticipant;
 
+// the GUID as both vendors carry it on the wire: the participant prefix, then the entity id
 Guid guid_of(const eprosima::fastrtps::rtps::GUID_t& g) {
     Guid out;
     std::copy(std::begin(g.guidPrefix.value), std::end(g.guidPrefix.value), out.begin());

@@ -302,25 +302,25 @@ TEST(Metrics, ClientStringsAreBoundedQuotedShortAndKeptOutOfLabels) {
         peer.send(++id, odd_word);
         expect_reply(msg::OK, "read as <unk>: '\xef\xbf\xbd\xef\xbf\xbd'");
     }
-    {   // a 1 MB client id is refused whole: no reply quotes it, the duplicate memory does not keep it
+    {   // a 1 MB client id is refused before anything is kept, and not echoed: the reply names its requester
         msg::Request r;
         r.client_id(std::string(1 << 20, 'x'));
-        r.request_id(1);
+        r.request_id(424242);
         r.state(o.obs.state);
         r.instruction("pick up the cube");
         peer.writer->write(r);
-        ASSERT_TRUE(eventually([&] {
+        const auto answer = [&]() -> std::optional<msg::Reply> {
             std::lock_guard lock(observer.mutex);
-            return std::any_of(observer.all.begin(), observer.all.end(),
-                               [](const msg::Reply& x) { return x.client_id().size() == (1u << 20); });
-        }, 10000ms));
-        std::lock_guard lock(observer.mutex);
-        for (const auto& x : observer.all)
-            if (x.client_id().size() == (1u << 20)) {
-                EXPECT_EQ(x.status(), msg::INVALID_ARGUMENT);
-                EXPECT_NE(x.message().find("client_id of 1048576 bytes, over the limit of"), std::string::npos) << x.message().substr(0, 400);
-                EXPECT_LT(x.message().size(), 400u);
-            }
+            for (const auto& x : observer.all)
+                if (x.request_id() == 424242 && x.requester() == peer.writer->guid()) return x;
+            return std::nullopt;
+        };
+        ASSERT_TRUE(eventually([&] { return answer().has_value(); }, 10000ms));
+        const msg::Reply x = *answer();
+        EXPECT_EQ(x.status(), msg::INVALID_ARGUMENT);
+        EXPECT_EQ(x.client_id(), "");
+        EXPECT_NE(x.message().find("client_id of 1048576 bytes, over the limit of"), std::string::npos) << x.message().substr(0, 400);
+        EXPECT_LT(x.message().size(), 400u);
     }
     std::string text;
     ASSERT_TRUE(eventually([&] {
