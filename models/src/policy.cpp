@@ -5,6 +5,7 @@
 #include "forward.h"
 #include "lit/noise.h"
 #include "preprocess.h"
+#include "lit/quote.h"
 #include "lit/tokenizer.h"
 
 #include <nlohmann/json.hpp>
@@ -13,6 +14,7 @@
 #include <chrono>
 #include <cmath>
 #include <mutex>
+#include <sstream>
 
 namespace lit {
 
@@ -93,22 +95,14 @@ struct Policy::Impl {
         const int S = config.state_dim;
         Prepared p;
         p.tokens = tokenizer.encode(obs.instruction, config.max_lang_tokens, unknown_words);
-        if (p.tokens.empty()) throw Error("instruction is empty (no word in '" + obs.instruction + "')");
+        if (p.tokens.empty()) throw Error("instruction is empty (no word in " + quote(obs.instruction) + ")");
         if (int(obs.state.size()) != S)
             throw Error("state has " + std::to_string(obs.state.size()) + " values, expected " + std::to_string(S));
-        p.state.resize(S);
-        for (int i = 0; i < S; ++i) {
-            if (!std::isfinite(obs.state[i])) throw Error("state[" + std::to_string(i) + "] is not finite");
-            p.state[i] = (obs.state[i] - norm.state_mean[i]) / norm.state_std[i];
-        }
+        p.state = normalised_state(obs.state, "state");
         if (config.conditioning == Conditioning::stage1) {
             if (!obs.goal || int(obs.goal->size()) != S)
                 throw Error("a stage1 policy needs a goal pose of " + std::to_string(S) + " values");
-            p.goal.resize(S);
-            for (int i = 0; i < S; ++i) {
-                if (!std::isfinite((*obs.goal)[i])) throw Error("goal[" + std::to_string(i) + "] is not finite");
-                p.goal[i] = ((*obs.goal)[i] - norm.state_mean[i]) / norm.state_std[i];
-            }
+            p.goal = normalised_state(*obs.goal, "goal");
         }
         check_cameras(obs);
         if (config.uses_images()) {
@@ -124,13 +118,35 @@ struct Policy::Impl {
         return p;
     }
 
+    // a state-sized vector (state, goal pose) in model units; throws Error naming the first value that is not
+    // finite or lies beyond max_state_deviations (policy.h)
+    std::vector<float> normalised_state(const std::vector<float>& v, const char* what) const {
+        std::vector<float> z(v.size());
+        for (size_t i = 0; i < v.size(); ++i) {
+            const std::string name = std::string(what) + "[" + std::to_string(i) + "]";
+            if (!std::isfinite(v[i])) throw Error(name + " is not finite");
+            z[i] = (v[i] - norm.state_mean[i]) / norm.state_std[i];
+            if (!(std::abs(z[i]) <= max_state_deviations))  // also an overflow to inf
+                throw Error(name + " = " + number(v[i]) + " is " + number(std::abs(z[i])) +
+                            " standard deviations from the checkpoint's mean (mean " + number(norm.state_mean[i]) +
+                            ", std " + number(norm.state_std[i]) + "); at most " + number(max_state_deviations) +
+                            " are served (lit::max_state_deviations)");
+        }
+        return z;
+    }
+    static std::string number(float x) {
+        std::ostringstream s;
+        s << x;
+        return s.str();
+    }
+
     void check_cameras(const Observation& obs) const {
         for (const auto& img : obs.images) {
             int count = 0;
             for (const auto& other : obs.images) count += other.camera == img.camera;
-            if (count > 1) throw Error("camera '" + img.camera + "' is given twice");
+            if (count > 1) throw Error("camera " + quote(img.camera) + " is given twice");
             if (std::find(config.cameras.begin(), config.cameras.end(), img.camera) == config.cameras.end())
-                throw Error("unknown camera '" + img.camera + "'");
+                throw Error("unknown camera " + quote(img.camera));
         }
         for (const auto& cam : config.cameras) {
             bool found = false;

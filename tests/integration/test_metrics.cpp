@@ -73,7 +73,7 @@ TEST(Metrics, CountersAgreeWithTheClientsAndPromtoolAcceptsThem) {
     }, 10s)) << text;
     EXPECT_EQ(sample_sum(text, "lit_requests_total", {{"model", "tiny"}, {"version", repo.version}, {"status", "OK"}}), 12);
     EXPECT_EQ(sample_sum(text, "lit_requests_total", {{"model", "tiny"}, {"status", "INVALID_ARGUMENT"}}), 3);
-    EXPECT_EQ(sample_sum(text, "lit_requests_total", {{"model", "nobody"}, {"status", "UNKNOWN_MODEL"}}), 2);
+    EXPECT_EQ(sample_sum(text, "lit_requests_total", {{"model", "unknown"}, {"status", "UNKNOWN_MODEL"}}), 2);
     EXPECT_EQ(sample_sum(text, "lit_requests_total"), 17);
     EXPECT_EQ(sample_sum(text, "lit_inference_duration_seconds_count", {{"model", "tiny"}}), 12);
     EXPECT_EQ(sample_sum(text, "lit_batch_size_sum", {{"model", "tiny"}}), 12);  // every computed request once
@@ -184,6 +184,155 @@ TEST(Metrics, ReadyzSaysDrainingWhileTheQueueEmpties) {
     }
     EXPECT_EQ(missing, "");
     EXPECT_EQ(answered, 120);
+}
+
+// a checkpoint whose action statistics overflow float for some observations (action 0 = a * 1e38 + 3e38): the
+// engine's own chunk is then infinite. Those requests are answered INTERNAL, counted, and the others of the same
+// engine pass get their chunks. Before, the infinite chunks went out with status OK.
+TEST(Metrics, NonFiniteChunksAreAnsweredInternalCountedAndSpareTheirBatch) {
+    constexpr int domain = 223, port = 18223, n_each = 3;
+    TempDir dir;
+    const std::string path = dir.file("tiny.safetensors");
+    {
+        const std::string plain = dir.file("plain.bin");
+        write_random_checkpoint(plain, tiny_config(), vocab, 1);
+        const auto ck = Checkpoint::open(plain);
+        std::vector<TensorData> t;
+        for (const auto& [n, v] : ck.tensors()) t.push_back({n, v.shape, {v.data, v.numel}});
+        Normalization norm = normalization_from_json(nlohmann::json::parse(ck.metadata().at("normalization")));
+        norm.action_mean[0] = 3e38f, norm.action_std[0] = 1e38f;
+        auto meta = ck.metadata();
+        meta["normalization"] = lit::to_json(norm).dump();
+        write_checkpoint(path, t, meta);
+        fs::remove(plain);
+    }
+    const auto engine = Policy::load(path);
+    auto finite = [](const ActionChunk& c) {
+        return std::all_of(c.actions.begin(), c.actions.end(), [](float a) { return std::isfinite(a); });
+    };
+    std::vector<unsigned> good, bad;  // observations whose engine chunk is finite, and not
+    for (unsigned s = 0; s < 200 && (good.size() < n_each || bad.size() < n_each); ++s) {
+        const ActionChunk c = engine->infer(make_obs(s).obs);
+        ASSERT_TRUE(c.ok()) << c.error;
+        auto& kind = finite(c) ? good : bad;
+        if (kind.size() < n_each) kind.push_back(s);
+    }
+    ASSERT_EQ(good.size(), size_t(n_each));
+    ASSERT_EQ(bad.size(), size_t(n_each));
+
+    // one engine pass of all six: the batch runs when it is full
+    ServerProcess server({"--config", "configs/server.yaml", "--vendor", "cyclone", "--domain", std::to_string(domain),
+                          "--repository", dir.str(), "--log-level", "error", "--http-port", std::to_string(port),
+                          "--max-batch-size", std::to_string(2 * n_each), "--max-queue-delay-us", "60000000"});
+    auto dds = wire::Participant::create(loopback(Vendor::cyclone, domain));
+    RawPeer peer(dds, "overflow");
+    ASSERT_TRUE(peer.matched(20000ms));
+    std::vector<unsigned> order;
+    for (int k = 0; k < n_each; ++k) order.push_back(good[size_t(k)]), order.push_back(bad[size_t(k)]);
+    for (size_t k = 0; k < order.size(); ++k) peer.send(k + 1, make_obs(order[k]));
+    for (size_t k = 0; k < order.size(); ++k) {
+        const auto r = peer.wait(k + 1);
+        ASSERT_TRUE(r);
+        SCOPED_TRACE("observation " + std::to_string(order[k]));
+        if (k % 2 == 0) {
+            const ActionChunk want = engine->infer(make_obs(order[k]).obs);
+            ASSERT_EQ(r->status(), msg::OK) << r->message();
+            ASSERT_EQ(r->actions().size(), want.actions.size());
+            for (size_t i = 0; i < want.actions.size(); ++i)  // action 0 is near 3e38: relative
+                EXPECT_NEAR(r->actions()[i], want.actions[i], 1e-4 * std::max(1.0f, std::abs(want.actions[i])));
+            EXPECT_EQ(r->timings().batch_size(), uint32_t(2 * n_each));
+        } else {
+            EXPECT_EQ(r->status(), msg::INTERNAL);
+            EXPECT_NE(r->message().find("non-finite"), std::string::npos) << r->message();
+            EXPECT_TRUE(r->actions().empty());
+        }
+    }
+    std::string text;
+    ASSERT_TRUE(eventually([&] {
+        text = get(port, "/metrics");
+        return sample_sum(text, "lit_requests_total") == 2 * n_each;
+    }, 10s)) << text;
+    EXPECT_EQ(sample_sum(text, "lit_non_finite_chunks_total", {{"model", "tiny"}}), n_each) << text;
+    EXPECT_EQ(sample_sum(text, "lit_requests_total", {{"model", "tiny"}, {"status", "INTERNAL"}}), n_each);
+    EXPECT_EQ(sample_sum(text, "lit_requests_total", {{"model", "tiny"}, {"status", "OK"}}), n_each);
+}
+
+// what a client names itself and its model by is bounded before anything is kept, quoted short, escaped:
+// 100 kB unknown model names used to become label sets (/metrics grew from 11 kB to 11 MB) echoed whole in the
+// reply; unknown names now share one label; invalid UTF-8 came back raw in the reply's message.
+TEST(Metrics, ClientStringsAreBoundedQuotedShortAndKeptOutOfLabels) {
+    constexpr int domain = 224, port = 18224;
+    Repo repo;
+    ServerProcess server(server_args(Vendor::cyclone, domain, repo, {"--http-port", std::to_string(port)}));
+    auto dds = wire::Participant::create(loopback(Vendor::cyclone, domain));
+    RawPeer peer(dds, "strings"), observer(dds, "");
+    ASSERT_TRUE(peer.matched(20000ms) && observer.matched());
+    ASSERT_TRUE(eventually([&] { return !get(port, "/metrics").empty(); }, 10s));
+    const size_t metrics_before = get(port, "/metrics").size();
+    const Obs o = make_obs(1);
+    uint64_t id = 0;
+    auto expect_reply = [&](msg::StatusCode code, const std::string& words) {
+        const auto r = peer.wait(id);
+        ASSERT_TRUE(r);
+        EXPECT_EQ(r->status(), code) << r->message();
+        EXPECT_NE(r->message().find(words), std::string::npos) << r->message().substr(0, 400);
+        EXPECT_LT(r->message().size(), 400u);  // a short prefix of what was sent, not all of it
+        EXPECT_NO_THROW((void)nlohmann::json(r->message()).dump()) << "not UTF-8";
+    };
+    for (int k = 0; k < 5; ++k) {
+        peer.send(++id, o, 0, std::string(100000, char('a' + k)));
+        expect_reply(msg::INVALID_ARGUMENT, "model name of 100000 bytes, over the limit of");
+    }
+    peer.send(++id, o, 0, "nobody");
+    expect_reply(msg::UNKNOWN_MODEL, "unknown model 'nobody'");
+    peer.send(++id, o, 0, "nobody\xff-else");
+    expect_reply(msg::UNKNOWN_MODEL, "unknown model 'nobody\xef\xbf\xbd-else'");  // U+FFFD for the bad byte
+    {
+        Obs long_camera = make_obs(2);
+        long_camera.obs.images[1].camera = std::string(50000, 'c');
+        peer.send(++id, long_camera);
+        expect_reply(msg::INVALID_ARGUMENT, "camera name of 50000 bytes, over the limit of");
+        long_camera.obs.images[1].camera = std::string(100, 'c') + "\x01";
+        peer.send(++id, long_camera);
+        expect_reply(msg::INVALID_ARGUMENT, "unknown camera '" + std::string(64, 'c') + "'... (101 bytes)");
+    }
+    {   // served, with a warning that quotes the unknown word, escaped
+        Obs odd_word = make_obs(3);
+        odd_word.obs.instruction = "pick up the \xfe\xff cube";
+        peer.send(++id, odd_word);
+        expect_reply(msg::OK, "read as <unk>: '\xef\xbf\xbd\xef\xbf\xbd'");
+    }
+    {   // a 1 MB client id is refused before anything is kept, and not echoed: the reply names its requester
+        msg::Request r;
+        r.client_id(std::string(1 << 20, 'x'));
+        r.request_id(424242);
+        r.state(o.obs.state);
+        r.instruction("pick up the cube");
+        peer.writer->write(r);
+        const auto answer = [&]() -> std::optional<msg::Reply> {
+            std::lock_guard lock(observer.mutex);
+            for (const auto& x : observer.all)
+                if (x.request_id() == 424242 && x.requester() == peer.writer->guid()) return x;
+            return std::nullopt;
+        };
+        ASSERT_TRUE(eventually([&] { return answer().has_value(); }, 10000ms));
+        const msg::Reply x = *answer();
+        EXPECT_EQ(x.status(), msg::INVALID_ARGUMENT);
+        EXPECT_EQ(x.client_id(), "");
+        EXPECT_NE(x.message().find("client_id of 1048576 bytes, over the limit of"), std::string::npos) << x.message().substr(0, 400);
+        EXPECT_LT(x.message().size(), 400u);
+    }
+    std::string text;
+    ASSERT_TRUE(eventually([&] {
+        text = get(port, "/metrics");
+        return sample_sum(text, "lit_requests_total") == double(id) + 1;
+    }, 10s)) << text.substr(0, 2000);
+    EXPECT_LT(text.size(), 30000u) << "grew from " << metrics_before;  // 11 MB before, with 100 kB labels
+    EXPECT_EQ(text.find("nobody"), std::string::npos);
+    EXPECT_EQ(text.find("aaaa"), std::string::npos);
+    EXPECT_EQ(sample_sum(text, "lit_requests_total", {{"model", "unknown"}, {"status", "UNKNOWN_MODEL"}}), 2);
+    EXPECT_EQ(sample_sum(text, "lit_requests_total", {{"model", "unknown"}, {"status", "INVALID_ARGUMENT"}}), 7);  // 5 model names, a camera, a client_id: too long
+    EXPECT_EQ(server.stop(SIGTERM), 0);
 }
 
 }  // namespace
