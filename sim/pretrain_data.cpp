@@ -55,6 +55,38 @@ Texture random_texture(Rng& rng) {
 
 }  // namespace
 
+const std::vector<std::string>& kind_words() {
+    static const std::vector<std::string> k = [] {
+        std::vector<std::string> v;
+        for (Shape s : kinds) v.push_back(kind_word(s));
+        return v;
+    }();
+    return k;
+}
+
+std::vector<Footprint> footprints(const Env& env, const Scene& scene) {
+    const auto& names = colour_names();
+    std::vector<Footprint> out;
+    for (const Object& o : scene.objects) {
+        Footprint f;
+        f.colour = int(std::find(names.begin(), names.end(), colour_name(o.rgb)) - names.begin());
+        f.kind = int(std::find(std::begin(kinds), std::end(kinds), o.shape) - std::begin(kinds));
+        const Vec3 c = env.object_pose(o.name).pos;
+        // rings on the top face and half-way down the side: flat bowls and plates spread over several tokens,
+        // a cube or cylinder over one or two
+        const double top = c[2] + o.half_height(), r_top = o.movable() ? 0.9 * o.size : 0.95 * o.size;
+        for (const double z : {top, c[2]})
+            for (const double r : {0.0, 0.5 * r_top, r_top})
+                for (int k = 0; k < (r > 0 ? 12 : 1); ++k) {
+                    const double a = 2 * M_PI * k / 12;
+                    const auto uv = project_to_image(scene.agentview, {c[0] + r * std::cos(a), c[1] + r * std::sin(a), z});
+                    if (uv[0] >= 0 && uv[0] < 1 && uv[1] >= 0 && uv[1] < 1) f.uv.push_back({float(uv[0]), float(uv[1])});
+                }
+        out.push_back(std::move(f));
+    }
+    return out;
+}
+
 const std::vector<std::string>& pretrain_objectives() {
     static const std::vector<std::string> o = {"where", "gripper", "exists", "left_of", "count", "colour"};
     return o;
@@ -258,7 +290,7 @@ long write_pretrain_data(Env& env, const std::string& path, int scenes, uint64_t
     const std::string dimension = source.size() > 6 ? source.substr(6) : "";
     std::vector<uint8_t> agentview, wrist;
     std::vector<float> state;
-    json questions = json::array();
+    json questions = json::array(), scene_footprints = json::array();
     int size = 0;
     for (int i = 0; i < scenes; ++i) {
         const uint64_t scene_seed = seed * 1000003ull + uint64_t(i);
@@ -273,6 +305,9 @@ long write_pretrain_data(Env& env, const std::string& path, int scenes, uint64_t
         wrist.insert(wrist.end(), o.wrist.begin(), o.wrist.end());
         const auto s = o.state();
         state.insert(state.end(), s.begin(), s.end());
+        json fp = json::array();
+        for (const Footprint& f : footprints(env, ep.scene)) fp.push_back({{"colour", f.colour}, {"kind", f.kind}, {"uv", f.uv}});
+        scene_footprints.push_back(fp);
         Rng rng(scene_seed ^ 0x717565737469ull);
         for (const Question& q : ask_questions(env, ep.scene, rng))
             questions.push_back({{"scene", i}, {"objective", q.objective}, {"text", q.text}, {"answer", q.answer},
@@ -289,6 +324,9 @@ long write_pretrain_data(Env& env, const std::string& path, int scenes, uint64_t
         h5::write(root, "wrist", {n, s, s, 3}, wrist);
         h5::write(root, "state", {n, 8}, state);
         h5::text(root, "questions", questions.dump());
+        h5::text(root, "footprints", scene_footprints.dump());
+        h5::attr(root, "kinds", json(kind_words()).dump());
+        h5::attr(root, "colours", json(colour_names()).dump());
         h5::attr(root, "answers", json(answer_words()).dump());
         h5::attr(root, "objectives", json(pretrain_objectives()).dump());
         h5::attr(root, "instructions", instructions.dump());

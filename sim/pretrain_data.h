@@ -33,6 +33,17 @@ struct Question {
     std::array<float, 2> point{-1.f, -1.f};
 };
 
+// what covers the agentview image where one object lies: its colour (index into colour_names()), its kind
+// (index into kind_words()) and points of its top and side surfaces projected to (column, row) fractions of the
+// side. The trainer labels each visual token with the object most of whose points fall in it, or none (dense
+// supervision of every token: docs/pretraining.md, "what is here").
+struct Footprint {
+    int colour = 0, kind = 0;
+    std::vector<std::array<float, 2>> uv;
+};
+std::vector<Footprint> footprints(const Env& env, const Scene& scene);
+const std::vector<std::string>& kind_words();  // cube cylinder bowl plate
+
 const std::vector<std::string>& pretrain_objectives();  // where gripper exists left_of count colour
 const std::vector<std::string>& answer_words();          // no yes zero..five, then colour_names()
 const std::vector<std::string>& colour_names();          // the palette pretraining scenes are coloured from
@@ -57,7 +68,8 @@ Episode task_scene_for_report(uint64_t seed, const std::string& perturbation);
 std::vector<Question> ask_questions(const Env& env, const Scene& scene, Rng& rng);
 
 // renders `scenes` scenes drawn from `seed` with env and writes them with their questions (HDF5: agentview,
-// wrist (N, s, s, 3) uint8, state (N, 8), questions (JSON text as uint8 bytes); attributes answers, objectives,
+// wrist (N, s, s, 3) uint8, state (N, 8), questions and footprints (JSON text as uint8 bytes: the footprints
+// per scene, in scene order); attributes answers, objectives, kinds, colours,
 // instructions (the tasks', for the vocabulary), generator). Returns the number of questions.
 // `source` "wide" (sample_pretrain_scene, what pretraining trains on) or "tasks" / "tasks:<dimension>"
 // (task_scene_for_report, for the held-out report).

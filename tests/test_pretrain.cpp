@@ -67,6 +67,11 @@ TEST_F(TrainPretrain, LowersItsLossOnRenderedScenes) {
         EXPECT_TRUE(report["sets"]["tasks_camera"].contains(o)) << o;
         EXPECT_TRUE(report["heldout"][o].contains("chance_accuracy") || report["heldout"][o].contains("chance_error_cm")) << o;
     }
+    // the dense "what is here" objective is scored on the tokens objects cover, beside its chance
+    ASSERT_TRUE(report["heldout"].contains("here"));
+    EXPECT_GT(report["heldout"]["here"]["tokens"].get<int>(), 20);
+    EXPECT_TRUE(report["heldout"]["here"].contains("chance_colour_accuracy"));
+    EXPECT_GT(log.back()["here_loss"].get<double>(), 0.0);
 }
 
 TEST_F(TrainPretrain, VocabularyCoversEveryTaskInstruction) {

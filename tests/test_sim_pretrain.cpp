@@ -137,6 +137,39 @@ TEST(SimPretrain, LabelsAgreeWithTheSceneAndTheImage) {
     EXPECT_GE(where_seen, where_checked * 8 / 10) << where_seen << " of " << where_checked;
 }
 
+TEST(SimPretrain, FootprintsLieOnTheirObjectsInTheImage) {
+    // the dense "what is here" labels: each object's projected points must be pixels of that object, so taking
+    // the object away changes the image there; colour and kind are the object's own
+    constexpr int size = 96;
+    Env env(size);
+    int points = 0, changed = 0, objects = 0;
+    for (uint64_t seed = 100; seed < 120; ++seed) {
+        const Scene scene = sample_pretrain_scene(seed);
+        env.load(scene);
+        const Obs before = env.observe();
+        const std::vector<Footprint> fps = footprints(env, scene);
+        ASSERT_EQ(fps.size(), scene.objects.size());
+        for (size_t i = 0; i < fps.size(); ++i) {
+            const Object& o = scene.objects[i];
+            EXPECT_EQ(colour_names().at(size_t(fps[i].colour)), colour_name(o.rgb));
+            EXPECT_EQ(kind_words().at(size_t(fps[i].kind)), kind_word(o.shape));
+            if (!o.movable() || fps[i].uv.empty()) continue;
+            env.place_object(o.name, {0.0, 0.0, -1.0});
+            const Obs after = env.observe();
+            env.load(scene);
+            ++objects;
+            for (const auto& uv : fps[i].uv) {
+                ++points;
+                changed += window_change(before.agentview, after.agentview, size,
+                                         {int(uv[0] * size), int(uv[1] * size)}) > 20;
+            }
+        }
+    }
+    ASSERT_GE(objects, 20);
+    // rim points can fall just off a small object's silhouette, and the gripper or another object may occlude
+    EXPECT_GE(changed, points * 7 / 10) << changed << " of " << points;
+}
+
 TEST(SimPretrain, WideScenesVaryEveryFactor) {
     std::set<std::string> looks, tables;
     std::set<int> counts;

@@ -23,6 +23,7 @@
 #include <fstream>
 #include <numeric>
 #include <set>
+#include <tuple>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -891,15 +892,15 @@ TEST(TrainParity, EveryVariantMatchesTheEngine) {
     for (const auto& entry : fs::directory_iterator("configs/train")) {
         const TrainConfig cfg = train_config_from_yaml_file(entry.path().string());
         for (const auto& stage : cfg.stages)
-            for (auto [coupling, stem] : {std::pair{Coupling::cross, VisualStem::patch}, {Coupling::joint, VisualStem::patch},
-                                          {Coupling::cross, VisualStem::conv}}) {
+            for (auto [coupling, stem, groups] : {std::tuple{Coupling::cross, VisualStem::patch, 0}, {Coupling::joint, VisualStem::patch, 0},
+                                                  {Coupling::cross, VisualStem::conv, 0}, {Coupling::cross, VisualStem::conv, 2}}) {
                 ModelConfig c = tiny();
                 c.conditioning = stage.conditioning, c.pose_decoder = stage.pose_decoder, c.coupling = coupling;
-                c.visual_stem = stem, c.stem_width = 4;
+                c.visual_stem = stem, c.stem_width = 4, c.stem_groups = groups;
                 c.vocab_size = int(vocab.size());
                 if (stem == VisualStem::conv && !c.uses_images()) continue;  // the stem is only ever run on images
                 const std::string key = to_string(c.conditioning) + "/" + to_string(c.pose_decoder) + "/" +
-                                        to_string(coupling) + "/" + to_string(stem);
+                                        to_string(coupling) + "/" + to_string(stem) + "/groups " + std::to_string(groups);
                 if (!seen.insert(key).second) continue;
                 SCOPED_TRACE(key);
                 TorchPolicy p(c);
@@ -971,8 +972,9 @@ TEST(TrainParity, EveryVariantMatchesTheEngine) {
                 }
             }
     }
-    // 7 distinct stage models across the variants, two couplings each; the 5 that read images also with the conv stem
-    EXPECT_EQ(seen.size(), 2u * 7 + 5);
+    // 7 distinct stage models across the variants, two couplings each; the 5 that read images also with the conv
+    // stem, without and with its GroupNorm
+    EXPECT_EQ(seen.size(), 2u * 7 + 2 * 5);
 }
 
 // the loss plot marks where the second stage began (the last step of the first, not the second's first logged

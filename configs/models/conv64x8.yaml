@@ -24,3 +24,4 @@ interface_share: 2
 n_goal_tokens: 4
 pose_decoder: latent
 flow_steps: 10
+stem_groups: 8

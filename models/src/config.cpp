@@ -128,6 +128,11 @@ void ModelConfig::validate() const {
         require(patch_size >= 2 && (patch_size & (patch_size - 1)) == 0,
                 "visual_stem 'conv' needs a power-of-two patch_size >= 2 (one stride-2 layer per factor of 2)");
         require(stem_width > 0 && stem_width <= 1024, "stem_width must be in 1..1024");
+        require(stem_groups >= 0 && (stem_groups == 0 || stem_width % stem_groups == 0),
+                "stem_groups (" + std::to_string(stem_groups) + ") must be 0 or divide stem_width (" +
+                    std::to_string(stem_width) + ")");
+    } else {
+        require(stem_groups == 0, "stem_groups needs visual_stem 'conv'");
     }
     require(max_lang_tokens > 0, "max_lang_tokens must be positive");
     require(state_dim > 0 && action_dim > 0 && horizon > 0, "state_dim, action_dim, horizon must be positive");
@@ -143,7 +148,7 @@ void ModelConfig::validate() const {
 }
 
 json to_json(const ModelConfig& c) {
-    return json{{"d_model", c.d_model},
+    json j{{"d_model", c.d_model},
                 {"n_layers", c.n_layers},
                 {"n_heads", c.n_heads},
                 {"mlp_ratio", c.mlp_ratio},
@@ -163,6 +168,8 @@ json to_json(const ModelConfig& c) {
                 {"flow_steps", c.flow_steps},
                 {"visual_stem", to_string(c.visual_stem)},
                 {"stem_width", c.stem_width}};
+    if (c.stem_groups > 0) j["stem_groups"] = c.stem_groups;  // absent: the checkpoints written before it
+    return j;
 }
 
 ModelConfig config_from_json(const json& j) {
@@ -170,7 +177,7 @@ ModelConfig config_from_json(const json& j) {
     ModelConfig c;
     const json defaults = to_json(c);
     for (const auto& [key, value] : j.items())
-        require(defaults.contains(key), "unknown key '" + key + "'");
+        require(defaults.contains(key) || key == "stem_groups", "unknown key '" + key + "'");
     auto get_int = [&](const char* key, int& out) {
         if (!j.contains(key)) return;
         require(j[key].is_number_integer(), std::string(key) + " must be an integer");
@@ -195,6 +202,7 @@ ModelConfig config_from_json(const json& j) {
     get_int("n_goal_tokens", c.n_goal_tokens);
     get_int("flow_steps", c.flow_steps);
     get_int("stem_width", c.stem_width);
+    get_int("stem_groups", c.stem_groups);
     if (j.contains("cameras")) {
         require(j["cameras"].is_array(), "cameras must be a list of names");
         c.cameras.clear();
@@ -249,6 +257,10 @@ std::vector<TensorSpec> expected_tensors(const ModelConfig& c) {
         for (int i = 0, in = 3; i < c.stem_layers(); in = c.stem_channels(i++))
             t.push_back({"backbone.stem." + std::to_string(i) + ".weight", {c.stem_channels(i), in, 3, 3}}),
                 t.push_back({"backbone.stem." + std::to_string(i) + ".bias", {c.stem_channels(i)}});
+    if (c.visual_stem == VisualStem::conv && c.stem_groups > 0)
+        for (int i = 0; i < c.stem_layers(); ++i)
+            for (const char* part : {".weight", ".bias"})
+                t.push_back({"backbone.stem_norm." + std::to_string(i) + part, {c.stem_channels(i)}});
     linear("backbone.patch_embed", d, c.token_in_dim());
     t.push_back({"backbone.pos_embed", {c.patches_per_camera(), d}});
     t.push_back({"backbone.cam_embed", {int64_t(c.cameras.size()), d}});

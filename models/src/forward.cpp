@@ -134,7 +134,7 @@ MatMap Model::visual_features(std::span<const Prepared> batch, Workspace& ws) co
         return patches;
     }
     // conv stem over n = B n_cam images: patch rows back to HWC pixels (n s s, 3), then per layer
-    // x (n h w, c_in) -> GELU(conv3x3_s2(x)) (n h/2 w/2, c_out); the last map has one cell per patch,
+    // x (n h w, c_in) -> GELU(GN(conv3x3_s2(x))) (n h/2 w/2, c_out), GN only with stem_groups; the last map has one cell per patch,
     // rows (b, camera, patch) in the patch order, so it lines up with the position and camera embeddings
     const int s = config_.image_size, p = config_.patch_size, per_side = s / p, P = config_.patches_per_camera();
     const int n = B * int(config_.cameras.size());
@@ -155,6 +155,7 @@ MatMap Model::visual_features(std::span<const Prepared> batch, Workspace& ws) co
         MatMap cols = ws.stem_cols.view(int64_t(n) * (h / 2) * (h / 2), conv.in);
         MatMap dst = out->view(int64_t(n) * (h / 2) * (h / 2), conv.out);
         conv3x3_s2(conv, src, n, h, h, cols, dst);
+        if (config_.stem_groups > 0) group_norm(w_.stem_norm[i], config_.stem_groups, n, dst);
         gelu(dst);
         std::swap(in, out);
     }

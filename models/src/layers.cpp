@@ -59,6 +59,22 @@ void layer_norm(const Norm& norm, const ConstMatRef& x, MatRef y) {
     }
 }
 
+void group_norm(const Norm& norm, int groups, int n, MatRef x) {
+    const Eigen::Index cells = x.rows() / n, C = x.cols(), per = C / groups;
+#pragma omp parallel for schedule(static) collapse(2) if (x.rows() >= 2 * parallel_rows)
+    for (int img = 0; img < n; ++img)
+        for (int g = 0; g < groups; ++g) {
+            auto block = x.block(img * cells, g * per, cells, per);
+            // in double: an image's group sums up to 64x64 x C / groups values
+            const double mean = block.cast<double>().mean();
+            const double var = (block.cast<double>().array() - mean).square().mean();
+            const float inv = float(1.0 / std::sqrt(var + 1e-5));
+            block.array() = (block.array() - float(mean)) * inv;
+            block.array().rowwise() *= Eigen::Map<const RowVec>(norm.weight + g * per, per).array();
+            block.array().rowwise() += Eigen::Map<const RowVec>(norm.bias + g * per, per).array();
+        }
+}
+
 void modulate(MatRef y, const float* shift, const float* scale) {
     const Eigen::Index d = y.cols();
     const RowVec one_plus_scale = Eigen::Map<const RowVec>(scale, d).array() + 1.0f;

@@ -54,6 +54,9 @@ struct Segments {
 void linear(const Linear& l, const ConstMatRef& x, MatRef y);
 // y = (x - mean) / sqrt(var + 1e-5) * w + b, per row; norm.weight == nullptr means no affine part
 void layer_norm(const Norm& norm, const ConstMatRef& x, MatRef y);
+// GroupNorm of n images in place: x (n cells, C) rows, image by image; each of `groups` runs of C / groups
+// channels is normalised over its cells x channels (eps 1e-5, as LibTorch's), then the per-channel affine
+void group_norm(const Norm& norm, int groups, int n, MatRef x);
 // y = y * (1 + scale) + shift, the same (d) shift and scale for every row (adaLN)
 void modulate(MatRef y, const float* shift, const float* scale);
 // x = x + gate * y, gate (d) broadcast over rows (adaLN-Zero's gated residual)

@@ -62,6 +62,7 @@ Weights bind_weights(const ModelConfig& c, const Checkpoint& ckpt) {
             Linear conv = b.linear("backbone.stem." + std::to_string(i));  // shape (c_out, c_in, 3, 3)
             conv.in = (i == 0 ? 3 : c.stem_channels(i - 1)) * 9;
             w.stem.push_back(conv);
+            if (c.stem_groups > 0) w.stem_norm.push_back(b.norm("backbone.stem_norm." + std::to_string(i)));
         }
     w.pos_embed = b.raw("backbone.pos_embed");
     w.cam_embed = b.raw("backbone.cam_embed");

@@ -45,6 +45,7 @@ struct Weights {
     const float* lang_pos_embed = nullptr;  // (max_lang_tokens, d)
     Linear state_proj, patch_embed;
     std::vector<Linear> stem;          // conv stem: stem.i, (c_out, 9 c_in) views of the 3x3 kernels
+    std::vector<Norm> stem_norm;       // conv stem with stem_groups: stem_norm.i, GroupNorm's per-channel affine
     const float* pos_embed = nullptr;  // (P, d)
     const float* cam_embed = nullptr;  // (n_cam, d)
     std::vector<BackboneLayer> backbone;

@@ -145,6 +145,7 @@ int main(int argc, char** argv) {
     std::vector<std::string> pre_train, pre_heldout;
     lit::train::PretrainOptions pre;
     int64_t pre_steps = -1;
+    std::string pre_model;
     bool pre_quiet = false;
     pre_cmd->add_option("--config", pre_config, "pretraining yaml (configs/pretrain/conv64.yaml)")->required()->check(CLI::ExistingFile);
     pre_cmd->add_option("--data", pre_train, "pretrain-data HDF5 files to train on")->required()->check(CLI::ExistingFile);
@@ -152,9 +153,11 @@ int main(int argc, char** argv) {
         ->required()->check(CLI::ExistingFile);
     pre_cmd->add_option("--out", pre.out_dir, "run directory: backbone.safetensors, pretrain_report.json, log")->required();
     pre_cmd->add_option("--steps", pre_steps, "optimisation steps");
+    pre_cmd->add_option("--model", pre_model, "model yaml replacing the config's sizes")->check(CLI::ExistingFile);
     std::vector<std::string> pre_reports;
     pre_cmd->add_option("--report", pre_reports, "NAME=FILE: a further held-out set for the final report (repeatable)");
     pre_cmd->add_option("--eval-every", pre.eval_every, "steps per held-out evaluation in the log")->capture_default_str();
+    pre_cmd->add_option("--position-weight", pre.position_weight, "weight of the regressed positions (metres) in the loss")->capture_default_str();
     pre_cmd->add_option("--stop-after", pre.stop_after, "stop after this step, resumable (time-boxed runs)");
     pre_cmd->add_option("--device", pre.device, "cpu or cuda")->check(CLI::IsMember({"cpu", "cuda"}));
     pre_cmd->add_option("--threads", pre.threads, "intra-op threads (0: one per core)");
@@ -181,6 +184,7 @@ int main(int argc, char** argv) {
         if (*pre_cmd) {
             lit::train::TrainConfig cfg = lit::train::train_config_from_yaml_file(pre_config);
             if (pre_steps > 0) cfg.steps = pre_steps;
+            if (!pre_model.empty()) cfg.model = lit::config_from_yaml_file(pre_model);
             pre.progress = !pre_quiet;
             for (const std::string& r : pre_reports) {
                 const auto eq = r.find('=');

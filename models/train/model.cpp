@@ -85,6 +85,10 @@ BackboneImpl::BackboneImpl(const ModelConfig& config) : c(config) {
     if (c.visual_stem == VisualStem::conv)
         for (int i = 0, in = 3; i < c.stem_layers(); in = c.stem_channels(i++))
             stem->push_back(torch::nn::Conv2d(torch::nn::Conv2dOptions(in, c.stem_channels(i), 3).stride(2).padding(1)));
+    stem_norm = register_module("stem_norm", torch::nn::ModuleList());
+    if (c.visual_stem == VisualStem::conv && c.stem_groups > 0)
+        for (int i = 0; i < c.stem_layers(); ++i)
+            stem_norm->push_back(torch::nn::GroupNorm(torch::nn::GroupNormOptions(c.stem_groups, c.stem_channels(i)).eps(1e-5)));
     patch_embed = register_module("patch_embed", torch::nn::Linear(c.token_in_dim(), d));
     pos_embed = register_parameter("pos_embed", torch::zeros({c.patches_per_camera(), d}));
     cam_embed = register_parameter("cam_embed", torch::zeros({int64_t(c.cameras.size()), d}));
@@ -98,7 +102,11 @@ Tensor BackboneImpl::visual_features(const Tensor& patches) {
     // patch order: (B n_cam, C, s/p, s/p) -> (B, n_cam P, C)
     const int64_t B = patches.size(0), n_cam = int64_t(c.cameras.size()), k = c.image_size / c.patch_size;
     Tensor x = patch_rows_to_images(patches, c);
-    for (const auto& conv : *stem) x = torch::gelu(conv->as<torch::nn::Conv2dImpl>()->forward(x));
+    for (size_t i = 0; i < stem->size(); ++i) {
+        x = stem[i]->as<torch::nn::Conv2dImpl>()->forward(x);
+        if (!stem_norm->is_empty()) x = stem_norm[i]->as<torch::nn::GroupNormImpl>()->forward(x);
+        x = torch::gelu(x);
+    }
     return x.flatten(2).transpose(1, 2).reshape({B, n_cam * k * k, x.size(1)});
 }
 

@@ -71,6 +71,7 @@ struct BackboneImpl : torch::nn::Module {
     torch::Tensor tok_embed, lang_pos_embed, pos_embed, cam_embed;
     torch::nn::Linear state_proj{nullptr}, patch_embed{nullptr};
     torch::nn::ModuleList stem;  // conv stem: 3x3 stride-2 convolutions (empty for the patch stem)
+    torch::nn::ModuleList stem_norm;  // conv stem with stem_groups: a GroupNorm after each convolution
     torch::nn::ModuleList layers;
     // what patch_embed reads: the patch rows (B, V, patch_dim), or the conv stem's last map (B, V, channels)
     torch::Tensor visual_features(const torch::Tensor& patches);

@@ -65,7 +65,24 @@ struct QuestionBatch {
     Tensor target;        // (B, 3) normalised
     Tensor is_position;   // (B) bool
     Tensor point;         // (B) int64: the agentview token holding the target, -1 for none
+    Tensor here_colour, here_kind;  // (B, P) int64: what covers each agentview token, 0 nothing; undefined without footprints
 };
+
+// each token of a grid x grid agentview takes the object most of whose points fall in it (the first on a tie),
+// or 0: colour and kind class ids, (grid^2) each
+void label_tokens(const std::vector<PretrainFootprint>& objects, int grid, int64_t* colour, int64_t* kind) {
+    const int P = grid * grid;
+    std::vector<int> best(size_t(P), 0);
+    std::fill_n(colour, P, 0), std::fill_n(kind, P, 0);
+    std::vector<int> hits(static_cast<size_t>(P));
+    for (const PretrainFootprint& o : objects) {
+        std::fill(hits.begin(), hits.end(), 0);
+        for (const auto& uv : o.uv)
+            ++hits[size_t(std::min(grid - 1, int(uv[1] * float(grid))) * grid + std::min(grid - 1, int(uv[0] * float(grid))))];
+        for (int t = 0; t < P; ++t)
+            if (hits[size_t(t)] > best[size_t(t)]) best[size_t(t)] = hits[size_t(t)], colour[t] = o.colour, kind[t] = o.kind;
+    }
+}
 
 QuestionBatch make_batch(const PretrainData& d, std::span<const int64_t> ids, const Tokenizer& tok,
                          const ModelConfig& m, const TargetScale& scale) {
@@ -86,6 +103,13 @@ QuestionBatch make_batch(const PretrainData& d, std::span<const int64_t> ids, co
     qb.is_position = torch::zeros({B}, torch::kBool);
     qb.point = torch::full({B}, -1, torch::kInt64);
     const int grid = m.image_size / m.patch_size;
+    if (!d.footprints.empty()) {
+        qb.here_colour = torch::empty({B, int64_t(grid) * grid}, torch::kInt64);
+        qb.here_kind = torch::empty({B, int64_t(grid) * grid}, torch::kInt64);
+        for (int64_t i = 0; i < B; ++i)
+            label_tokens(d.footprints[size_t(d.questions[size_t(ids[size_t(i)])].scene)], grid,
+                         qb.here_colour[i].data_ptr<int64_t>(), qb.here_kind[i].data_ptr<int64_t>());
+    }
     const size_t frame = size_t(m.visual_tokens()) * m.patch_dim();
     Tensor pixels = torch::empty({B, m.visual_tokens(), m.patch_dim()}, torch::kUInt8);
     auto tk = b.tokens.accessor<int64_t, 2>();
@@ -110,24 +134,26 @@ QuestionBatch make_batch(const PretrainData& d, std::span<const int64_t> ids, co
     return qb;
 }
 
-// the head's outputs on a batch: answers and positions (B, n_answers + 3), pointing logits (B, P)
+// the head's outputs on a batch: answers and positions (B, n_answers + 3), pointing logits (B, P), what is at each
+// agentview token (B, P, 1 + colours), (B, P, 1 + kinds)
 struct Answers {
-    Tensor out, point;
+    Tensor out, point, here_colour, here_kind;
 };
 Answers answer(TorchPolicy& p, PretrainHead& head, const Batch& b) {
     const Encoded e = p->backbone->forward(b, true);
     const Tensor rows = torch::cat({e.sem.back(), e.vis.back()}, 1);
     const Tensor vis_bias = torch::zeros({rows.size(0), 1, 1, e.vis.back().size(1)}, rows.options());
     // agentview is the first camera: its P rows lead the visual rows
-    return {head->forward(rows, torch::cat({e.sem_bias, vis_bias}, -1)),
-            head->point_logits(e.vis.back().slice(1, 0, p->c.patches_per_camera()))};
+    const Tensor agentview = e.vis.back().slice(1, 0, p->c.patches_per_camera());
+    auto [colour, kind] = head->here_logits(agentview);
+    return {head->forward(rows, torch::cat({e.sem_bias, vis_bias}, -1)), head->point_logits(agentview), colour, kind};
 }
 
 struct Loss {
-    Tensor total, answer, position, point;
+    Tensor total, answer, position, point, here;
 };
 
-Loss loss_of(const Answers& a, const QuestionBatch& qb, int n_answers) {
+Loss loss_of(const Answers& a, const QuestionBatch& qb, int n_answers, double position_weight) {
     const Tensor& out = a.out;
     Loss l;
     const Tensor cls = qb.is_position.logical_not();
@@ -142,7 +168,12 @@ Loss loss_of(const Answers& a, const QuestionBatch& qb, int n_answers) {
     l.point = pointed.any().item<bool>()
                   ? torch::nn::functional::cross_entropy(a.point.index({pointed}), qb.point.index({pointed}))
                   : zero;
-    l.total = l.answer + l.position + l.point;
+    // every token of every scene: dense, so the visual rows learn colour and kind wherever an object lies
+    auto dense = [](const Tensor& logits, const Tensor& target) {
+        return torch::nn::functional::cross_entropy(logits.reshape({-1, logits.size(-1)}), target.reshape({-1}));
+    };
+    l.here = qb.here_colour.defined() ? dense(a.here_colour, qb.here_colour) + dense(a.here_kind, qb.here_kind) : zero;
+    l.total = l.answer + position_weight * l.position + l.point + l.here;
     return l;
 }
 
@@ -161,6 +192,9 @@ PretrainData PretrainData::load(const std::vector<std::string>& files, const Mod
             if (objectives != d.objectives || answers != d.answers)
                 throw Error(path + ": its objectives or answer words differ from " + files[0] + "'s");
             d.instructions = json::parse(read_attr(f, "instructions")).get<std::vector<std::string>>();
+            const bool has_footprints = f.nameExists("footprints");
+            if (path != files[0] && has_footprints != !d.footprints.empty())
+                throw Error(path + ": has footprints where " + files[0] + " has none, or the reverse (regenerate with one lit-sim)");
             const H5::DataSet text = f.openDataSet("questions");
             std::string js(size_t(dims_of(text).at(0)), '\0');
             text.read(js.data(), H5::PredType::NATIVE_UINT8);
@@ -196,6 +230,28 @@ PretrainData PretrainData::load(const std::vector<std::string>& files, const Mod
                 pq.point = q.value("point", std::array<float, 2>{-1.f, -1.f});
                 d.questions.push_back(pq);
             }
+            if (has_footprints) {
+                const auto kinds = json::parse(read_attr(f, "kinds")).get<std::vector<std::string>>();
+                const auto colours = json::parse(read_attr(f, "colours")).get<std::vector<std::string>>();
+                if (d.kinds.empty()) d.kinds = kinds, d.colours = colours;
+                if (kinds != d.kinds || colours != d.colours) throw Error(path + ": its kinds or colours differ from " + files[0] + "'s");
+                const H5::DataSet fp = f.openDataSet("footprints");
+                std::string fj(size_t(dims_of(fp).at(0)), '\0');
+                fp.read(fj.data(), H5::PredType::NATIVE_UINT8);
+                const json scenes_fp = json::parse(fj);
+                if (int64_t(scenes_fp.size()) != n) throw Error(path + ": footprints for " + std::to_string(scenes_fp.size()) + " of " + std::to_string(n) + " scenes");
+                for (const auto& objects : scenes_fp) {
+                    std::vector<PretrainFootprint> v;
+                    for (const auto& o : objects) {
+                        // 1-based class ids: 0 is "nothing here"
+                        const int colour = o["colour"].get<int>() + 1, kind = o["kind"].get<int>() + 1;
+                        if (colour < 1 || colour > int(colours.size()) || kind < 1 || kind > int(kinds.size()))
+                            throw Error(path + ": a footprint's colour or kind is out of range");
+                        v.push_back({colour, kind, o["uv"].get<std::vector<std::array<float, 2>>>()});
+                    }
+                    d.footprints.push_back(std::move(v));
+                }
+            }
             d.scenes += n;
         } catch (const H5::Exception& e) {
             throw Error(path + ": not a pretrain-data file (" + e.getDetailMsg() + ")");
@@ -218,16 +274,24 @@ std::vector<std::string> PretrainData::vocabulary() const {
     return v;
 }
 
-PretrainHeadImpl::PretrainHeadImpl(const ModelConfig& c, int n_answers) : n_heads(c.n_heads) {
+PretrainHeadImpl::PretrainHeadImpl(const ModelConfig& c, int n_answers, int n_colours, int n_kinds) : n_heads(c.n_heads) {
     query = register_parameter("query", torch::randn({1, 1, c.d_model}) * 0.02);
     ln = register_module("ln", torch::nn::LayerNorm(torch::nn::LayerNormOptions({c.d_model})));
     pool = register_module("pool", CrossAttention(c.d_model));
     mlp = register_module("mlp", Mlp(c.d_model, c.d_model * c.mlp_ratio, n_answers + 3));
     ln_point = register_module("ln_point", torch::nn::LayerNorm(torch::nn::LayerNormOptions({c.d_model})));
     point = register_module("point", torch::nn::Linear(c.d_model, 1));
+    ln_here = register_module("ln_here", torch::nn::LayerNorm(torch::nn::LayerNormOptions({c.d_model})));
+    here_colour = register_module("here_colour", torch::nn::Linear(c.d_model, 1 + n_colours));
+    here_kind = register_module("here_kind", torch::nn::Linear(c.d_model, 1 + n_kinds));
 }
 
 Tensor PretrainHeadImpl::point_logits(const Tensor& rows) { return point(ln_point(rows)).squeeze(-1); }
+
+std::pair<Tensor, Tensor> PretrainHeadImpl::here_logits(const Tensor& rows) {
+    const Tensor x = ln_here(rows);
+    return {here_colour(x), here_kind(x)};
+}
 
 Tensor PretrainHeadImpl::forward(const Tensor& rows, const Tensor& key_bias) {
     const Tensor q = query.expand({rows.size(0), 1, query.size(2)});
@@ -280,6 +344,10 @@ json evaluate_pretraining(TorchPolicy& p, PretrainHead& head, const PretrainData
         majority[o] = best;
         for (auto& v : mean_pos[o]) v /= std::max(1, n_pos[o]);
     }
+    // what is here: every agentview token an object covers, once per scene, against the most frequent class
+    std::vector<bool> scene_seen(size_t(data.scenes), false);
+    std::map<int64_t, int> colour_freq, kind_freq;
+    int64_t here_tokens = 0, here_colour_right = 0, here_kind_right = 0;
     constexpr int64_t chunk = 256;
     for (int64_t begin = 0; begin < int64_t(data.questions.size()); begin += chunk) {
         std::vector<int64_t> ids;
@@ -288,6 +356,21 @@ json evaluate_pretraining(TorchPolicy& p, PretrainHead& head, const PretrainData
         const Answers a = answer(p, head, qb.batch.to(device));
         const Tensor out = a.out.to(torch::kCPU), point_guess = a.point.argmax(1).to(torch::kCPU);
         const Tensor guess = out.slice(1, 0, n_answers).argmax(1);
+        if (qb.here_colour.defined()) {
+            const Tensor colour_guess = a.here_colour.argmax(-1).to(torch::kCPU), kind_guess = a.here_kind.argmax(-1).to(torch::kCPU);
+            for (size_t i = 0; i < ids.size(); ++i) {
+                const int scene = data.questions[size_t(ids[i])].scene;
+                if (scene_seen[size_t(scene)]) continue;
+                scene_seen[size_t(scene)] = true;
+                for (int64_t t = 0; t < qb.here_colour.size(1); ++t) {
+                    const int64_t colour = qb.here_colour[int64_t(i)][t].item<int64_t>(), kind = qb.here_kind[int64_t(i)][t].item<int64_t>();
+                    if (colour == 0) continue;
+                    ++here_tokens, ++colour_freq[colour], ++kind_freq[kind];
+                    here_colour_right += colour_guess[int64_t(i)][t].item<int64_t>() == colour;
+                    here_kind_right += kind_guess[int64_t(i)][t].item<int64_t>() == kind;
+                }
+            }
+        }
         for (size_t i = 0; i < ids.size(); ++i) {
             const PretrainQuestion& q = data.questions[size_t(ids[i])];
             const size_t o = size_t(q.objective);
@@ -326,6 +409,17 @@ json evaluate_pretraining(TorchPolicy& p, PretrainHead& head, const PretrainData
                                                 {"chance_pointing_accuracy", pointed[o] ? chance_pointed[o] / pointed[o] : 0.0}}
                                          : json{{"questions", count[o]}, {"accuracy", correct[o] / count[o]},
                                                 {"chance_accuracy", chance_correct[o] / count[o]}};
+    }
+    if (here_tokens > 0) {
+        auto majority_share = [&](const std::map<int64_t, int>& f) {
+            int best = 0;
+            for (const auto& [c, n] : f) best = std::max(best, n);
+            return double(best) / double(here_tokens);
+        };
+        r["here"] = {{"tokens", here_tokens}, {"colour_accuracy", double(here_colour_right) / double(here_tokens)},
+                     {"chance_colour_accuracy", majority_share(colour_freq)},
+                     {"kind_accuracy", double(here_kind_right) / double(here_tokens)},
+                     {"chance_kind_accuracy", majority_share(kind_freq)}};
     }
     return r;
 }
@@ -369,7 +463,8 @@ PretrainResult run_pretraining(const TrainConfig& cfg, const std::vector<std::st
         norm.action_std.assign(size_t(cfg.model.action_dim), 1.f);
     }
     TorchPolicy policy = build_stage_model(cfg, 0, int(vocab.size()), nullptr);
-    PretrainHead head(cfg.model, int(data.answers.size()));
+    // without footprints the dense head exists but has nothing to learn (its loss is zero)
+    PretrainHead head(cfg.model, int(data.answers.size()), std::max<int>(1, int(data.colours.size())), std::max<int>(1, int(data.kinds.size())));
     policy->to(device);
     head->to(device);
     // only the backbone and the head learn; the expert's parameters stay at their initialisation
@@ -421,8 +516,10 @@ PretrainResult run_pretraining(const TrainConfig& cfg, const std::vector<std::st
         const double lr = learning_rate(cfg, step, cfg.steps);
         for (auto& g : optimizer.param_groups()) static_cast<torch::optim::AdamWOptions&>(g.options()).lr(lr);
         const Answers o = answer(policy, head, qb.batch.to(device));
-        const Loss l = loss_of(o, {qb.batch, qb.answer.to(device), qb.target.to(device), qb.is_position.to(device), qb.point.to(device)},
-                               n_answers);
+        auto to_device = [&](const Tensor& t) { return t.defined() ? t.to(device) : t; };
+        const Loss l = loss_of(o, {qb.batch, qb.answer.to(device), qb.target.to(device), qb.is_position.to(device), qb.point.to(device),
+                                   to_device(qb.here_colour), to_device(qb.here_kind)},
+                               n_answers, opt.position_weight);
         optimizer.zero_grad();
         l.total.backward();
         const double grad_norm = torch::nn::utils::clip_grad_norm_(trained, cfg.grad_clip);
@@ -431,13 +528,15 @@ PretrainResult run_pretraining(const TrainConfig& cfg, const std::vector<std::st
         trained_s = seconds_at_start + std::chrono::duration<double>(std::chrono::steady_clock::now() - t_run).count();
         if (step % cfg.log_every == 0 || step == cfg.steps) {
             json row = {{"step", step}, {"lr", lr}, {"loss", l.total.item<double>()}, {"answer_loss", l.answer.item<double>()},
-                        {"position_loss", l.position.item<double>()}, {"point_loss", l.point.item<double>()}, {"grad_norm", grad_norm}, {"seconds", trained_s}};
+                        {"position_loss", l.position.item<double>()}, {"point_loss", l.point.item<double>()},
+                        {"here_loss", l.here.item<double>()}, {"grad_norm", grad_norm}, {"seconds", trained_s}};
             if (step % opt.eval_every == 0 || step == cfg.steps)
                 row["heldout"] = evaluate_pretraining(policy, head, heldout, data, vocab, device);
             log << row.dump() << "\n" << std::flush;
             if (opt.progress)
-                spdlog::info("pretrain step {}/{} loss {:.4f} (answers {:.4f}, positions {:.4f}, pointing {:.4f})", step, cfg.steps,
-                             l.total.item<double>(), l.answer.item<double>(), l.position.item<double>(), l.point.item<double>());
+                spdlog::info("pretrain step {}/{} loss {:.4f} (answers {:.4f}, positions {:.4f}, pointing {:.4f}, what is here {:.4f})",
+                             step, cfg.steps, l.total.item<double>(), l.answer.item<double>(), l.position.item<double>(),
+                             l.point.item<double>(), l.here.item<double>());
         }
         if (step % cfg.checkpoint_every == 0) save_resume();
         if (((opt.stop_after >= 0 && step >= opt.stop_after) || stop_is_requested()) && step < cfg.steps) {

@@ -33,12 +33,21 @@ struct PretrainQuestion {
     std::array<float, 2> point{-1.f, -1.f};  // agentview (column, row) fractions of the target; -1: none
 };
 
-// scenes (patch pixels, states) and questions of one or more pretrain-data files, decoded once into memory.
+// one object's projected points on the agentview image (lit-sim's Footprint): colour and kind as 1-based class
+// ids (0 is "nothing here"), points as (column, row) fractions.
+struct PretrainFootprint {
+    int colour = 0, kind = 0;
+    std::vector<std::array<float, 2>> uv;
+};
+
+// scenes (patch pixels, states), questions and object footprints of one or more pretrain-data files, decoded once
+// into memory.
 class PretrainData {
 public:
     static PretrainData load(const std::vector<std::string>& files, const ModelConfig& model);
-    std::vector<std::string> objectives, answers, instructions;
+    std::vector<std::string> objectives, answers, instructions, kinds, colours;  // kinds, colours: of the footprints
     std::vector<PretrainQuestion> questions;
+    std::vector<std::vector<PretrainFootprint>> footprints;  // per scene; empty when the files predate them
     std::vector<uint8_t> pixels;  // (scenes, n_cam P, patch_dim)
     std::vector<float> states;    // (scenes, S) raw
     int64_t scenes = 0;
@@ -47,17 +56,19 @@ public:
 };
 
 struct PretrainHeadImpl : torch::nn::Module {
-    PretrainHeadImpl(const ModelConfig& c, int n_answers);
+    PretrainHeadImpl(const ModelConfig& c, int n_answers, int n_colours, int n_kinds);
     // final-layer rows (B, n, d) with their key bias (B, 1, 1, n) -> (B, n_answers + 3)
     torch::Tensor forward(const torch::Tensor& rows, const torch::Tensor& key_bias);
     // the agentview's final-layer visual rows (B, P, d) -> a logit per token (B, P): which one holds the target
     torch::Tensor point_logits(const torch::Tensor& agentview_rows);
+    // the same rows -> per token, logits over "nothing" + colours (B, P, 1 + n_colours) and "nothing" + kinds
+    std::pair<torch::Tensor, torch::Tensor> here_logits(const torch::Tensor& agentview_rows);
     int n_heads;
     torch::Tensor query;  // (1, 1, d)
-    torch::nn::LayerNorm ln{nullptr}, ln_point{nullptr};
+    torch::nn::LayerNorm ln{nullptr}, ln_point{nullptr}, ln_here{nullptr};
     CrossAttention pool{nullptr};
     Mlp mlp{nullptr};
-    torch::nn::Linear point{nullptr};
+    torch::nn::Linear point{nullptr}, here_colour{nullptr}, here_kind{nullptr};
 };
 TORCH_MODULE(PretrainHead);
 
@@ -68,6 +79,8 @@ struct PretrainOptions {
     int64_t stop_after = -1;  // stop after this step, resumable
     bool progress = true;
     int eval_every = 500;     // steps per held-out evaluation (logged)
+    // weight of the regressed metres in the loss; pointing and the answers weigh 1
+    double position_weight = 1.0;
     // more held-out sets for the final report, by name (e.g. the tasks' layouts under one perturbation)
     std::vector<std::pair<std::string, std::string>> report_sets;
 };

@@ -45,6 +45,9 @@ struct ModelConfig {
     int flow_steps = 10;
     VisualStem visual_stem = VisualStem::patch;
     int stem_width = 16;  // conv stem: layer i has stem_width * 2^i channels
+    // conv stem: GroupNorm with this many groups between each convolution and its GELU, 0 for none. Without it
+    // the stem learnt colour ~50x slower (docs/pretraining.md, "Why pretraining learnt nothing")
+    int stem_groups = 0;
     int vocab_size = 0;  // set from the checkpoint's vocabulary, not from the config json
 
     int head_dim() const { return d_model / n_heads; }
