@@ -18,5 +18,8 @@ seed: 0
 log_every: 50
 checkpoint_every: 500
 data:
-  shift_pixels: 4       # the recipe's augmentation, so the backbone meets the same kind of images
+  # no shift: the pointing and what-is-here targets are not moved with the image, and a 4-px shift moves an
+  # object into the next 8-px token often (decision set, 500 steps: what-is-here colour 9.3% with the shift,
+  # 14.7% without; gripper pointing 77% and 85%)
+  shift_pixels: 0
   color_jitter: 0.1
