@@ -17,5 +17,6 @@ cmake --preset "$preset" >/dev/null
 cmake --build "build-$preset" -j"$(nproc)"
 built=$(date +%s)
 # sanitized code runs 2-15x slower: a generous per-test timeout; one test per core.
-ctest --test-dir "build-$preset" --output-on-failure -j"$(nproc)" --timeout 900 "$@"
+# build-$preset/ctest-junit.xml: what ran and what skipped, for .ci/check_skips.py
+ctest --test-dir "build-$preset" --output-on-failure -j"$(nproc)" --timeout 900 --output-junit ctest-junit.xml "$@"
 echo "sanitize.sh $preset: build $((built - start)) s, tests $(($(date +%s) - built)) s"

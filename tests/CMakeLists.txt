@@ -166,6 +166,10 @@ if(LIT_WITH_BOTH_VENDORS)
       WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
     set_tests_properties(PythonClient PROPERTIES TIMEOUT 300 LABELS timing ENVIRONMENT
       "PYTHONPATH=${PROJECT_BINARY_DIR}/python;LIT_SERVER_BIN=$<TARGET_FILE:lit-server>;LIT_INFER_BIN=$<TARGET_FILE:lit-infer>")
+  else()
+    # said in ctest's output, so a build that lost the binding skips visibly (.ci/allowed_skips)
+    add_test(NAME PythonClientNotRun COMMAND sh -c "echo 'PythonClient not run: LIT_WITH_PYTHON is off or this is a sanitizer build'; exit 77")
+    set_tests_properties(PythonClientNotRun PROPERTIES SKIP_RETURN_CODE 77)
   endif()
   if(LIT_WITH_TORCH AND NOT LIT_SANITIZE)
     # README.md's "first hour" block, run as written (it names build/..., the folder scripts/build.sh uses,
