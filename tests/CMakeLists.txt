@@ -109,11 +109,12 @@ elseif(LIT_WITH_DDS)
 endif()
 if(LIT_WITH_BOTH_VENDORS)
   # real lit-server processes on loopback; each test on its own domain so ctest -j works
-  # test_faults: kills, dead clients, overload, broken checkpoints; test_security: DDS Security with a keystore
+  # test_faults: kills, dead clients, overload, broken checkpoints; test_delivery: replica failover, a starved server;
+  # test_security: DDS Security with a keystore
   # from scripts/make_keystore.sh, and `stranger`, a participant outside it
   add_executable(stranger integration/stranger.cpp)
   target_link_libraries(stranger PRIVATE lit_wire)
-  foreach(t test_server_loopback test_faults test_fairness test_security test_metrics test_c_client)
+  foreach(t test_server_loopback test_faults test_delivery test_fairness test_security test_metrics test_c_client)
     set(serial)
     if(t STREQUAL test_fairness)
       set(serial SERIAL)

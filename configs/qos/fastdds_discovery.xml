@@ -12,18 +12,14 @@
         <sendBufferSize>4194304</sendBufferSize>
         <receiveBufferSize>4194304</receiveBufferSize>
       </transport_descriptor>
-      <!-- between Fast DDS processes on one host -->
-      <transport_descriptor>
-        <transport_id>lit_shm</transport_id>
-        <type>SHM</type>
-        <segment_size>4194304</segment_size>
-      </transport_descriptor>
     </transport_descriptors>
     <participant profile_name="lit_participant">
       <rtps>
+        <!-- UDP only, no shared memory: with Fast DDS 2.9's SHM transport a SIGKILLed replica stalled the
+             survivor's traffic from a client for ~9 s (2 of 3 failover runs at 250 requests/s from one writer;
+             "SHM Port N failure: the port is marked as not ok!"), docs/reliability.md; 0 of 3 over UDP -->
         <useBuiltinTransports>false</useBuiltinTransports>
         <userTransports>
-          <transport_id>lit_shm</transport_id>
           <transport_id>lit_udp</transport_id>
         </userTransports>
         <builtin>

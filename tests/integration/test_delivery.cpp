@@ -1,0 +1,142 @@
+// test_delivery: a robot's request is answered or reported to it as failed, never dropped unseen: two replicas with
+// one SIGKILLed under load (the survivor answers everything from 3 s after the kill; robots that retry lose nothing).
+// Domains 181-182.
+#include "loopback.h"
+
+#include <deque>
+#include <future>
+
+namespace {
+
+using namespace lit::test;
+namespace msg = lit::msg;
+using Clock = std::chrono::steady_clock;
+
+// OpenMP spinning collapses the engine when the test, its servers and other builds share two cores
+[[maybe_unused]] const bool omp_one = setenv("OMP_NUM_THREADS", "1", 1) == 0;
+
+struct Sent {
+    Clock::time_point at;
+    unsigned seed;
+    lit::InferResult result;
+};
+
+// one robot's open loop: a request every `period` from `first` until `until`, whatever the replies do (a request
+// waiting for a dead replica does not hold up the next); returns every request with its result.
+std::vector<Sent> open_loop(lit::Client& robot, unsigned first_seed, Clock::time_point first,
+                            std::chrono::microseconds period, Clock::time_point until, int image_side = 16) {
+    std::deque<std::pair<Sent, std::future<lit::InferResult>>> in_flight;
+    unsigned seed = first_seed;
+    for (auto next = first; next < until; next += period, ++seed) {
+        std::this_thread::sleep_until(next);
+        in_flight.emplace_back(Sent{Clock::now(), seed, {}}, robot.infer_async(make_obs(seed, image_side).obs));
+    }
+    std::vector<Sent> done;
+    for (auto& [s, f] : in_flight) {
+        s.result = f.get();
+        done.push_back(std::move(s));
+    }
+    return done;
+}
+
+// Two Fast DDS replicas a and b, 16 robots of `vendor` on one participant, 250 requests/s in all with 37.5 KiB of
+// camera images each; a is SIGKILLed 3 s in and the load goes on for 6 s. Odd robots retry (the client's default
+// 4 attempts), even ones do not.
+void replica_killed_under_load(Vendor vendor, int domain) {
+    constexpr int n_robots = 16, image_side = 80;
+    constexpr auto period = std::chrono::microseconds(64000);  // per robot: 16 / 64 ms = 250 requests/s
+    constexpr auto settle = 3s;  // a dead replica is given up within this (the client's staleness bound)
+    Repo repo;
+    const auto replica = [&](const char* id) {
+        return server_args(Vendor::fastdds, domain, repo, {"--server-id", id, "--threads", "1"});
+    };
+    ServerProcess a(replica("a")), b(replica("b"));
+    auto dds = lit::wire::Participant::create(loopback(vendor, domain));
+    std::vector<std::unique_ptr<lit::Client>> robots;
+    for (int r = 0; r < n_robots; ++r) {
+        auto co = client_options(vendor, domain, 1000ms);
+        co.participant = dds;
+        co.max_attempts = r % 2 ? 4 : 1;
+        robots.push_back(std::make_unique<lit::Client>(co));
+    }
+    for (auto& r : robots) ASSERT_TRUE(r->wait_for_server(30s, 2));
+
+    std::vector<std::vector<Sent>> sent(n_robots);  // each robot's thread fills its own
+    std::vector<std::thread> threads;
+    const auto start = Clock::now() + 100ms, kill_at = start + 3s, end = kill_at + 2 * settle;
+    for (int r = 0; r < n_robots; ++r)  // staggered, so the fleet's requests are spread over each period
+        threads.emplace_back([&, r] {
+            sent[size_t(r)] = open_loop(*robots[size_t(r)], unsigned(r) * 100000, start + period * r / n_robots, period, end, image_side);
+        });
+    std::this_thread::sleep_until(kill_at);
+    const auto killed = Clock::now();
+    a.stop(SIGKILL);
+    for (auto& t : threads) t.join();
+
+    // per half second from the kill: requests sent, answered by a, by b, failed (what the docs record)
+    std::map<int, std::array<int, 4>> windows;
+    int before_a = 0, before_b = 0, after_settle = 0, failed_after_settle = 0, lost_with_retries = 0, checked = 0;
+    std::string first_problems;
+    const auto problem = [&](const std::string& what) {
+        if (std::count(first_problems.begin(), first_problems.end(), '\n') < 8) first_problems += what + "\n";
+    };
+    for (int r = 0; r < n_robots; ++r)
+        for (const Sent& s : sent[size_t(r)]) {
+            const msg::Reply& reply = s.result.reply;
+            const bool ok = s.result.ok(), retries = r % 2 == 1;
+            const double since_kill_s = std::chrono::duration<double>(s.at - killed).count();
+            auto& w = windows[int(std::floor(since_kill_s * 2))];
+            ++w[0];
+            ++w[!ok ? 3 : reply.server_id() == "a" ? 1 : 2];
+            if (s.at < killed && ok) (reply.server_id() == "a" ? before_a : before_b)++;
+            const std::string what = "robot " + std::to_string(r) + " seed " + std::to_string(s.seed) + " sent " +
+                                     std::to_string(since_kill_s) + " s after the kill: " + lit::wire::to_string(reply.status()) +
+                                     " from '" + reply.server_id() + "' after " + std::to_string(s.result.attempts) +
+                                     " attempts: " + reply.message();
+            if (s.at >= killed + settle) {
+                ++after_settle;
+                if (!ok || reply.server_id() != "b") ++failed_after_settle, problem(what);
+            }
+            if (retries && !ok) ++lost_with_retries, problem(what);
+            if (ok && s.seed % 8 == 0) {  // the answer to this robot's own request (a sample: the engine costs CPU)
+                SCOPED_TRACE(what);
+                expect_same_chunk(reply, repo.policy->infer(make_obs(s.seed, image_side).obs));
+                ++checked;
+            }
+        }
+    std::printf("%s robots, replica a SIGKILLed: half-second windows from the kill (sent, by a, by b, failed)\n",
+                vendor_name(vendor).c_str());
+    for (const auto& [w, n] : windows) std::printf("  %+5.1f s: %4d %4d %4d %4d\n", w / 2.0, n[0], n[1], n[2], n[3]);
+    ASSERT_GT(before_a, 0);  // both replicas served before the kill
+    ASSERT_GT(before_b, 0);
+    EXPECT_GT(checked, 0);
+    // the load went on after the settle time (a request at least every 64 ms per robot, most of them)
+    EXPECT_GT(after_settle, int(0.8 * n_robots * (settle / period)));
+    EXPECT_EQ(failed_after_settle, 0) << "from " << settle.count() << " s after the kill, not answered OK by b:\n" << first_problems;
+    EXPECT_EQ(lost_with_retries, 0) << "robots with retries on lost requests:\n" << first_problems;
+    EXPECT_TRUE(b.running());
+}
+
+TEST(Failover, AReplicaKilledUnderLoadFastDdsRobotsAreAnsweredByTheSurvivor) { replica_killed_under_load(Vendor::fastdds, 181); }
+
+TEST(Failover, AReplicaKilledUnderLoadCycloneRobotsAreAnsweredByTheSurvivor) { replica_killed_under_load(Vendor::cyclone, 182); }
+
+// over Fast DDS's shared-memory transport a survivor got nothing for ~9 s after the kill in 2 of 3 runs of one
+// lit-load robot at 250/s (docs/reliability.md; the fleets above did not stall even over it), over UDP in none.
+// No shipped profile may bring it back.
+TEST(Failover, NoShippedFastDdsProfileUsesSharedMemory) {
+    int profiles = 0;
+    for (const auto& entry : fs::directory_iterator(LIT_SOURCE_DIR "/configs/qos")) {
+        const std::string name = entry.path().filename().string();
+        if (name.rfind("fastdds", 0) != 0 || entry.path().extension() != ".xml") continue;
+        ++profiles;
+        std::ifstream in(entry.path());
+        const std::string xml((std::istreambuf_iterator<char>(in)), {});
+        // Fast DDS's builtin transports include shared memory
+        EXPECT_NE(xml.find("<useBuiltinTransports>false</useBuiltinTransports>"), std::string::npos) << name;
+        EXPECT_EQ(xml.find("<type>SHM</type>"), std::string::npos) << name;
+    }
+    EXPECT_GE(profiles, 3);
+}
+
+}  // namespace
