@@ -209,6 +209,41 @@ std::future<InferResult> Client::infer_async(const Observation& obs) {
     return std::async(std::launch::async, [this, r = encode(obs)]() mutable { return send(std::move(r)); });
 }
 
+msg::Reply Client::local_reply(msg::StatusCode status, std::string message) const {
+    msg::Reply r;
+    r.client_id(o_.client_id);
+    r.status(status);
+    r.message(std::move(message));
+    return r;
+}
+
+// one attempt at one server: its reply, or a local one (empty server_id) saying why none came.
+msg::Reply Client::attempt(msg::Request& request, const std::string& server, Clock::time_point until) {
+    std::future<msg::Reply> reply;
+    {
+        std::lock_guard lock(mutex_);
+        if (pending_.size() >= size_t(o_.max_in_flight))
+            return local_reply(msg::BUSY, "not sent: " + std::to_string(pending_.size()) +
+                                              " requests of this client wait for replies (max_in_flight)");
+        request.request_id(next_id_++);
+        reply = pending_[request.request_id()].get_future();
+        ++servers_[server].in_flight;
+    }
+    request.server_id(server);
+    request.deadline_ns(wire::now_ns() + std::chrono::nanoseconds(o_.timeout).count());
+    const bool written = requests_->write(request);
+    const bool answered = written && reply.wait_until(until) == std::future_status::ready;
+    {
+        std::lock_guard lock(mutex_);
+        --servers_[server].in_flight;
+        if (!answered) pending_.erase(request.request_id());
+    }
+    if (answered) return reply.get();
+    if (!written) return local_reply(msg::BUSY, "not sent: the DDS writer refused the request to " + server);
+    return local_reply(msg::DEADLINE_EXCEEDED,
+                       "no reply from " + server + " within " + std::to_string(o_.timeout.count()) + " ms");
+}
+
 InferResult Client::send(msg::Request request) {
     InferResult result;
     std::string last_server;
@@ -216,42 +251,17 @@ InferResult Client::send(msg::Request request) {
     for (result.attempts = 1;; ++result.attempts) {
         const auto start = Clock::now();
         const auto until = start + o_.timeout;
-        std::future<msg::Reply> reply;
-        std::string server;
-        if (wait_matched(until)) server = pick_server(last_server);
-        if (!server.empty()) {
-            std::lock_guard lock(mutex_);
-            request.request_id(next_id_++);
-            reply = pending_[request.request_id()].get_future();
-            ++servers_[server].in_flight;
-        }
-        if (reply.valid()) {
-            request.server_id(server);
-            request.deadline_ns(wire::now_ns() + std::chrono::nanoseconds(o_.timeout).count());
-            requests_->write(request);
-            const bool answered = reply.wait_until(until) == std::future_status::ready;
-            {
-                std::lock_guard lock(mutex_);
-                --servers_[server].in_flight;
-                if (!answered) pending_.erase(request.request_id());
-            }
-            result.latency_ms = std::chrono::duration<double, std::milli>(Clock::now() - start).count();
-            if (answered) {
-                result.reply = reply.get();
-                if (result.reply.status() != msg::BUSY) return result;
-            } else {
-                result.reply = msg::Reply();
-                result.reply.status(msg::DEADLINE_EXCEEDED);
-                result.reply.message("no reply from " + server + " within " + std::to_string(o_.timeout.count()) +
-                                     " ms (attempt " + std::to_string(result.attempts) + ")");
-            }
-        } else {
+        const std::string server = wait_matched(until) ? pick_server(last_server) : std::string();
+        if (server.empty()) {
             std::this_thread::sleep_until(until);
-            result.reply = msg::Reply();
-            result.reply.status(msg::DEADLINE_EXCEEDED);
-            result.reply.message("no live server within " + std::to_string(o_.timeout.count()) + " ms");
+            result.reply = local_reply(msg::DEADLINE_EXCEEDED, "no live server within " + std::to_string(o_.timeout.count()) + " ms");
+        } else {
+            result.reply = attempt(request, server, until);
         }
-        result.reply.client_id(o_.client_id);
+        result.latency_ms = std::chrono::duration<double, std::milli>(Clock::now() - start).count();
+        const bool answered = !result.reply.server_id().empty();
+        if (answered && result.reply.status() != msg::BUSY) return result;
+        if (!answered) result.reply.message(result.reply.message() + " (attempt " + std::to_string(result.attempts) + ")");
         if (result.attempts >= o_.max_attempts) return result;
         last_server = server;
         std::this_thread::sleep_for(backoff);

@@ -97,6 +97,7 @@ if(LIT_WITH_DDS)
   lit_add_test(test_server_config SOURCES test_server_config.cpp LIBS lit_server)
   lit_add_test(test_monitoring SOURCES test_monitoring.cpp LIBS lit_server yaml-cpp TIMING)
   lit_add_test(test_broker SOURCES test_broker.cpp LIBS lit_client TIMING)
+  lit_add_test(test_client SOURCES test_client.cpp LIBS lit_client TIMING)
 endif()
 # real processes on both vendors: a single-vendor build (LIT_WITH_FASTDDS or LIT_WITH_CYCLONE off) says so instead
 # (scripts/build_single_vendor.sh checks those builds)

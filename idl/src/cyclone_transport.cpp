@@ -209,7 +209,7 @@ void from_c(const lit_msg_ControlReply& c, msg::ControlReply& m) {
 // what the adapter needs of one topic's type, erased to void*.
 struct Binding {
     const dds_topic_descriptor_t* desc;
-    void (*write)(dds_entity_t writer, const void* cpp);
+    bool (*write)(dds_entity_t writer, const void* cpp);  // false: refused (history full past the blocking time)
     std::shared_ptr<void> (*make_cpp)();
     void (*from)(const void* c, void* cpp);
 };
@@ -219,7 +219,7 @@ template <class Cpp, class C> Binding bind(const dds_topic_descriptor_t* desc) {
                 Arena a;
                 C c{};
                 to_c(*static_cast<const Cpp*>(cpp), c, a);
-                if (dds_write(w, &c) < 0) throw std::runtime_error("cyclone: dds_write failed");
+                return dds_write(w, &c) >= 0;
             },
             [] { return std::shared_ptr<void>(std::make_shared<Cpp>()); },
             [](const void* c, void* cpp) { from_c(*static_cast<const C*>(c), *static_cast<Cpp*>(cpp)); }};
@@ -280,10 +280,7 @@ class CycloneWriter final : public RawWriter {
 public:
     CycloneWriter(dds_entity_t w, Binding b) : w_(w), b_(b) {}
     ~CycloneWriter() override { dds_delete(w_); }
-    bool write(const void* sample) override {
-        b_.write(w_, sample);
-        return true;
-    }
+    bool write(const void* sample) override { return b_.write(w_, sample); }
     Guid guid() const override {
         dds_guid_t g{};
         dds_get_guid(w_, &g);

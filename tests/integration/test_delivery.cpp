@@ -1,10 +1,11 @@
 // test_delivery: a robot's request is answered or reported to it as failed, never dropped unseen: two replicas with
-// one SIGKILLed under load (the survivor answers everything from 3 s after the kill; robots that retry lose nothing).
-// Domains 181-182.
+// one SIGKILLed under load (the survivor answers everything from 3 s after the kill; robots that retry lose nothing),
+// and one fast writer against a server starved of CPU. Domains 181-183.
 #include "loopback.h"
 
 #include <deque>
 #include <future>
+#include <numeric>
 
 namespace {
 
@@ -120,6 +121,60 @@ void replica_killed_under_load(Vendor vendor, int domain) {
 TEST(Failover, AReplicaKilledUnderLoadFastDdsRobotsAreAnsweredByTheSurvivor) { replica_killed_under_load(Vendor::fastdds, 181); }
 
 TEST(Failover, AReplicaKilledUnderLoadCycloneRobotsAreAnsweredByTheSurvivor) { replica_killed_under_load(Vendor::cyclone, 182); }
+
+// One robot writing 1,000 requests/s at a server that has the CPU 400 ms of every second (SIGSTOP for 600 ms, then
+// SIGCONT, as other load on its host can do): every request ends answered by the server (OK, BUSY or
+// DEADLINE_EXCEEDED) or refused by the client before it was sent (BUSY "not sent", max_in_flight); none is lost on
+// the way, which the client's 30 s timeout would show. The server's own counts agree with what the robot got.
+TEST(StarvedServer, OneFastWriterEveryRequestIsAnsweredOrRefusedBeforeSending) {
+    constexpr int domain = 183;
+    Repo repo;
+    ServerProcess server(server_args(Vendor::fastdds, domain, repo, {"--threads", "1"}));
+    lit::Client robot(client_options(Vendor::fastdds, domain, 30000ms));
+    ASSERT_TRUE(robot.wait_for_server(30s));
+    const std::string server_id = robot.servers().at(0);
+    const auto start = Clock::now(), end = start + 6s;
+    std::thread starve([&] {
+        while (Clock::now() < end) {
+            kill(server.pid(), SIGSTOP);
+            std::this_thread::sleep_for(600ms);
+            kill(server.pid(), SIGCONT);
+            std::this_thread::sleep_for(400ms);
+        }
+    });
+    // 64x64 raw cameras (24 KiB a request): a stop's worth overflows the server's 4 MiB socket buffer, so what
+    // was dropped there must still be in the writer's history when the server asks for it again
+    const auto sent = open_loop(robot, 1, start, std::chrono::microseconds(1000), end, 64);
+    starve.join();
+
+    std::map<std::string, int> outcomes;
+    std::string lost;
+    for (const Sent& s : sent) {
+        const msg::Reply& r = s.result.reply;
+        const bool local = r.server_id().empty();
+        const std::string outcome = std::string(local ? "client " : "server ") + lit::wire::to_string(r.status());
+        ++outcomes[outcome];
+        if (local && r.status() == msg::BUSY) {
+            EXPECT_EQ(r.message().rfind("not sent: ", 0), 0u) << r.message();
+        }
+        if (local && r.status() != msg::BUSY && std::count(lost.begin(), lost.end(), '\n') < 8)
+            lost += "seed " + std::to_string(s.seed) + ": " + r.message() + "\n";
+    }
+    std::printf("starved server, %zu requests at 1,000/s:", sent.size());
+    for (const auto& [k, n] : outcomes) std::printf(" %s %d,", k.c_str(), n);
+    std::printf("\n");
+    const int answered = outcomes["server OK"] + outcomes["server BUSY"] + outcomes["server DEADLINE_EXCEEDED"];
+    EXPECT_EQ(answered + outcomes["client BUSY"], int(sent.size())) << "lost on the way:\n" << lost;
+    EXPECT_GT(outcomes["server OK"], 0);
+    EXPECT_GT(outcomes["client BUSY"], 0);  // the bound acted: the server was starved
+    // the server answered exactly what the robot got from it (its counts come with its status, every second)
+    const auto server_replies = [&] {
+        const auto st = robot.status(server_id);
+        return st ? int(std::accumulate(st->counts().begin(), st->counts().end(), uint64_t(0))) : -1;
+    };
+    EXPECT_TRUE(eventually([&] { return server_replies() == answered; }, 10s))
+        << "server replies " << server_replies() << ", robot got " << answered;
+}
 
 // over Fast DDS's shared-memory transport a survivor got nothing for ~9 s after the kill in 2 of 3 runs of one
 // lit-load robot at 250/s (docs/reliability.md; the fleets above did not stall even over it), over UDP in none.

@@ -36,13 +36,21 @@ struct ClientOptions {
     std::chrono::milliseconds timeout{2000};  // per attempt; also the request's deadline at the server
     int max_attempts = 4;
     std::chrono::milliseconds backoff{20};  // before the second attempt; doubles, at most 1 s
+    // requests of this client waiting for a reply, at most; an attempt past it is not sent and fails at once
+    // (BUSY, "not sent: ..."). At most the request topic's history depth (256, configs/qos/): a reliable reader
+    // gets a writer's samples in order, so the server can lack a request only while every later one is
+    // unanswered too, and with fewer than 256 waiting none leaves the writer's history before it is delivered.
+    int max_in_flight = 128;
 };
 
 // an observation as a request's images, state, instruction and seed (the bytes are copied); no ids, no model.
 msg::Request to_request(const Observation& obs);
 
+// every request ends in one: the server's reply, or one made here with an empty server_id saying why none came:
+// DEADLINE_EXCEEDED (no reply within the timeout, or no live server) or BUSY ("not sent": max_in_flight reached,
+// or the DDS writer refused it).
 struct InferResult {
-    msg::Reply reply;  // the last attempt's reply; status DEADLINE_EXCEEDED when no reply came at all
+    msg::Reply reply;  // the last attempt's reply
     int attempts = 0;
     double latency_ms = 0;  // send to reply of the last attempt, as the client saw it
     bool ok() const { return reply.status() == msg::OK; }
@@ -85,6 +93,8 @@ private:
     };
     msg::Request encode(const Observation& obs) const;
     InferResult send(msg::Request request);
+    msg::Reply attempt(msg::Request& request, const std::string& server, std::chrono::steady_clock::time_point until);
+    msg::Reply local_reply(msg::StatusCode status, std::string message) const;
     std::string pick_server(const std::string& avoid);
     bool wait_matched(std::chrono::steady_clock::time_point until) const;
     bool ping(const std::string& server_id, std::chrono::steady_clock::time_point until);

@@ -76,7 +76,7 @@ template <> struct topic_of<msg::ServerStatus> { static constexpr Topic value = 
 class RawWriter {
 public:
     virtual ~RawWriter() = default;
-    virtual bool write(const void* sample) = 0;
+    virtual bool write(const void* sample) = 0;  // false: refused (a reliable history full past its blocking time)
     virtual int matched() const = 0;  // matched readers
     virtual Guid guid() const = 0;    // this writer's, as every reader sees it in its sample info
     // waits until every matched reliable reader acknowledged what was written (before a clean exit).
