@@ -333,6 +333,89 @@ TEST(Metrics, ClientStringsAreBoundedQuotedShortAndKeptOutOfLabels) {
     EXPECT_EQ(sample_sum(text, "lit_requests_total", {{"model", "unknown"}, {"status", "UNKNOWN_MODEL"}}), 2);
     EXPECT_EQ(sample_sum(text, "lit_requests_total", {{"model", "unknown"}, {"status", "INVALID_ARGUMENT"}}), 7);  // 5 model names, a camera, a client_id: too long
     EXPECT_EQ(server.stop(SIGTERM), 0);
+// 8 robots at once against batches of up to 8 gathered for 20 ms (the shipped policy, so a batch computes long
+// enough to be seen in flight): the batch-size histogram holds exactly the batches the replies report (a reply
+// says the size of the pass it ran in, so k replies of size k are one batch), the queue time is the replies' own,
+// within each robot's round trip, and a scrape during the load saw requests in flight, never more than a batch.
+TEST(Metrics, ConcurrentRequestsInBatchesAreCountedAsTheRobotsSawThem) {
+    constexpr int domain = 174, port = 18174, n_robots = 8, per_robot = 10, max_batch = 8;
+    Repo repo;
+    ServerProcess server(server_args(Vendor::fastdds, domain, repo,
+                                     {"--http-port", std::to_string(port), "--threads", "1", "--max-batch-size",
+                                      std::to_string(max_batch), "--max-queue-delay-us", "20000", "--model",
+                                      "big=" LIT_SOURCE_DIR "/models/default.safetensors", "--set", "models.default=big"}));
+    auto dds = wire::Participant::create(loopback(Vendor::fastdds, domain));
+    std::vector<std::unique_ptr<lit::Client>> robots;
+    for (int r = 0; r < n_robots; ++r) {
+        auto co = client_options(Vendor::fastdds, domain, 30000ms);
+        co.participant = dds;
+        robots.push_back(std::make_unique<lit::Client>(co));
+        ASSERT_TRUE(robots.back()->wait_for_server(20s));
+    }
+    ASSERT_TRUE(eventually([&] { return get(port, "/readyz") == "ready\n"; }, 10s));
+
+    std::vector<std::vector<InferResult>> results(n_robots);  // each robot's thread fills its own
+    std::atomic<int> finished{0};
+    double most_in_flight = 0, most_waiting = 0;
+    {
+        ThreadGroup group;
+        for (int r = 0; r < n_robots; ++r)
+            group.add([&, r] {
+                for (int i = 0; i < per_robot; ++i)
+                    results[size_t(r)].push_back(robots[size_t(r)]->infer(make_obs(unsigned(r * per_robot + i)).obs));
+                ++finished;
+            });
+        while (finished < n_robots) {  // scraped while the robots run
+            const std::string text = get(port, "/metrics");
+            most_in_flight = std::max(most_in_flight, sample_sum(text, "lit_in_flight"));
+            most_waiting = std::max(most_waiting, sample_sum(text, "lit_queue_depth"));
+            std::this_thread::sleep_for(2ms);
+        }
+    }
+
+    std::map<uint32_t, int> replies_of_size;
+    double queue_s = 0;
+    for (const auto& robot : results)
+        for (const auto& r : robot) {
+            ASSERT_TRUE(r.ok()) << r.reply.message();
+            const auto& t = r.reply.timings();
+            ++replies_of_size[t.batch_size()];
+            queue_s += t.queue_ms() / 1e3;
+            EXPECT_LE(t.queue_ms(), r.latency_ms) << "the server's wait is part of the robot's round trip";
+        }
+    ASSERT_GT(replies_of_size.rbegin()->first, 1u) << "no batch held more than one request";
+    std::map<uint32_t, int> batches_of_size;
+    int batches = 0;
+    for (const auto& [size, n] : replies_of_size) {
+        ASSERT_EQ(n % int(size), 0) << n << " replies from batches of " << size;
+        batches_of_size[size] = n / int(size);
+        batches += n / int(size);
+    }
+    std::printf("%d requests in %d batches (size: batches)", n_robots * per_robot, batches);
+    for (const auto& [size, n] : batches_of_size) std::printf(" %u: %d", size, n);
+    std::printf("; scrapes saw at most %g in flight and %g waiting\n", most_in_flight, most_waiting);
+    std::string text;
+    ASSERT_TRUE(eventually([&] {
+        text = get(port, "/metrics");
+        return sample_sum(text, "lit_request_duration_seconds_count") == n_robots * per_robot;
+    }, 10s)) << text;
+    const std::map<std::string, std::string> big = {{"model", "big"}};
+    EXPECT_EQ(sample_sum(text, "lit_requests_total", {{"model", "big"}, {"status", "OK"}}), n_robots * per_robot);
+    EXPECT_EQ(sample_sum(text, "lit_batch_size_count", big), batches);
+    EXPECT_EQ(sample_sum(text, "lit_batch_size_sum", big), n_robots * per_robot);
+    for (const uint32_t le : {1u, 2u, 4u, 8u}) {
+        int at_most = 0;
+        for (const auto& [size, n] : batches_of_size) at_most += size <= le ? n : 0;
+        EXPECT_EQ(sample_sum(text, "lit_batch_size_bucket", {{"model", "big"}, {"le", std::to_string(le)}}), at_most)
+            << "batches of at most " << le;
+    }
+    EXPECT_EQ(sample_sum(text, "lit_inference_duration_seconds_count", big), n_robots * per_robot);
+    EXPECT_EQ(sample_sum(text, "lit_queue_duration_seconds_count", big), n_robots * per_robot);
+    EXPECT_NEAR(sample_sum(text, "lit_queue_duration_seconds_sum", big), queue_s, 1e-3 + 1e-4 * queue_s);
+    EXPECT_GT(most_in_flight, 1) << "a scrape during the load saw no batch being computed";
+    EXPECT_LE(most_in_flight, max_batch);
+    EXPECT_LE(most_waiting, n_robots);
+    EXPECT_EQ(sample_sum(text, "lit_in_flight"), 0);  // the load is over
 }
 
 }  // namespace
