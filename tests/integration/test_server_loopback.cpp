@@ -40,7 +40,9 @@ TEST_P(RequestReply, RepliesEqualTheEngineAndNameTheVersion) {
     const Pairing p = GetParam();
     Repo repo;
     ServerProcess server(server_args(p.server, p.domain, repo));
-    lit::Client client(client_options(p.client, p.domain));
+    auto co = client_options(p.client, p.domain);
+    co.max_attempts = 4;  // retries allowed, so attempts == 1 below says none was needed
+    lit::Client client(co);
     ASSERT_TRUE(client.wait_for_server(20s));
 
     const auto info = client.model_info();  // the metadata handshake
@@ -170,7 +172,9 @@ TEST(Server, HotSwapUnderLoadDropsNothing) {
     ThreadGroup group;  // an assertion below must not leave the threads running on this frame
     for (int t = 0; t < n_threads; ++t)
         group.add([&, t] {
-            lit::Client c(client_options(t % 2 ? Vendor::cyclone : Vendor::fastdds, domain));
+            auto co = client_options(t % 2 ? Vendor::cyclone : Vendor::fastdds, domain);
+            co.max_attempts = 4;  // a request dropped in the swap would be retried: attempts == 1 below says none was
+            lit::Client c(co);
             if (!c.wait_for_server(20s)) {
                 ++lost;
                 return;
@@ -528,27 +532,33 @@ TEST(Server, BrokerHandsOutTheServersChunkOneTickAtATime) {
     ServerProcess server(server_args(Vendor::fastdds, domain, repo));
     lit::Client client(client_options(Vendor::fastdds, domain));
     ASSERT_TRUE(client.wait_for_server(20s));
-    // no blending here: merged chunks then hold rows of the same chunk whenever they arrive (blending is in test_broker)
+    // no blending here (it is in test_broker): every action is one row of one server chunk
     lit::ActionBroker broker(client, {.replan_threshold = 0.5, .blend = false, .new_weight = 0.7f});
-    const Obs o = make_obs(3);  // the same observation and seed every tick: every chunk is this one
-    const lit::ActionChunk want = repo.policy->infer(o.obs);
-    auto row = [&](int h) { return std::vector<float>(want.actions.begin() + h * 7, want.actions.begin() + (h + 1) * 7); };
+    // tick t's observation has its own seed, so each chunk differs and says which request it answered: a chunk
+    // asked for at tick t covers ticks t..t+3, and tick k must get row k - t of the newest chunk merged
+    std::vector<Obs> at;
+    std::vector<lit::ActionChunk> want;
+    for (unsigned t = 0; t < 12; ++t) {
+        at.push_back(make_obs(3));
+        at.back().obs.seed = 5000 + t;
+        want.push_back(repo.policy->infer(at.back().obs));
+    }
+    int newest = 0;  // the tick whose chunk the last action came from: never goes back
     for (int tick = 0; tick < 12; ++tick) {
-        const auto a = broker.next(o.obs, 20s);
+        const auto a = broker.next(at[size_t(tick)].obs, 20s);
         ASSERT_TRUE(a) << broker.last_error();
         ASSERT_EQ(a->size(), 7u);
-        if (tick < 3) {  // the first chunk's own actions, before any newer chunk can be merged
-            for (size_t j = 0; j < 7; ++j) EXPECT_NEAR((*a)[j], row(tick)[j], 1e-4f) << "tick " << tick;
-        } else {  // later ticks: some row of the chunk, depending on when the next one arrived
-            bool found = false;
-            for (int h = 0; h < 4 && !found; ++h) {
-                bool same = true;
-                for (size_t j = 0; j < 7; ++j) same &= std::abs((*a)[j] - row(h)[j]) < 1e-4f;
-                found = same;
-            }
-            EXPECT_TRUE(found) << "tick " << tick;
+        int from = -1;
+        for (int t = std::max(newest, tick - 3); t <= tick && from < 0; ++t) {
+            bool same = true;
+            for (size_t j = 0; j < 7; ++j) same &= std::abs((*a)[j] - want[size_t(t)].actions[size_t(tick - t) * 7 + j]) < 1e-4f;
+            if (same) from = t;
         }
+        ASSERT_GE(from, 0) << "tick " << tick << ": not row tick - t of a chunk asked for at a tick t since the last one used";
+        if (tick < 3) EXPECT_EQ(from, 0) << "tick " << tick << ": before any newer chunk can be merged";
+        newest = from;
     }
+    EXPECT_GT(newest, 0);  // later chunks were merged
     EXPECT_EQ(broker.tick(), 12u);
 }
 

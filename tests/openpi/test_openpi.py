@@ -252,15 +252,20 @@ class OpenpiFrontEnd(unittest.IsolatedAsyncioTestCase):
             await c.close()
 
     async def test_hot_swap_under_load_loses_nothing(self):
-        versions, failures, stop = [], [], asyncio.Event()
+        versions, replies, failures, stop = [], [], [], asyncio.Event()
 
         async def robot(k):
             c = await self.client()
             rng = np.random.default_rng(200 + k)
             size = c.metadata["image_size"]
+            i = 0
             while not stop.is_set():
+                obs = observation(rng, size, seed=1000 * k + i)
+                i += 1
                 try:
-                    versions.append((await c.infer(observation(rng, size)))["version"])
+                    reply = await c.infer(obs)
+                    versions.append(reply["version"])
+                    replies.append((obs, reply))
                 except Exception as e:  # any failure counts
                     failures.append(repr(e))
             await c.close()
@@ -282,6 +287,15 @@ class OpenpiFrontEnd(unittest.IsolatedAsyncioTestCase):
         self.assertEqual(len(set(versions)), 2, "the swap was never seen")
         n = len(versions)
         self.assertGreater(n, 50)
+        # each reply carries its version's own chunk, not the old one's nor zeros: the last two before the swap and
+        # the first two after it against lit-infer on each checkpoint
+        (before,) = old
+        (after,) = set(versions) - old
+        old_replies = [x for x in replies if x[1]["version"] == before]
+        new_replies = [x for x in replies if x[1]["version"] == after]
+        for checkpoint, picked in ((self.ckpt[1], old_replies[-2:]), (self.ckpt[2], new_replies[:2])):
+            for obs, reply in picked:
+                np.testing.assert_allclose(reply["actions"], self.reference(obs, checkpoint), atol=2e-4)
         shutil.copy(self.ckpt[1], staged)  # back, for the other tests
         os.replace(staged, os.path.join(self.repo, "tiny.safetensors"))
         time.sleep(1.5)
