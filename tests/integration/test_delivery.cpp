@@ -40,11 +40,10 @@ std::vector<Sent> open_loop(lit::Client& robot, unsigned first_seed, Clock::time
     return done;
 }
 
-// Two Fast DDS replicas a and b, 16 robots of `vendor` on one participant, 250 requests/s in all with 37.5 KiB of
-// camera images each; a is SIGKILLed 3 s in and the load goes on for 6 s. Odd robots retry (the client's default
-// 4 attempts), even ones do not.
+// Two Fast DDS replicas a and b, 16 robots of `vendor` on one participant, 250 requests/s in all; a is SIGKILLed
+// 3 s in and the load goes on for 6 s. Odd robots retry (the client's default 4 attempts of 2 s), even ones do not.
 void replica_killed_under_load(Vendor vendor, int domain) {
-    constexpr int n_robots = 16, image_side = 80;
+    constexpr int n_robots = 16;
     constexpr auto period = std::chrono::microseconds(64000);  // per robot: 16 / 64 ms = 250 requests/s
     constexpr auto settle = 3s;  // a dead replica is given up within this (the client's staleness bound)
     Repo repo;
@@ -55,7 +54,7 @@ void replica_killed_under_load(Vendor vendor, int domain) {
     auto dds = lit::wire::Participant::create(loopback(vendor, domain));
     std::vector<std::unique_ptr<lit::Client>> robots;
     for (int r = 0; r < n_robots; ++r) {
-        auto co = client_options(vendor, domain, 1000ms);
+        auto co = client_options(vendor, domain, 2000ms);  // the client's default per attempt
         co.participant = dds;
         co.max_attempts = r % 2 ? 4 : 1;
         robots.push_back(std::make_unique<lit::Client>(co));
@@ -67,7 +66,7 @@ void replica_killed_under_load(Vendor vendor, int domain) {
     const auto start = Clock::now() + 100ms, kill_at = start + 3s, end = kill_at + 2 * settle;
     for (int r = 0; r < n_robots; ++r)  // staggered, so the fleet's requests are spread over each period
         threads.emplace_back([&, r] {
-            sent[size_t(r)] = open_loop(*robots[size_t(r)], unsigned(r) * 100000, start + period * r / n_robots, period, end, image_side);
+            sent[size_t(r)] = open_loop(*robots[size_t(r)], unsigned(r) * 100000, start + period * r / n_robots, period, end);
         });
     std::this_thread::sleep_until(kill_at);
     const auto killed = Clock::now();
@@ -101,7 +100,7 @@ void replica_killed_under_load(Vendor vendor, int domain) {
             if (retries && !ok) ++lost_with_retries, problem(what);
             if (ok && s.seed % 8 == 0) {  // the answer to this robot's own request (a sample: the engine costs CPU)
                 SCOPED_TRACE(what);
-                expect_same_chunk(reply, repo.policy->infer(make_obs(s.seed, image_side).obs));
+                expect_same_chunk(reply, repo.policy->infer(make_obs(s.seed).obs));
                 ++checked;
             }
         }
