@@ -68,6 +68,7 @@ void Client::on_status(const msg::ServerStatus& st) {
     if (it == servers_.end()) return;  // metadata first: it says what the server hosts
     it->second.status = st;
     it->second.seen = Clock::now();
+    it->second.timed_out = false;
 }
 
 bool Client::alive(const Server& s) const { return Clock::now() - s.seen < stale_after; }
@@ -192,7 +193,7 @@ std::string Client::pick_server(const std::string& avoid) {
         const auto& ms = s.metadata.models();
         const bool has = std::any_of(ms.begin(), ms.end(), [&](const msg::ModelInfo& m) { return m.name() == name; });
         const double load = double(s.in_flight) + (s.status ? double(s.status->queue_depth()) : 0.0);
-        candidates.emplace_back(load + (has ? 0.0 : 1e12) + (id == avoid ? 1e9 : 0.0), id);
+        candidates.emplace_back(load + (has ? 0.0 : 1e12) + (id == avoid || s.timed_out ? 1e9 : 0.0), id);
     }
     if (candidates.empty()) return {};
     // ties rotate, so equal replicas share the load
@@ -235,7 +236,9 @@ msg::Reply Client::attempt(msg::Request& request, const std::string& server, Clo
     const bool answered = written && reply.wait_until(until) == std::future_status::ready;
     {
         std::lock_guard lock(mutex_);
-        --servers_[server].in_flight;
+        Server& s = servers_[server];
+        --s.in_flight;
+        s.timed_out |= written && !answered;
         if (!answered) pending_.erase(request.request_id());
     }
     if (answered) return reply.get();

@@ -1,11 +1,15 @@
-// test_client: what lit::Client tells its caller when a request cannot go out, on a transport the test plays (no
-// DDS): a writer that refuses, and a server that never answers while the client's max_in_flight bound fills.
+// test_client: lit::Client on a transport the test plays (no DDS): what it tells its caller when a request cannot
+// go out (a writer that refuses, the max_in_flight bound filled by a server that never answers), and which replica
+// it picks after one timed out.
 #include "lit/client.h"
 
 #include <gtest/gtest.h>
 
+#include <future>
 #include <mutex>
+#include <string>
 #include <thread>
+#include <vector>
 
 namespace {
 
@@ -13,30 +17,36 @@ using namespace std::chrono_literals;
 namespace msg = lit::msg;
 namespace wire = lit::wire;
 
-// one server "s" announced on the metadata topic, every endpoint matched; request writes are counted and
-// accepted or refused, and nothing ever answers them.
+// servers announced on the metadata topic, every endpoint matched; request writes are recorded (the server each
+// names) and accepted or refused, and nothing ever answers them.
 class PlayedTransport : public wire::Participant {
 public:
-    explicit PlayedTransport(bool accept_writes) : accept_(accept_writes) {}
+    explicit PlayedTransport(bool accept_writes, std::vector<std::string> servers = {"s"})
+        : accept_(accept_writes), servers_(std::move(servers)) {}
     wire::Vendor vendor() const override { return wire::Vendor::cyclone; }
     std::unique_ptr<wire::RawWriter> raw_writer(wire::Topic topic) override {
         return std::make_unique<Writer>(*this, topic);
     }
     std::unique_ptr<wire::RawReader> raw_reader(wire::Topic topic, wire::RawCallback on_sample) override {
-        if (topic == wire::Topic::metadata) {
-            msg::ModelInfo model;
-            model.name("tiny");
-            msg::Metadata m;
-            m.server_id("s");
-            m.default_model("tiny");
-            m.models({model});
-            on_sample(&m);
-        }
+        if (topic == wire::Topic::metadata)
+            for (const auto& id : servers_) {
+                msg::ModelInfo model;
+                model.name("tiny");
+                msg::Metadata m;
+                m.server_id(id);
+                m.default_model("tiny");
+                m.models({model});
+                on_sample(&m);
+            }
         return std::make_unique<Reader>();
     }
     int written() const {
         std::lock_guard lock(mutex_);
-        return written_;
+        return int(addressed_.size());
+    }
+    std::vector<std::string> addressed() const {  // the server of every request written, in order
+        std::lock_guard lock(mutex_);
+        return addressed_;
     }
     bool eventually_written(int n) const {
         for (auto until = std::chrono::steady_clock::now() + 2s; std::chrono::steady_clock::now() < until;
@@ -48,10 +58,10 @@ public:
 private:
     struct Writer : wire::RawWriter {
         Writer(PlayedTransport& t, wire::Topic topic) : t(t), topic(topic) {}
-        bool write(const void*) override {
+        bool write(const void* sample) override {
             if (topic != wire::Topic::policy_request) return true;
             std::lock_guard lock(t.mutex_);
-            ++t.written_;
+            t.addressed_.push_back(static_cast<const msg::Request*>(sample)->server_id());
             return t.accept_;
         }
         int matched() const override { return 1; }
@@ -63,8 +73,9 @@ private:
         int matched() const override { return 1; }
     };
     const bool accept_;
+    const std::vector<std::string> servers_;
     mutable std::mutex mutex_;
-    int written_ = 0;
+    std::vector<std::string> addressed_;
 };
 
 lit::Observation observation() {
@@ -117,6 +128,25 @@ TEST(Client, PastMaxInFlightARequestIsRefusedAtOnceUnsent) {
     }
     auto fourth = client.infer_async(observation());  // with room again, sent
     EXPECT_TRUE(transport->eventually_written(3));
+}
+
+// a replica that let an attempt time out is chosen last until its next status (it never sends one here): the
+// requests after it all go to the other, where the rotation over equal replicas would send every other one back
+TEST(Client, AReplicaThatTimedOutIsChosenLastUntilItsNextStatus) {
+    auto transport = std::make_shared<PlayedTransport>(true, std::vector<std::string>{"a", "b"});
+    lit::ClientOptions o;
+    o.participant = transport;
+    o.timeout = 300ms;
+    o.max_attempts = 1;
+    lit::Client client(o);
+    const lit::InferResult first = client.infer(observation());
+    ASSERT_EQ(first.reply.status(), msg::DEADLINE_EXCEEDED);
+    const std::string timed_out = transport->addressed().at(0), other = timed_out == "a" ? "b" : "a";
+    std::vector<std::future<lit::InferResult>> next;
+    for (int i = 0; i < 4; ++i) next.push_back(client.infer_async(observation()));
+    ASSERT_TRUE(transport->eventually_written(5));
+    const auto addressed = transport->addressed();
+    for (size_t i = 1; i < addressed.size(); ++i) EXPECT_EQ(addressed[i], other) << "request " << i;
 }
 
 }  // namespace

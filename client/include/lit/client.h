@@ -9,7 +9,8 @@
 //   std::future<lit::InferResult> f = client.infer_async(obs);
 //
 // Each attempt goes to one replica: the one with the shortest queue in its last status, counting what this
-// client already has in flight there. A retry after a timeout or BUSY backs off and prefers another replica.
+// client already has in flight there, and not one that timed out since its last status. A retry after a timeout
+// or BUSY backs off and prefers another replica.
 #pragma once
 
 #include "lit/error.h"
@@ -90,6 +91,9 @@ private:
         std::optional<msg::ServerStatus> status;
         std::chrono::steady_clock::time_point seen;
         int in_flight = 0;
+        // an attempt to it timed out since its last status: chosen only when no other is, so a killed replica is
+        // left at its first timeout, not only once its status is 3 s old
+        bool timed_out = false;
     };
     msg::Request encode(const Observation& obs) const;
     InferResult send(msg::Request request);
