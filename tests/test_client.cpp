@@ -36,7 +36,7 @@ public:
                 m.server_id(id);
                 m.default_model("tiny");
                 m.models({model});
-                on_sample(&m);
+                on_sample(&m, wire::Guid{});
             }
         return std::make_unique<Reader>();
     }
@@ -65,6 +65,7 @@ private:
             return t.accept_;
         }
         int matched() const override { return 1; }
+        wire::Guid guid() const override { return {}; }
         void flush(int) override {}
         PlayedTransport& t;
         wire::Topic topic;
