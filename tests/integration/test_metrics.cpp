@@ -333,6 +333,8 @@ TEST(Metrics, ClientStringsAreBoundedQuotedShortAndKeptOutOfLabels) {
     EXPECT_EQ(sample_sum(text, "lit_requests_total", {{"model", "unknown"}, {"status", "UNKNOWN_MODEL"}}), 2);
     EXPECT_EQ(sample_sum(text, "lit_requests_total", {{"model", "unknown"}, {"status", "INVALID_ARGUMENT"}}), 7);  // 5 model names, a camera, a client_id: too long
     EXPECT_EQ(server.stop(SIGTERM), 0);
+}
+
 // 8 robots at once against batches of up to 8 gathered for 20 ms (the shipped policy, so a batch computes long
 // enough to be seen in flight): the batch-size histogram holds exactly the batches the replies report (a reply
 // says the size of the pass it ran in, so k replies of size k are one batch), the queue time is the replies' own,
