@@ -97,6 +97,7 @@ if(LIT_WITH_DDS)
   lit_add_test(test_server_config SOURCES test_server_config.cpp LIBS lit_server)
   lit_add_test(test_monitoring SOURCES test_monitoring.cpp LIBS lit_server yaml-cpp TIMING)
   lit_add_test(test_broker SOURCES test_broker.cpp LIBS lit_client TIMING)
+  lit_add_test(test_client SOURCES test_client.cpp LIBS lit_client TIMING)
 endif()
 # real processes on both vendors: a single-vendor build (LIT_WITH_FASTDDS or LIT_WITH_CYCLONE off) says so instead
 # (scripts/build_single_vendor.sh checks those builds)
@@ -109,11 +110,12 @@ elseif(LIT_WITH_DDS)
 endif()
 if(LIT_WITH_BOTH_VENDORS)
   # real lit-server processes on loopback; each test on its own domain so ctest -j works
-  # test_faults: kills, dead clients, overload, broken checkpoints; test_security: DDS Security with a keystore
+  # test_faults: kills, dead clients, overload, broken checkpoints; test_delivery: replica failover, a starved server;
+  # test_security: DDS Security with a keystore
   # from scripts/make_keystore.sh, and `stranger`, a participant outside it
   add_executable(stranger integration/stranger.cpp)
   target_link_libraries(stranger PRIVATE lit_wire)
-  foreach(t test_server_loopback test_faults test_fairness test_security test_metrics test_c_client)
+  foreach(t test_server_loopback test_faults test_delivery test_fairness test_security test_metrics test_c_client)
     set(serial)
     if(t STREQUAL test_fairness)
       set(serial SERIAL)
@@ -166,6 +168,10 @@ if(LIT_WITH_BOTH_VENDORS)
       WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
     set_tests_properties(PythonClient PROPERTIES TIMEOUT 300 LABELS timing ENVIRONMENT
       "PYTHONPATH=${PROJECT_BINARY_DIR}/python;LIT_SERVER_BIN=$<TARGET_FILE:lit-server>;LIT_INFER_BIN=$<TARGET_FILE:lit-infer>")
+  else()
+    # said in ctest's output, so a build that lost the binding skips visibly (.ci/allowed_skips)
+    add_test(NAME PythonClientNotRun COMMAND sh -c "echo 'PythonClient not run: LIT_WITH_PYTHON is off or this is a sanitizer build'; exit 77")
+    set_tests_properties(PythonClientNotRun PROPERTIES SKIP_RETURN_CODE 77)
   endif()
   if(LIT_WITH_TORCH AND NOT LIT_SANITIZE)
     # README.md's "first hour" block, run as written (it names build/..., the folder scripts/build.sh uses,
