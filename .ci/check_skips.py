@@ -11,16 +11,29 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 
+def cpu_flags():
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("flags"):
+                return set(line.partition(":")[2].split())
+    except OSError:
+        pass
+    return set()
+
+
 def allowed_skips(path, run):
-    allowed = {}
+    """RUN TEST [cpu-lacks:FLAG]  # reason. With cpu-lacks the skip is allowed only on a CPU without FLAG, so a
+    hardware-gated test (bf16) may skip where the hardware is missing and fails CI where it is present."""
+    allowed, flags = {}, cpu_flags()
     for line in Path(path).read_text().splitlines():
         entry, _, reason = line.partition("#")
         fields = entry.split()
         if not fields:
             continue
-        if len(fields) != 2 or not reason.strip():
-            sys.exit(f"{path}: '{line}': expected 'RUN TEST  # reason'")
-        if fields[0] == run:
+        condition = fields[2] if len(fields) == 3 else ""
+        if len(fields) not in (2, 3) or not reason.strip() or (condition and not condition.startswith("cpu-lacks:")):
+            sys.exit(f"{path}: '{line}': expected 'RUN TEST [cpu-lacks:FLAG]  # reason'")
+        if fields[0] == run and (not condition or condition.partition(":")[2] not in flags):
             allowed[fields[1]] = reason.strip()
     return allowed
 
