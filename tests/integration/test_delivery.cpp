@@ -43,7 +43,13 @@ std::vector<Sent> open_loop(lit::Client& robot, unsigned first_seed, Clock::time
 // Two Fast DDS replicas a and b, 16 robots of `vendor` on one participant, 250 requests/s in all; a is SIGKILLed
 // 3 s in and the load goes on for 6 s. Odd robots retry (the client's default 4 attempts of 2 s), even ones do not.
 void replica_killed_under_load(Vendor vendor, int domain) {
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+    // a sanitizer build checks the same failover path at half the load (125 requests/s): its slower clients and
+    // servers are not what the Release suite's load bound is about
+    constexpr int n_robots = 8;
+#else
     constexpr int n_robots = 16;
+#endif
     constexpr auto period = std::chrono::microseconds(64000);  // per robot: 16 / 64 ms = 250 requests/s
     constexpr auto settle = 3s;  // a dead replica is given up within this (the client's staleness bound)
     Repo repo;
