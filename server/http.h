@@ -3,6 +3,7 @@
 //   GET /readyz     200 "ready", or 503 with the reason: no model loaded, draining (readiness)
 //   GET /metrics    the Prometheus text format (metrics.h)
 //   GET /v1/models  JSON: every model's name, version, path, load time and shapes
+//   anything else   404, with a body naming these
 // served by cpp-httplib on its own threads; the handlers are called on those threads.
 #pragma once
 

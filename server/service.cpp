@@ -82,20 +82,7 @@ Server::Server(ServerOptions options) : o_(std::move(options)) {
     PreparePoolOptions preparing = o_.preparing;
     preparing.max_waiting = o_.batching.max_queue_size;
     preparing_ = std::make_unique<PreparePool<Queue::Item>>(preparing, [this](Queue::Item&& i) { prepare(std::move(i)); });
-    publish_metadata();
-    control_thread_ = std::thread([this] { control_loop(); });
-    status_thread_ = std::thread([this] { status_loop(); });
-    // readers last: their callbacks may run at once
-    control_requests_ = dds_->reader<msg::ControlRequest>([this](const msg::ControlRequest& c) {
-        std::lock_guard lock(mutex_);
-        commands_.push_back(c);
-        cv_.notify_all();
-    });
-    requests_ = dds_->reader<msg::Request>([this](const msg::Request& r, const wire::Guid& writer) { on_request(r, {{}, writer}); });
-    spdlog::info("{} ready on {} domain {}: max_batch_size {}, max_queue_delay {} us, max_queue_size {}, {} preparing "
-                 "threads, {} waiting per client", o_.server_id, wire::to_string(o_.dds.vendor), o_.dds.domain,
-                 o_.batching.max_batch_size, o_.batching.max_queue_delay.count(), o_.batching.max_queue_size,
-                 o_.preparing.threads, o_.preparing.max_per_client);
+    // the ports first: a server refused one stops here, before it says it is ready, with no thread started
     if (o_.http_port > 0) {
         http_ = std::make_unique<HttpEndpoints>(
             o_.http_address, o_.http_port,
@@ -115,6 +102,21 @@ Server::Server(ServerOptions options) : o_(std::move(options)) {
         spdlog::info("openpi WebSocket front end on ws://{}:{}/[model]{}", o_.websocket.address, o_.websocket.port,
                      o_.websocket.api_key.empty() ? "" : " (API key required)");
     }
+    publish_metadata();
+    // readers next: their callbacks may run at once, and only queue commands for the control thread
+    control_requests_ = dds_->reader<msg::ControlRequest>([this](const msg::ControlRequest& c) {
+        std::lock_guard lock(mutex_);
+        commands_.push_back(c);
+        cv_.notify_all();
+    });
+    requests_ = dds_->reader<msg::Request>([this](const msg::Request& r, const wire::Guid& writer) { on_request(r, {{}, writer}); });
+    // threads last: nothing after them throws, so a refused start never destroys a joinable thread (std::terminate)
+    control_thread_ = std::thread([this] { control_loop(); });
+    status_thread_ = std::thread([this] { status_loop(); });
+    spdlog::info("{} ready on {} domain {}: max_batch_size {}, max_queue_delay {} us, max_queue_size {}, {} preparing "
+                 "threads, {} waiting per client", o_.server_id, wire::to_string(o_.dds.vendor), o_.dds.domain,
+                 o_.batching.max_batch_size, o_.batching.max_queue_delay.count(), o_.batching.max_queue_size,
+                 o_.preparing.threads, o_.preparing.max_per_client);
 }
 
 Server::~Server() { shutdown(); }

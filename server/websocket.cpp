@@ -254,7 +254,7 @@ WebsocketServer::WebsocketServer(WebsocketOptions options, WebsocketHandlers han
         a.listen();
     } catch (const std::exception& e) {
         throw Error("cannot serve WebSocket on " + impl_->o.address + ":" + std::to_string(impl_->o.port) + ": " +
-                    e.what() + " (in use? give each server on a host its own websocket.port)");
+                    e.what() + " (in use? give each server on a host its own websocket.port (--websocket-port), or 0 to turn it off)");
     }
     impl_->accept();
     for (int i = 0; i < std::max(1, impl_->o.io_threads); ++i) impl_->threads.emplace_back([this] { impl_->ioc.run(); });

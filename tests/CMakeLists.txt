@@ -126,6 +126,12 @@ if(LIT_WITH_BOTH_VENDORS)
       LIT_ECHO_BIN="$<TARGET_FILE:lit-echo>" LIT_STRANGER_BIN="$<TARGET_FILE:stranger>" LIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
     add_dependencies(${t} lit-server lit-load lit-client lit-admin lit-echo stranger)
   endforeach()
+  # test_operator: ports, reloads and start-up as an operator meets them; it runs only lit-server and lit-admin
+  lit_add_test(test_operator SOURCES integration/test_operator.cpp LIBS lit_server lit_client fastrtps TIMING)
+  target_compile_definitions(test_operator PRIVATE LIT_SERVER_BIN="$<TARGET_FILE:lit-server>"
+    LIT_ADMIN_BIN="$<TARGET_FILE:lit-admin>")
+  add_dependencies(test_operator lit-server lit-admin)
+  target_link_libraries(test_operator PRIVATE PkgConfig::HTTPLIB)  # the test's own HTTP client
   target_link_libraries(test_metrics PRIVATE PkgConfig::HTTPLIB)  # the test's own HTTP client
   # a robot's own Cyclone reader of the metadata, from idlc's types
   target_link_libraries(test_server_loopback PRIVATE CycloneDDS::ddsc)

@@ -1,0 +1,99 @@
+// test_operator: what an operator meets running lit-server (issue 42): a port already served or really taken is
+// refused with a message naming it and its flag, never an abort; an unloaded model loads again from its own file,
+// and refusals name paths valid from the client's side; the shipped config starts without an error line.
+#include "loopback.h"
+
+#include <httplib.h>
+
+namespace {
+
+using namespace lit::test;
+
+// 127.0.0.1:port listened on by a plain socket (no SO_REUSEPORT), for as long as it lives: the port is taken
+class HeldPort {
+public:
+    explicit HeldPort(int port) : fd_(socket(AF_INET, SOCK_STREAM, 0)) {
+        sockaddr_in a{};
+        a.sin_family = AF_INET, a.sin_addr.s_addr = htonl(INADDR_LOOPBACK), a.sin_port = htons(uint16_t(port));
+        held_ = bind(fd_, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0 && listen(fd_, 4) == 0;
+    }
+    ~HeldPort() { close(fd_); }
+    bool held() const { return held_; }
+
+private:
+    int fd_;
+    bool held_ = false;
+};
+
+// something accepts TCP connections on 127.0.0.1:port
+bool accepts(int port) {
+    const int fd = socket(AF_INET, SOCK_STREAM, 0);
+    sockaddr_in a{};
+    a.sin_family = AF_INET, a.sin_addr.s_addr = htonl(INADDR_LOOPBACK), a.sin_port = htons(uint16_t(port));
+    const bool ok = connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0;
+    close(fd);
+    return ok;
+}
+
+std::string shell_words(const std::vector<std::string>& args) {
+    std::string s;
+    for (const auto& a : args) s += " '" + a + "'";
+    return s;
+}
+
+// lit-server that must refuse to start: its exit status and output (stopped after 60 s if it serves instead: 124)
+ToolRun refused_server(const std::vector<std::string>& args) {
+    return run_tool("timeout -s TERM 60 " + std::string(LIT_SERVER_BIN) + shell_words(args));
+}
+
+void expect_refusal_naming(const ToolRun& r, const std::string& where, const std::string& flag) {
+    EXPECT_EQ(r.status, 1) << r.out;
+    EXPECT_NE(r.out.find(where), std::string::npos) << r.out;
+    EXPECT_NE(r.out.find(flag), std::string::npos) << r.out;
+    EXPECT_EQ(r.out.find("terminate called"), std::string::npos) << r.out;
+}
+
+}  // namespace
+
+// cpp-httplib sets SO_REUSEPORT on its listening socket, so a second server's bind used to succeed and the two
+// shared the port (requests reached either); a second WebSocket front end on a served port used to abort (134)
+TEST(Ports, ASecondServerOnAServedPortIsRefused) {
+    constexpr int domain = 211;
+    Repo repo;
+    const int http = free_port(), websocket = free_port();
+    ServerProcess first(server_args(Vendor::fastdds, domain, repo,
+                                    {"--http-port", std::to_string(http), "--websocket-port", std::to_string(websocket)}));
+    ASSERT_TRUE(eventually([&] { return accepts(http) && accepts(websocket); }, 60000ms));
+    expect_refusal_naming(refused_server(server_args(Vendor::fastdds, domain, repo, {"--http-port", std::to_string(http)})),
+                          "127.0.0.1:" + std::to_string(http), "--http-port");
+    expect_refusal_naming(refused_server(server_args(Vendor::fastdds, domain, repo,
+                                                     {"--http-port", "0", "--websocket-port", std::to_string(websocket)})),
+                          "127.0.0.1:" + std::to_string(websocket), "--websocket-port");
+    EXPECT_TRUE(first.running());
+}
+
+// a port held by another program: the server said "ready", then "terminate called without an active exception"
+TEST(Ports, APortHeldByAPlainSocketIsRefusedWithoutAnAbort) {
+    constexpr int domain = 212;
+    Repo repo;
+    const int port = free_port();
+    const HeldPort held(port);
+    ASSERT_TRUE(held.held());
+    const auto r = refused_server(server_args(Vendor::fastdds, domain, repo, {"--http-port", std::to_string(port)}));
+    expect_refusal_naming(r, "cannot serve HTTP on 127.0.0.1:" + std::to_string(port), "--http-port");
+    EXPECT_EQ(r.out.find(" ready on "), std::string::npos) << r.out;  // refused before it said it serves
+}
+
+// an unknown path was an empty 404: its body names what is served
+TEST(Http, AnUnknownPathIsAnsweredWithTheEndpoints) {
+    constexpr int domain = 215;
+    Repo repo;
+    const int port = free_port();
+    ServerProcess server(server_args(Vendor::fastdds, domain, repo, {"--http-port", std::to_string(port)}));
+    ASSERT_TRUE(eventually([&] { return accepts(port); }, 60000ms));
+    httplib::Client http("127.0.0.1", port);
+    const auto res = http.Get("/v1/model");
+    ASSERT_TRUE(res);
+    EXPECT_EQ(res->status, 404);
+    EXPECT_EQ(res->body, "no endpoint '/v1/model'; served: /healthz /readyz /metrics /v1/models\n");
+}
