@@ -20,13 +20,15 @@ msg::ControlReply handle_control(Registry& registry, const std::string& reposito
             try {
                 if (auto problem = model_name_problem(rq.model()); !problem.empty()) throw Error(problem);
                 const auto old = registry.get(rq.model());
-                const auto m = registry.load(rq.model(), checkpoint_to_load(repository, rq.model(), old.get(), rq.path()));
+                const auto m =
+                    registry.load(rq.model(), checkpoint_to_load(repository, rq.model(), registry.file_of(rq.model()), rq.path()));
                 changed = true;
                 r.message(old ? "swapped " + m->name + " " + old->version + " -> " + m->version
                               : "loaded " + m->name + " " + m->version);
             } catch (const std::exception& e) {
                 r.status(msg::INVALID_ARGUMENT);
-                r.message(std::string("refused, the old version keeps serving: ") + e.what());
+                const bool serving = !rq.model().empty() && registry.get(rq.model());  // "" would be the default
+                r.message(std::string(serving ? "refused, the old version keeps serving: " : "refused: ") + e.what());
             }
             break;
         }

@@ -44,6 +44,7 @@ std::shared_ptr<const Model> Registry::load(const std::string& name, const std::
         auto& slot = models_[name];
         swapped = slot != nullptr;
         slot = m;
+        files_[name] = path;
     }
     tell(name, swapped ? Event::swapped : Event::loaded, m->version);
     return m;
@@ -57,6 +58,12 @@ bool Registry::unload(const std::string& name) {
     }
     if (gone) tell(name, Event::unloaded, "");
     return gone;
+}
+
+std::string Registry::file_of(const std::string& name) const {
+    std::lock_guard lock(mutex_);
+    auto it = files_.find(name);
+    return it == files_.end() ? "" : it->second;
 }
 
 std::vector<std::shared_ptr<const Model>> Registry::list() const {

@@ -51,6 +51,8 @@ public:
     // loads and validates path, then replaces the model atomically. Throws lit::Error and keeps the old one.
     std::shared_ptr<const Model> load(const std::string& name, const std::string& path);
     bool unload(const std::string& name);
+    // the file name was last loaded from, kept after an unload so that the model can be loaded again; "" if never
+    std::string file_of(const std::string& name) const;
     std::vector<std::shared_ptr<const Model>> list() const;
     std::vector<msg::ModelInfo> infos() const;
     std::vector<std::string> names() const;
@@ -67,6 +69,7 @@ private:
     const ModelPrecisions precisions_;
     mutable std::mutex mutex_;
     std::map<std::string, std::shared_ptr<const Model>> models_;
+    std::map<std::string, std::string> files_;  // name -> its last file, unloaded models included
     std::string default_;
     Observer observer_;
     void tell(const std::string& name, Event e, const std::string& version) const {

@@ -25,38 +25,65 @@ std::string model_name_problem(const std::string& name) {
     return "";
 }
 
+namespace {
+
+// messages go to clients, whose working directory is not the server's: the repository by its absolute path
+std::string absolute(const std::string& repository) {
+    std::error_code ec;
+    const fs::path a = fs::absolute(repository, ec);
+    return ec ? repository : a.lexically_normal().string();
+}
+
+// the models a repository folder serves, by name: "a, b", or "no model"
+std::string models_in(const fs::path& root) {
+    std::vector<std::string> names;
+    std::error_code ec;
+    for (const auto& entry : fs::directory_iterator(root, ec))
+        if (entry.path().extension() == ".safetensors") names.push_back(entry.path().stem().string());
+    std::sort(names.begin(), names.end());
+    std::string s;
+    for (const auto& n : names) s += (s.empty() ? "" : ", ") + n;
+    return s.empty() ? "no model" : s;
+}
+
+}  // namespace
+
 std::string path_in_repository(const std::string& repository, const std::string& path) {
-    if (repository.empty()) throw Error("no model repository is configured: only the configured checkpoints can be reloaded");
+    if (repository.empty())
+        throw Error("no model repository is configured (--repository or models.repository): only the models the "
+                    "server has served can be loaded again");
     std::error_code ec;
     const fs::path root = fs::canonical(repository, ec);
-    if (ec) throw Error("cannot resolve the repository " + repository + ": " + ec.message());
+    if (ec) throw Error("cannot resolve the repository " + absolute(repository) + ": " + ec.message());
     const fs::path real = fs::canonical(fs::path(path).is_absolute() ? fs::path(path) : root / path, ec);
-    if (ec) throw Error("cannot resolve " + path + ": " + ec.message());
+    if (ec) throw Error("cannot resolve " + (root / path).lexically_normal().string() + ": " + ec.message());
     if (!path_inside(root, real))
         throw Error(path + " resolves to " + real.string() + ", outside the repository " + root.string());
     if (!fs::is_regular_file(real, ec)) throw Error(path + " is not a regular file");
     return real.string();
 }
 
-std::string checkpoint_to_load(const std::string& repository, const std::string& name, const Model* old,
+std::string checkpoint_to_load(const std::string& repository, const std::string& name, const std::string& own_file,
                                const std::string& path) {
     std::error_code ec;
-    if (old && (path.empty() || fs::equivalent(path, old->path, ec))) {
+    if (!own_file.empty() && (path.empty() || fs::equivalent(path, own_file, ec))) {
         // a repository file is checked again: it may have been replaced by a symlink pointing out
         const fs::path root = repository.empty() ? fs::path() : fs::canonical(repository, ec);
-        return !repository.empty() && !ec && path_inside(root, old->path) ? path_in_repository(repository, old->path)
-                                                                          : old->path;
+        return !repository.empty() && !ec && path_inside(root, own_file) ? path_in_repository(repository, own_file)
+                                                                         : own_file;
     }
     const std::string own = name + ".safetensors";
     std::string real;
     try {
         real = path_in_repository(repository, path.empty() ? own : path);
     } catch (const Error& e) {
-        if (repository.empty() || path.empty()) throw;
+        if (repository.empty() || !fs::exists(repository, ec)) throw;
+        const std::string root = fs::canonical(repository).string();
+        if (path.empty()) throw Error(std::string(e.what()) + " (the repository " + root + " holds " + models_in(root) + ")");
         // say how to serve it: the repository only takes files under the model's own name
-        throw Error(std::string(e.what()) + "; copy it in under the model's name first (cp " + path + " " +
-                    repository + "/." + own + ".part && mv " + repository + "/." + own + ".part " + repository + "/" +
-                    own + "), then load " + name + " without --path");
+        throw Error(std::string(e.what()) + "; copy it in under the model's name first (cp " + path + " " + root + "/." +
+                    own + ".part && mv " + root + "/." + own + ".part " + root + "/" + own + "), then load " + name +
+                    " without --path");
     }
     // the repository serves each of its top-level .safetensors files as the model of that file's name: loading
     // one under another name would serve it twice (files in subfolders, or of other extensions, are not scanned)
@@ -64,7 +91,7 @@ std::string checkpoint_to_load(const std::string& repository, const std::string&
     for (fs::path p : {fs::path(real), (fs::path(path).is_absolute() ? fs::path(path) : root / path).lexically_normal()})
         if (p.parent_path() == root && p.extension() == ".safetensors" && p.filename() != own)
             throw Error(path + " is served by the repository as model '" + p.stem().string() + "'; to serve it as '" +
-                        name + "', move it to " + repository + "/" + own + " (mv is atomic), or load it as '" +
+                        name + "', move it to " + (root / own).string() + " (mv is atomic), or load it as '" +
                         p.stem().string() + "'");
     return real;
 }

@@ -25,8 +25,10 @@ std::string path_in_repository(const std::string& repository, const std::string&
 
 // what a control LOAD of model `name` with `path` ("" for none) opens: the model's own file again (which may be a
 // checkpoint configured outside the repository), else only a file inside the repository under the model's own
-// name. old is the version served now, or null. Throws lit::Error saying why not, and how to do it instead.
-std::string checkpoint_to_load(const std::string& repository, const std::string& name, const Model* old,
+// name. own_file is the file the model was last loaded from, served now or unloaded since (Registry::file_of), or
+// "". Throws lit::Error saying why not and how to do it instead, the repository named by its absolute path and,
+// for a name it lacks, with the models it holds.
+std::string checkpoint_to_load(const std::string& repository, const std::string& name, const std::string& own_file,
                                const std::string& path);
 
 class Repository {

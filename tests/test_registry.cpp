@@ -269,12 +269,16 @@ TEST_F(RegistryTest, ControlLoadsOnlyFromTheRepository) {
                  {"configured", "/etc/passwd"}, {"../configured", ""}, {"", "m.safetensors"}, {"a/b", "m.safetensors"}}) {
             const auto reply = load(r, repository, model, path);
             EXPECT_EQ(reply.status(), lit::msg::INVALID_ARGUMENT) << model << " " << path;
-            EXPECT_NE(reply.message().find("old version keeps serving"), std::string::npos) << reply.message();
+            // said only where one serves: ../configured, "" and a/b are no model's names
+            EXPECT_EQ(reply.message().find("old version keeps serving") != std::string::npos, model == "configured")
+                << reply.message();
             EXPECT_EQ(r.get("configured")->version, v1);
         }
-        // its own file stays reloadable, by no path or by that path
+        // its own file stays reloadable, by no path or by that path, and after an unload too
         EXPECT_EQ(load(r, repository, "configured", "").status(), lit::msg::OK);
         EXPECT_EQ(load(r, repository, "configured", configured).status(), lit::msg::OK);
+        ASSERT_TRUE(r.unload("configured"));
+        EXPECT_EQ(load(r, repository, "configured", "").status(), lit::msg::OK);
         // a new model: only from inside the repository
         EXPECT_EQ(load(r, repository, "m", "").status(), repository.empty() ? lit::msg::INVALID_ARGUMENT : lit::msg::OK);
         // another model's file is not loaded under this name (it would be served twice); a file the repository

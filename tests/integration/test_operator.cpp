@@ -97,3 +97,37 @@ TEST(Http, AnUnknownPathIsAnsweredWithTheEndpoints) {
     EXPECT_EQ(res->status, 404);
     EXPECT_EQ(res->body, "no endpoint '/v1/model'; served: /healthz /readyz /metrics /v1/models\n");
 }
+
+// a --model checkpoint outside the repository, unloaded, loads again from its own file; refusals name the
+// repository as the client can use it (absolute, not relative to the server's working directory) and what is in it
+TEST(Control, AnUnloadedModelLoadsAgainAndRefusalsNameAbsolutePaths) {
+    constexpr int domain = 213;
+    Repo repo;  // the repository, holding tiny
+    TempDir outside;
+    const std::string own = outside.file("own.safetensors");
+    lit::write_random_checkpoint(own, tiny_config(), vocab, 2);
+    const std::string relative = fs::relative(repo.dir.str()).string(), absolute = fs::canonical(repo.dir.str()).string();
+    ServerProcess server({"--config", "configs/server.yaml", "--vendor", "fastdds", "--domain", std::to_string(domain),
+                          "--repository", relative, "--model", "default=" + own, "--log-level", "warn"});
+    const std::string admin = std::string(LIT_ADMIN_BIN) + " --vendor fastdds --domain " + std::to_string(domain);
+
+    auto r = run_tool(admin + " unload default");
+    ASSERT_EQ(r.status, 0) << r.out;
+    r = run_tool(admin + " load default");
+    EXPECT_EQ(r.status, 0) << r.out;
+    EXPECT_NE(r.out.find("loaded default"), std::string::npos) << r.out;
+    r = run_tool(admin + " unload tiny");  // a repository model too
+    ASSERT_EQ(r.status, 0) << r.out;
+    r = run_tool(admin + " load tiny");
+    EXPECT_EQ(r.status, 0) << r.out;
+
+    r = run_tool(admin + " load nosuch");  // nothing of that name anywhere
+    EXPECT_EQ(r.status, 2) << r.out;
+    EXPECT_NE(r.out.find(absolute), std::string::npos) << r.out;
+    EXPECT_NE(r.out.find("holds tiny"), std::string::npos) << r.out;  // what the repository holds
+    EXPECT_EQ(r.out.find("old version keeps serving"), std::string::npos) << r.out;  // there is none
+    r = run_tool(admin + " load other --path " + own);  // outside the repository: how to copy it in
+    EXPECT_EQ(r.status, 2) << r.out;
+    EXPECT_NE(r.out.find("cp " + own + " " + absolute + "/"), std::string::npos) << r.out;
+    EXPECT_EQ(r.out.find(" " + relative), std::string::npos) << r.out;
+}
