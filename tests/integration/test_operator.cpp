@@ -46,6 +46,15 @@ ToolRun refused_server(const std::vector<std::string>& args) {
     return run_tool("timeout -s TERM 60 " + std::string(LIT_SERVER_BIN) + shell_words(args));
 }
 
+// lit-server started until it logs that it is ready (at most 60 s), then stopped with SIGTERM: what it logged
+std::string log_until_ready(const std::vector<std::string>& args, const TempDir& dir) {
+    const std::string log = dir.file("server.log");
+    run_tool("(" + std::string(LIT_SERVER_BIN) + shell_words(args) + " > " + log + " 2>&1 & p=$!; for i in $(seq 600); do " +
+             "grep -q ' ready on ' " + log + " && break; sleep 0.1; done; kill -TERM $p; wait $p)");
+    std::ifstream in(log);
+    return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
 void expect_refusal_naming(const ToolRun& r, const std::string& where, const std::string& flag) {
     EXPECT_EQ(r.status, 1) << r.out;
     EXPECT_NE(r.out.find(where), std::string::npos) << r.out;
@@ -130,4 +139,17 @@ TEST(Control, AnUnloadedModelLoadsAgainAndRefusalsNameAbsolutePaths) {
     EXPECT_EQ(r.status, 2) << r.out;
     EXPECT_NE(r.out.find("cp " + own + " " + absolute + "/"), std::string::npos) << r.out;
     EXPECT_EQ(r.out.find(" " + relative), std::string::npos) << r.out;
+}
+
+// configs/server.yaml names the repository models/repo: a fresh clone has it (empty), so nothing is refused
+TEST(Startup, TheShippedConfigStartsWithoutAnErrorLine) {
+    constexpr int domain = 214;
+    TempDir dir;
+    const std::string checkpoint = dir.file("default.safetensors");
+    lit::write_random_checkpoint(checkpoint, tiny_config(), vocab, 3);
+    const std::string log = log_until_ready({"--config", "configs/server.yaml", "--domain", std::to_string(domain),
+                                             "--http-port", "0", "--model", "default=" + checkpoint}, dir);
+    EXPECT_NE(log.find(" ready on "), std::string::npos) << log;
+    EXPECT_EQ(log.find("[error]"), std::string::npos) << log;
+    EXPECT_EQ(log.find("[critical]"), std::string::npos) << log;
 }
