@@ -3,6 +3,9 @@
 
 #include <yaml-cpp/yaml.h>
 
+#include <cerrno>
+#include <cstring>
+#include <fstream>
 #include <set>
 
 namespace lit::server {
@@ -12,7 +15,10 @@ namespace {
 void refuse_unknown(const YAML::Node& node, const std::string& where, const std::set<std::string>& known) {
     for (const auto& kv : node) {
         const auto key = kv.first.as<std::string>();
-        if (!known.count(key)) throw Error(where + ": unknown key '" + key + "'");
+        if (known.count(key)) continue;
+        std::string keys;
+        for (const auto& k : known) keys += (keys.empty() ? "" : ", ") + k;
+        throw Error(where + ": unknown key '" + key + "' (known: " + keys + ")");
     }
 }
 
@@ -58,8 +64,13 @@ void apply_override(YAML::Node& root, const std::string& kv) {
 ServerOptions load_server_options(const std::string& path, const std::vector<std::string>& overrides) {
     ServerOptions o;
     const std::string where = path.empty() ? "--set" : path;
+    // a mistake in an override is blamed on --set, not on the file: the overrides are checked alone first
+    if (!path.empty() && !overrides.empty()) load_server_options("", overrides);
+    std::ifstream file;
+    if (!path.empty() && (file.open(path), !file))
+        throw Error("cannot read the config file " + path + ": " + std::strerror(errno));
     try {
-        YAML::Node root = path.empty() ? YAML::Node(YAML::NodeType::Map) : YAML::LoadFile(path);
+        YAML::Node root = path.empty() ? YAML::Node(YAML::NodeType::Map) : YAML::Load(file);
         if (root.IsNull()) root = YAML::Node(YAML::NodeType::Map);  // an empty file
         for (const auto& kv : overrides) apply_override(root, kv);
         const YAML::Node y = root;  // read through const: a missing key must not be created by looking

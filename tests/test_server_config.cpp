@@ -282,8 +282,11 @@ TEST_F(ServerConfig, SetOverridesAnyKeyByItsDottedPath) {
         }
         return std::string();
     };
-    EXPECT_NE(error({"models.defualt=b"}).find("models: unknown key 'defualt'"), std::string::npos);
-    EXPECT_NE(error({"dds.domain=seven"}).find(file), std::string::npos);  // a value that does not convert
+    // a typo in an override is blamed on --set, not on the file, with the keys that section knows
+    const std::string typo = error({"models.defualt=b"});
+    EXPECT_EQ(typo.rfind("--set: models: unknown key 'defualt' (known: checkpoints, default, ", 0), 0u) << typo;
+    EXPECT_EQ(typo.find(file), std::string::npos) << typo;
+    EXPECT_EQ(error({"dds.domain=seven"}).rfind("--set: ", 0), 0u);  // a value that does not convert
     EXPECT_NE(error({"models.default"}).find("expected KEY=VALUE"), std::string::npos);
     EXPECT_NE(error({"dds.domain.x=1"}).find("'dds.domain' is not a section"), std::string::npos);
     EXPECT_NE(error({"batching.max_batch_size=0"}).find("max_batch_size must be at least 1"), std::string::npos);
@@ -319,7 +322,10 @@ TEST_F(ServerConfig, UnknownKeysAndBadValuesAreNamed) {
         load_server_options((dir_ / "absent.yaml").string());
         ADD_FAILURE() << "a missing file was accepted";
     } catch (const lit::Error& e) {
-        EXPECT_NE(std::string(e.what()).find("absent.yaml"), std::string::npos) << e.what();
+        EXPECT_NE(std::string(e.what()).find("cannot read the config file " + (dir_ / "absent.yaml").string() +
+                                              ": No such file or directory"),
+                  std::string::npos)
+            << e.what();
     }
 }
 

@@ -163,4 +163,19 @@ TEST_F(EngineTools, MistypedFlagsGetASuggestion) {
     EXPECT_NE(prefix.out.find("did you mean --checkpoint?"), std::string::npos) << prefix.out;
 }
 
+// every message starts with the tool's name (the unknown-flag one started ": "); a mistyped subcommand is named,
+// with every subcommand and the closest one (CLI11 said only "A subcommand is required")
+TEST_F(EngineTools, CliErrorsNameTheToolAndTheMistypedWord) {
+    const ToolRun flag = run_tool(std::string(LIT_CKPT_BIN) + " info --zzzzzzzz x");
+    EXPECT_EQ(flag.out.rfind("lit-ckpt: unknown flag --zzzzzzzz", 0), 0u) << flag.out;
+    const ToolRun sub = run_tool(std::string(LIT_CKPT_BIN) + " inti --out x");
+    EXPECT_NE(sub.status, 0);
+    EXPECT_EQ(sub.out.rfind("lit-ckpt: unknown subcommand 'inti' (subcommands: init, info, average", 0), 0u) << sub.out;
+    EXPECT_NE(sub.out.find("; did you mean init"), std::string::npos) << sub.out;  // (or info: as close)
+    const ToolRun none = run_tool(std::string(LIT_CKPT_BIN) + " info");  // CLI11's own messages too
+    EXPECT_NE(none.status, 0);
+    EXPECT_EQ(none.out.rfind("lit-ckpt: ", 0), 0u) << none.out;
+    EXPECT_EQ(run_tool(std::string(LIT_CKPT_BIN) + " --help").status, 0);  // help is no error
+}
+
 }  // namespace

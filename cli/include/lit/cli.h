@@ -1,5 +1,6 @@
-// cli.h - what every lit-serve command-line tool shares: an unknown flag refused with the closest real ones
-// ("--images" -> "did you mean --image?"), which CLI11 2.1 does not do.
+// cli.h - what every lit-serve command-line tool shares, which CLI11 2.1 does not do: every message starts with the
+// tool's name; an unknown flag is refused with the closest real ones ("--images" -> "did you mean --image?"), and a
+// mistyped subcommand with the closest one and the list of all ("lsit" -> "did you mean list? subcommands: ...").
 //
 //   CLI::App app{"lit-infer: ..."};
 //   ... add options ...
@@ -10,6 +11,7 @@
 
 #include <algorithm>
 #include <cstdio>
+#include <filesystem>
 #include <string>
 #include <vector>
 
@@ -43,9 +45,9 @@ inline std::vector<std::string> known_flags(const CLI::App& app) {
     return flags;
 }
 
-// the flags closest to a mistyped one: those it is a prefix of ("--duration" of "--duration-s"), else those
-// within an edit distance of a third of its length (at least 2).
-inline std::vector<std::string> closest_flags(const std::string& name, const std::vector<std::string>& known) {
+// the names closest to a mistyped one (a flag, a subcommand): those it is a prefix of ("--duration" of
+// "--duration-s"), else those within an edit distance of a third of its length (at least 2).
+inline std::vector<std::string> closest(const std::string& name, const std::vector<std::string>& known) {
     size_t best = std::max<size_t>(2, name.size() / 3) + 2;  // scores: prefix 1, edit distance e -> e + 1
     std::vector<std::string> out;
     for (const auto& k : known) {
@@ -70,7 +72,7 @@ inline int refuse_unknown_flags(const CLI::App& app, int argc, const char* const
         if (std::find(known.begin(), known.end(), name) != known.end()) continue;
         text += app.get_name() + ": unknown flag " + name;
         std::string list;
-        for (const auto& n : closest_flags(name, known)) list += (list.empty() ? "" : " or ") + n;
+        for (const auto& n : closest(name, known)) list += (list.empty() ? "" : " or ") + n;
         text += list.empty() ? "\n" : "; did you mean " + list + "?\n";
     }
     if (text.empty()) return -1;
@@ -78,10 +80,46 @@ inline int refuse_unknown_flags(const CLI::App& app, int argc, const char* const
     return static_cast<int>(CLI::ExitCodes::ExtrasError);
 }
 
+// after a failed parse of an app with subcommands, none of them given: the first word left over (a mistyped
+// subcommand, which CLI11 reports only as "A subcommand is required") is refused with the closest subcommands and
+// the list of all. Returns the exit status to leave with, or -1 when no word was left over.
+inline int refuse_unknown_subcommand(const CLI::App& app) {
+    const auto subcommands = app.get_subcommands([](const CLI::App*) { return true; });
+    if (subcommands.empty() || !app.get_subcommands().empty()) return -1;
+    const auto left = app.remaining();
+    const auto word = std::find_if(left.begin(), left.end(), [](const std::string& a) { return !a.empty() && a[0] != '-'; });
+    if (word == left.end()) return -1;
+    std::vector<std::string> names;
+    for (const CLI::App* sub : subcommands) names.push_back(sub->get_name());
+    std::string guess, all;
+    for (const auto& n : closest(*word, names)) guess += (guess.empty() ? "" : " or ") + n;
+    for (const auto& n : names) all += (all.empty() ? "" : ", ") + n;
+    std::fprintf(stderr, "%s: unknown subcommand '%s' (subcommands: %s)%s\nRun with --help for more information.\n",
+                 app.get_name().c_str(), word->c_str(), all.c_str(),
+                 guess.empty() ? "" : ("; did you mean " + guess + "?").c_str());
+    return static_cast<int>(CLI::ExitCodes::ExtrasError);
+}
+
+// what LIT_CLI_PARSE does: the app named after the program (its messages start "lit-admin: "), unknown flags and
+// subcommands refused with suggestions, then CLI11's parse. Returns the exit status to leave with, or -1 to go on.
+inline int parse(CLI::App& app, int argc, const char* const* argv) {
+    app.name(std::filesystem::path(argv[0]).filename().string());
+    app.failure_message([](const CLI::App* a, const CLI::Error& e) {
+        return a->get_name() + ": " + CLI::FailureMessage::simple(a, e);
+    });
+    if (const int status = refuse_unknown_flags(app, argc, argv); status >= 0) return status;
+    try {
+        app.parse(argc, argv);
+    } catch (const CLI::ParseError& e) {
+        if (e.get_exit_code() != 0)
+            if (const int status = refuse_unknown_subcommand(app); status >= 0) return status;
+        return app.exit(e);
+    }
+    return -1;
+}
+
 }  // namespace lit::cli
 
-// CLI11_PARSE, with unknown flags refused first (and a suggestion for each)
+// CLI11_PARSE, with the tool's name on every message and unknown flags and subcommands refused with suggestions
 #define LIT_CLI_PARSE(app, argc, argv)                                                           \
-    if (const int lit_cli_status = lit::cli::refuse_unknown_flags(app, argc, argv); lit_cli_status >= 0) \
-        return lit_cli_status;                                                                   \
-    CLI11_PARSE(app, argc, argv)
+    if (const int lit_cli_status = lit::cli::parse(app, argc, argv); lit_cli_status >= 0) return lit_cli_status
