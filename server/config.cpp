@@ -64,8 +64,6 @@ void apply_override(YAML::Node& root, const std::string& kv) {
 ServerOptions load_server_options(const std::string& path, const std::vector<std::string>& overrides) {
     ServerOptions o;
     const std::string where = path.empty() ? "--set" : path;
-    // a mistake in an override is blamed on --set, not on the file: the overrides are checked alone first
-    if (!path.empty() && !overrides.empty()) load_server_options("", overrides);
     std::ifstream file;
     if (!path.empty() && (file.open(path), !file))
         throw Error("cannot read the config file " + path + ": " + std::strerror(errno));
@@ -73,6 +71,8 @@ ServerOptions load_server_options(const std::string& path, const std::vector<std
         YAML::Node root = path.empty() ? YAML::Node(YAML::NodeType::Map) : YAML::Load(file);
         if (root.IsNull()) root = YAML::Node(YAML::NodeType::Map);  // an empty file
         for (const auto& kv : overrides) apply_override(root, kv);
+        // a mistake in an override is blamed on --set, not on the file: the overrides are read alone first
+        if (!path.empty() && !overrides.empty()) load_server_options("", overrides);
         const YAML::Node y = root;  // read through const: a missing key must not be created by looking
         refuse_unknown(y, where, {"server_id", "dds", "models", "batching", "preparing", "limits", "duplicates", "http", "websocket",
                                   "status_period_ms"});
