@@ -415,7 +415,7 @@ TEST_F(PolicyTest, BadObservationsAreRefusedPerRequest) {
     auto stage1 = policy_for(tiny_config(lit::Conditioning::stage1));
     std::vector<std::pair<std::string, std::function<void(OwnedObs&)>>> cases = {
         {"camera 'wrist' is missing", [](OwnedObs& o) { o.obs.images.pop_back(); }},
-        {"unknown camera 'top'",
+        {"unknown camera 'top' (the model's cameras: agentview, wrist)",
          [](OwnedObs& o) { o.obs.images.push_back({"top", lit::ImageEncoding::raw_rgb8, 16, 16, o.bytes[0]}); }},
         {"given twice", [](OwnedObs& o) { o.obs.images[1].camera = "agentview"; }},
         {"state has 7 values, expected 8", [](OwnedObs& o) { o.obs.state.pop_back(); }},

@@ -153,8 +153,11 @@ std::string check_request(const msg::ModelInfo& model, const msg::Request& r, co
     if (r.state().size() != model.state_dim())
         return "state has " + std::to_string(r.state().size()) + " values, expected " + std::to_string(model.state_dim());
     for (const auto& img : r.images()) {
-        if (std::find(model.cameras().begin(), model.cameras().end(), img.camera()) == model.cameras().end())
-            return "unknown camera " + quote(img.camera());
+        if (std::find(model.cameras().begin(), model.cameras().end(), img.camera()) == model.cameras().end()) {
+            std::string cameras;
+            for (const auto& c : model.cameras()) cameras += (cameras.empty() ? "" : ", ") + c;
+            return "unknown camera " + quote(img.camera()) + " (the model's cameras: " + cameras + ")";
+        }
         if (img.data().empty()) return "camera " + quote(img.camera()) + " has no image data";
         if (img.encoding() == msg::RAW_RGB8 && size_t(img.width()) * img.height() * 3 != img.data().size())
             return "camera " + quote(img.camera()) + ": raw RGB8 image of " + std::to_string(img.width()) + "x" +

@@ -145,8 +145,11 @@ struct Policy::Impl {
             int count = 0;
             for (const auto& other : obs.images) count += other.camera == img.camera;
             if (count > 1) throw Error("camera " + quote(img.camera) + " is given twice");
-            if (std::find(config.cameras.begin(), config.cameras.end(), img.camera) == config.cameras.end())
-                throw Error("unknown camera " + quote(img.camera));
+            if (std::find(config.cameras.begin(), config.cameras.end(), img.camera) == config.cameras.end()) {
+                std::string cameras;
+                for (const auto& c : config.cameras) cameras += (cameras.empty() ? "" : ", ") + c;
+                throw Error("unknown camera " + quote(img.camera) + " (the model's cameras: " + cameras + ")");
+            }
         }
         for (const auto& cam : config.cameras) {
             bool found = false;

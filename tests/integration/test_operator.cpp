@@ -1,6 +1,7 @@
 // test_operator: what an operator meets running lit-server (issue 42): a port already served or really taken is
 // refused with a message naming it and its flag, never an abort; an unloaded model loads again from its own file,
-// and refusals name paths valid from the client's side; the shipped config starts without an error line.
+// and refusals name paths valid from the client's side; the shipped config starts without an error line; an
+// unknown path or camera is answered with the valid ones.
 #include "loopback.h"
 
 #include <httplib.h>
@@ -8,6 +9,7 @@
 namespace {
 
 using namespace lit::test;
+namespace msg = lit::msg;
 
 // 127.0.0.1:port listened on by a plain socket (no SO_REUSEPORT), for as long as it lives: the port is taken
 class HeldPort {
@@ -105,6 +107,22 @@ TEST(Http, AnUnknownPathIsAnsweredWithTheEndpoints) {
     ASSERT_TRUE(res);
     EXPECT_EQ(res->status, 404);
     EXPECT_EQ(res->body, "no endpoint '/v1/model'; served: /healthz /readyz /metrics /v1/models\n");
+}
+
+// a request naming a camera the model lacks is refused with the cameras it has (it named only the bad one)
+TEST(Requests, AnUnknownCameraIsRefusedWithTheModelsCameras) {
+    constexpr int domain = 216;
+    Repo repo;
+    ServerProcess server(server_args(Vendor::fastdds, domain, repo));
+    RawPeer peer(lit::wire::Participant::create(loopback(Vendor::cyclone, domain)));
+    ASSERT_TRUE(peer.matched(60000ms));
+    Obs o = make_obs(1);
+    o.obs.images[1].camera = "top";
+    peer.send(1, o);
+    const auto reply = peer.wait(1);
+    ASSERT_TRUE(reply);
+    EXPECT_EQ(reply->status(), msg::INVALID_ARGUMENT);
+    EXPECT_EQ(reply->message(), "unknown camera 'top' (the model's cameras: agentview, wrist)");
 }
 
 // a --model checkpoint outside the repository, unloaded, loads again from its own file; refusals name the

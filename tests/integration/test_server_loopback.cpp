@@ -339,7 +339,7 @@ TEST(Server, EveryBadRequestGetsItsOwnError) {
     {
         Obs o = make_obs(2);
         o.obs.images[1].camera = "top";
-        expect_error(o, msg::INVALID_ARGUMENT, "unknown camera 'top'");
+        expect_error(o, msg::INVALID_ARGUMENT, "unknown camera 'top' (the model's cameras: agentview, wrist)");
     }
     {
         Obs o = make_obs(3);
