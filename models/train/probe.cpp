@@ -1,6 +1,8 @@
 // probe.cpp - per-dimension flow loss and sampled-chunk error of a checkpoint on fixed draws (probe.h).
 #include "probe.h"
 
+#include "trainer.h"
+
 #include "lit/checkpoint.h"
 #include "lit/error.h"
 
@@ -15,15 +17,10 @@ using torch::Tensor;
 
 LoadedPolicy load_torch_policy(const std::string& path) {
     const Checkpoint ck = Checkpoint::open(path);
-    auto meta = [&](const std::string& key) {
-        const auto it = ck.metadata().find(key);
-        if (it == ck.metadata().end()) throw Error(path + ": not a policy checkpoint (no '" + key + "' metadata)");
-        return json::parse(it->second);
-    };
     LoadedPolicy out;
-    out.vocabulary = meta("vocabulary").get<std::vector<std::string>>();
-    out.norm = normalization_from_json(meta("normalization"));
-    ModelConfig c = config_from_json(meta("config"));
+    out.vocabulary = checkpoint_vocabulary(ck);
+    out.norm = normalization_from_json(metadata_json(ck, "normalization"));
+    ModelConfig c = config_from_json(metadata_json(ck, "config"));
     c.vocab_size = int(out.vocabulary.size());
     out.policy = TorchPolicy(c);
     load_tensors(out.policy, ck);

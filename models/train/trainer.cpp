@@ -24,6 +24,16 @@ namespace lit::train {
 namespace fs = std::filesystem;
 using nlohmann::json;
 
+json metadata_json(const Checkpoint& ck, const std::string& key) {
+    auto it = ck.metadata().find(key);
+    if (it == ck.metadata().end()) throw Error(ck.path() + ": __metadata__ has no '" + key + "'");
+    return json::parse(it->second);
+}
+
+std::vector<std::string> checkpoint_vocabulary(const Checkpoint& ck) {
+    return metadata_json(ck, "vocabulary").get<std::vector<std::string>>();
+}
+
 namespace {
 
 std::atomic<bool> stop_requested{false};
@@ -33,16 +43,6 @@ uint64_t mix(uint64_t a, uint64_t b) {
     z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
     z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
     return z ^ (z >> 31);
-}
-
-json metadata_json(const Checkpoint& ck, const std::string& key) {
-    auto it = ck.metadata().find(key);
-    if (it == ck.metadata().end()) throw Error(ck.path() + ": __metadata__ has no '" + key + "'");
-    return json::parse(it->second);
-}
-
-std::vector<std::string> checkpoint_vocabulary(const Checkpoint& ck) {
-    return metadata_json(ck, "vocabulary").get<std::vector<std::string>>();
 }
 
 // parameters with requires_grad

@@ -6,6 +6,8 @@
 #include "report.h"
 #include "train_config.h"
 
+#include <nlohmann/json.hpp>
+
 #include <functional>
 #include <string>
 #include <vector>
@@ -47,6 +49,10 @@ struct TrainResult {
     bool stopped = false;  // interrupted (stop_after or request_stop) before the end
     int64_t skipped_steps = 0;  // updates skipped for a non-finite loss or gradient (logged as warnings)
 };
+
+// a checkpoint's metadata entry parsed as JSON, and its vocabulary; Error naming the file and key when missing.
+nlohmann::json metadata_json(const Checkpoint& ck, const std::string& key);
+std::vector<std::string> checkpoint_vocabulary(const Checkpoint& ck);
 
 // the model of stage k: fresh DiT-style initialisation from the run's seed, every tensor from init (stage 0) or
 // the backbone from backbone_init if given, then the backbone and expert carried over from the previous stage
