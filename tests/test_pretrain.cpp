@@ -66,6 +66,14 @@ TEST_F(TrainPretrain, LowersItsLossOnRenderedScenes) {
         ASSERT_TRUE(report["heldout"].contains(o)) << o;
         EXPECT_TRUE(report["sets"]["tasks_camera"].contains(o)) << o;
         EXPECT_TRUE(report["heldout"][o].contains("chance_accuracy") || report["heldout"][o].contains("chance_error_cm")) << o;
+        // a classification's confusion (truth -> guess) holds every question once, its diagonal the accuracy
+        const auto& r = report["heldout"][o];
+        if (!r.contains("accuracy")) continue;
+        int all = 0, right = 0;
+        for (const auto& [truth, guesses] : r["confusion"].items())
+            for (const auto& [guess, n] : guesses.items()) all += n.get<int>(), right += truth == guess ? n.get<int>() : 0;
+        EXPECT_EQ(all, r["questions"].get<int>()) << o;
+        EXPECT_NEAR(double(right) / all, r["accuracy"].get<double>(), 1e-9) << o;
     }
     // the dense "what is here" objective is scored on the tokens objects cover, beside its chance
     ASSERT_TRUE(report["heldout"].contains("here"));

@@ -307,6 +307,8 @@ json evaluate_pretraining(TorchPolicy& p, PretrainHead& head, const PretrainData
     const TargetScale scale(train);
     const int n_answers = int(data.answers.size());
     const size_t n_obj = data.objectives.size();
+    // answers per objective, truth -> guess: says which mistakes a below-the-gate accuracy is made of
+    std::vector<std::map<std::string, std::map<std::string, int>>> confusion(n_obj);
     std::vector<double> correct(n_obj), error_cm(n_obj), chance_correct(n_obj), chance_cm(n_obj), pointed_right(n_obj),
         chance_pointed(n_obj);
     std::vector<int> count(n_obj), pointed(n_obj);
@@ -377,6 +379,7 @@ json evaluate_pretraining(TorchPolicy& p, PretrainHead& head, const PretrainData
             ++count[o];
             if (q.answer >= 0) {
                 correct[o] += guess[int64_t(i)].item<int64_t>() == q.answer;
+                ++confusion[o][data.answers[size_t(q.answer)]][data.answers[size_t(guess[int64_t(i)].item<int64_t>())]];
                 chance_correct[o] += majority[o] == q.answer;
             } else {
                 double e = 0, c = 0;
@@ -408,7 +411,8 @@ json evaluate_pretraining(TorchPolicy& p, PretrainHead& head, const PretrainData
                                                 {"pointing_accuracy", pointed[o] ? pointed_right[o] / pointed[o] : 0.0},
                                                 {"chance_pointing_accuracy", pointed[o] ? chance_pointed[o] / pointed[o] : 0.0}}
                                          : json{{"questions", count[o]}, {"accuracy", correct[o] / count[o]},
-                                                {"chance_accuracy", chance_correct[o] / count[o]}};
+                                                {"chance_accuracy", chance_correct[o] / count[o]},
+                                                {"confusion", confusion[o]}};
     }
     if (here_tokens > 0) {
         auto majority_share = [&](const std::map<int64_t, int>& f) {
