@@ -12,9 +12,10 @@ config=${CONFIG:-configs/pretrain/conv64x8.yaml} out=${OUT:-runs/pretrain_conv64
 bin=${BIN:-build}
 [ -x "$bin/models/train/lit-train" ] && [ -x "$bin/sim/lit-sim" ] || bash scripts/build.sh
 mkdir -p "$data" "$out"
-scenes() {  # COUNT SEED SOURCE NAME: one file, written once (a file is renamed into place when whole)
+scenes() {  # COUNT SEED SOURCE NAME [PHRASING]: one file, written once (a file is renamed into place when whole)
   [ -f "$data/$4.hdf5" ] && return 0
-  OMP_NUM_THREADS=1 "$bin/sim/lit-sim" pretrain-data --scenes "$1" --seed "$2" --source "$3" --out "$data/$4.part.hdf5"
+  OMP_NUM_THREADS=1 "$bin/sim/lit-sim" pretrain-data --scenes "$1" --seed "$2" --source "$3" \
+    --phrasing "${5:-train}" --out "$data/$4.part.hdf5"
   mv "$data/$4.part.hdf5" "$data/$4.hdf5"
 }
 # training scenes (seeds 1 and 2) two at a time, then the held-out wide scenes and the gate sets
@@ -24,6 +25,7 @@ scenes 320 4 tasks report_tasks
 scenes 320 5 tasks:lighting report_tasks_lighting
 scenes 320 6 tasks:background report_tasks_background
 scenes 320 7 tasks:camera report_tasks_camera
+scenes 320 8 tasks report_tasks_paraphrase heldout
 [ -f "$out/pretrain_report.json" ] && exit 0
 resume=() stop=()
 [ -f "$out/resume/state.json" ] && resume=(--resume)
@@ -31,5 +33,5 @@ resume=() stop=()
 "$bin/models/train/lit-train" pretrain --config "$config" --data "$data/train_a.hdf5" "$data/train_b.hdf5" \
   --heldout "$data/heldout.hdf5" --report tasks="$data/report_tasks.hdf5" \
   --report lighting="$data/report_tasks_lighting.hdf5" --report background="$data/report_tasks_background.hdf5" \
-  --report camera="$data/report_tasks_camera.hdf5" --out "$out" --threads "${THREADS:-1}" --no-progress \
+  --report camera="$data/report_tasks_camera.hdf5" --report paraphrase="$data/report_tasks_paraphrase.hdf5" --out "$out" --threads "${THREADS:-1}" --no-progress \
   "${resume[@]}" "${stop[@]}"

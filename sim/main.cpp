@@ -550,6 +550,9 @@ int main(int argc, char** argv) {
     pd->add_option("--source", p_source,
                    "wide (pretraining scenes), tasks (the tasks' layouts) or tasks:<dimension> (under a LIBERO-Plus shift)")
         ->capture_default_str();
+    std::string p_phrasing = "train";
+    pd->add_option("--phrasing", p_phrasing, "train (pretraining's templates) or heldout (the paraphrase gate's)")
+        ->capture_default_str()->check(CLI::IsMember({"train", "heldout"}));
 
     LIT_CLI_PARSE(app, argc, argv);
     try {
@@ -557,7 +560,7 @@ int main(int argc, char** argv) {
             if (fs::path(p_out).has_parent_path()) fs::create_directories(fs::path(p_out).parent_path());
             Env env(p_size);
             const auto t0 = std::chrono::steady_clock::now();
-            const long n = write_pretrain_data(env, p_out, p_scenes, p_seed, p_source);
+            const long n = write_pretrain_data(env, p_out, p_scenes, p_seed, p_source, phrasing_from_name(p_phrasing));
             std::printf("%d scenes, %ld questions written to %s in %.0f s\n", p_scenes, n, p_out.c_str(),
                         std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
         }

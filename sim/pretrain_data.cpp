@@ -183,7 +183,44 @@ Episode task_scene_for_report(uint64_t seed, const std::string& dimension) {
     return ep;
 }
 
-std::vector<Question> ask_questions(const Env& env, const Scene& scene, Rng& rng) {
+Phrasing phrasing_from_name(const std::string& name) {
+    if (name == "train") return Phrasing::train;
+    if (name == "heldout") return Phrasing::heldout;
+    throw std::runtime_error("pretrain-data: unknown phrasing " + name + " (train, heldout)");
+}
+
+const std::vector<std::string>& question_templates(const std::string& objective, Phrasing p) {
+    using T = std::vector<std::string>;
+    // every word of a held-out template is in some training template: the gate tests phrasing, not new words
+    static const std::map<std::string, std::pair<T, T>> templates = {
+        {"where", {{"where is {}", "pick up {}", "find {}", "point to {}", "show me {}", "look at {}", "tell me where {} is", "reach for {}"},
+                   {"show me where {} is", "point to where {} is", "look for {}", "find me {}"}}},
+        {"gripper", {{"where is {}", "find {}", "point to {}", "tell me where {} is"}, {"show me where {} is", "look for {}"}}},
+        {"exists", {{"is there a {}", "do you see a {}", "is a {} on the table", "do you notice a {}"},
+                    {"is there a {} on the table", "do you notice a {} on the table", "is a {} there"}}},
+        {"left_of", {{"is the {} left of the {}", "is the {} to the right of the {}", "is the {} on the left side of the {}"},
+                     {"is the {} right of the {}", "is the {} to the left of the {}", "is the {} on the right side of the {}"}}},
+        {"count", {{"how many {}s are there", "count the {}s", "how many {}s do you see"}, {"how many {}s do you notice", "count the {}s on the table"}}},
+        {"colour", {{"what colour is the {}", "what is the colour of the {}", "tell me the colour of the {}", "which colour does the {} have"},
+                    {"what colour does the {} have", "tell me what colour the {} is"}}}};
+    const auto it = templates.find(objective);
+    if (it == templates.end()) throw std::runtime_error("pretrain-data: no templates for " + objective);
+    return p == Phrasing::train ? it->second.first : it->second.second;
+}
+
+namespace {
+// one of the objective's templates with its "{}" slots filled in order
+std::string phrase(const std::string& objective, Phrasing p, Rng& rng, const std::vector<std::string>& referents,
+                   std::string* chosen = nullptr) {
+    const auto& ts = question_templates(objective, p);
+    std::string t = ts[size_t(rng.below(int(ts.size())))];
+    if (chosen) *chosen = t;
+    for (const std::string& r : referents) t.replace(t.find("{}"), 2, r);
+    return t;
+}
+}  // namespace
+
+std::vector<Question> ask_questions(const Env& env, const Scene& scene, Rng& rng, Phrasing phrasing) {
     const auto& objs = scene.objects;
     std::vector<Vec3> pos;
     for (const auto& o : objs) pos.push_back(env.object_pose(o.name).pos);
@@ -219,15 +256,12 @@ std::vector<Question> ask_questions(const Env& env, const Scene& scene, Rng& rng
                     ref = "the " + describe(objs[i]) + " " + options[size_t(rng.below(int(options.size())))];
             }
         }
-        if (!ref.empty()) {
-            const char* forms[] = {"where is ", "pick up ", "find "};
-            out.push_back({"where", forms[rng.below(3)] + ref, -1, f3(pos[i]), false});
-        }
+        if (!ref.empty()) out.push_back({"where", phrase("where", phrasing, rng, {ref}), -1, f3(pos[i]), false});
     }
     // gripper: the grip point, from the images only
     {
         const Obs o = env.observe_state();
-        out.push_back({"gripper", "where is the gripper", -1, {o.ee_pos[0], o.ee_pos[1], o.ee_pos[2]}, true});
+        out.push_back({"gripper", phrase("gripper", phrasing, rng, {"the gripper"}), -1, {o.ee_pos[0], o.ee_pos[1], o.ee_pos[2]}, true});
     }
     // exists: half the time something in the scene, half the time a look that no object has
     {
@@ -242,7 +276,7 @@ std::vector<Question> ask_questions(const Env& env, const Scene& scene, Rng& rng
                 if (!same.count(k)) key = k;
             }
         }
-        if (!key.empty()) out.push_back({"exists", "is there a " + key, answer_index(yes ? "yes" : "no"), {}, false});
+        if (!key.empty()) out.push_back({"exists", phrase("exists", phrasing, rng, {key}), answer_index(yes ? "yes" : "no"), {}, false});
     }
     // left_of: two objects named uniquely, clearly apart in y
     {
@@ -253,15 +287,18 @@ std::vector<Question> ask_questions(const Env& env, const Scene& scene, Rng& rng
             const size_t a = named[size_t(rng.below(int(named.size())))];
             size_t b = named[size_t(rng.below(int(named.size()) - 1))];
             if (b == a) b = named.back();
-            if (std::abs(pos[a][1] - pos[b][1]) > 0.05)
-                out.push_back({"left_of", "is the " + describe(objs[a]) + " left of the " + describe(objs[b]),
-                               answer_index(pos[a][1] < pos[b][1] ? "yes" : "no"), {}, false});
+            if (std::abs(pos[a][1] - pos[b][1]) > 0.05) {
+                std::string t;
+                const std::string q = phrase("left_of", phrasing, rng, {describe(objs[a]), describe(objs[b])}, &t);
+                const bool asks_left = t.find("left") != std::string::npos;  // left is -y, as the tasks say it
+                out.push_back({"left_of", q, answer_index((pos[a][1] < pos[b][1]) == asks_left ? "yes" : "no"), {}, false});
+            }
         }
     }
     // count: objects of one kind, absent kinds included
     {
         const Shape k = kinds[rng.below(4)];
-        out.push_back({"count", "how many " + kind_word(k) + "s are there", answer_index(number_words[of_kind[k]]), {}, false});
+        out.push_back({"count", phrase("count", phrasing, rng, {kind_word(k)}), answer_index(number_words[of_kind[k]]), {}, false});
     }
     // colour: of the only object of its kind
     {
@@ -270,7 +307,7 @@ std::vector<Question> ask_questions(const Env& env, const Scene& scene, Rng& rng
             if (of_kind[objs[i].shape] == 1) alone.push_back(i);
         if (!alone.empty()) {
             const size_t i = alone[size_t(rng.below(int(alone.size())))];
-            out.push_back({"colour", "what colour is the " + kind_word(objs[i].shape),
+            out.push_back({"colour", phrase("colour", phrasing, rng, {kind_word(objs[i].shape)}),
                            answer_index(colour_name(objs[i].rgb)), {}, false});
         }
     }
@@ -282,7 +319,8 @@ std::vector<Question> ask_questions(const Env& env, const Scene& scene, Rng& rng
     return out;
 }
 
-long write_pretrain_data(Env& env, const std::string& path, int scenes, uint64_t seed, const std::string& source) {
+long write_pretrain_data(Env& env, const std::string& path, int scenes, uint64_t seed, const std::string& source,
+                         Phrasing phrasing) {
     if (scenes < 1) throw std::runtime_error("pretrain-data: --scenes must be at least 1");
     const bool wide = source == "wide";
     if (!wide && source != "tasks" && source.rfind("tasks:", 0) != 0)
@@ -309,7 +347,7 @@ long write_pretrain_data(Env& env, const std::string& path, int scenes, uint64_t
         for (const Footprint& f : footprints(env, ep.scene)) fp.push_back({{"colour", f.colour}, {"kind", f.kind}, {"uv", f.uv}});
         scene_footprints.push_back(fp);
         Rng rng(scene_seed ^ 0x717565737469ull);
-        for (const Question& q : ask_questions(env, ep.scene, rng))
+        for (const Question& q : ask_questions(env, ep.scene, rng, phrasing))
             questions.push_back({{"scene", i}, {"objective", q.objective}, {"text", q.text}, {"answer", q.answer},
                                  {"target", q.target}, {"hide_state", q.hide_state}, {"point", q.point}});
     }
@@ -330,7 +368,8 @@ long write_pretrain_data(Env& env, const std::string& path, int scenes, uint64_t
         h5::attr(root, "answers", json(answer_words()).dump());
         h5::attr(root, "objectives", json(pretrain_objectives()).dump());
         h5::attr(root, "instructions", instructions.dump());
-        h5::attr(root, "generator", json{{"seed", seed}, {"scenes", scenes}, {"image_size", size}, {"source", source}}.dump());
+        h5::attr(root, "generator", json{{"seed", seed}, {"scenes", scenes}, {"image_size", size}, {"source", source},
+                                             {"phrasing", phrasing == Phrasing::train ? "train" : "heldout"}}.dump());
     } catch (const H5::Exception& e) {
         throw std::runtime_error("HDF5: cannot write " + path + ": " + e.getDetailMsg());
     }

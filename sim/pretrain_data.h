@@ -64,8 +64,17 @@ Scene sample_pretrain_scene(uint64_t seed);
 // are pretraining's own words). The episode carries the sensor noise to apply to the agentview image.
 Episode task_scene_for_report(uint64_t seed, const std::string& perturbation);
 
+// the phrasings a question is asked in: pretraining trains on `train`; the paraphrase gate asks the same things in
+// `heldout`, other templates made of the training templates' words, so a word-level vocabulary can read them
+// (docs/pretraining.md, "Phrasings"). Neither uses the perturbation manifest's rewrites (grab, block, can, dish ...).
+enum class Phrasing { train, heldout };
+Phrasing phrasing_from_name(const std::string& name);  // "train" | "heldout", else throws
+// an objective's templates; each "{}" takes a referent in order ("the red cube", "red cube", "cube"). left_of's
+// templates say "left" or "right": the answer is yes when the first referent lies on that side of the second.
+const std::vector<std::string>& question_templates(const std::string& objective, Phrasing p);
+
 // questions about the scene env holds (loaded and settled): one per objective where the scene allows one.
-std::vector<Question> ask_questions(const Env& env, const Scene& scene, Rng& rng);
+std::vector<Question> ask_questions(const Env& env, const Scene& scene, Rng& rng, Phrasing phrasing = Phrasing::train);
 
 // renders `scenes` scenes drawn from `seed` with env and writes them with their questions (HDF5: agentview,
 // wrist (N, s, s, 3) uint8, state (N, 8), questions and footprints (JSON text as uint8 bytes: the footprints
@@ -73,6 +82,7 @@ std::vector<Question> ask_questions(const Env& env, const Scene& scene, Rng& rng
 // instructions (the tasks', for the vocabulary), generator). Returns the number of questions.
 // `source` "wide" (sample_pretrain_scene, what pretraining trains on) or "tasks" / "tasks:<dimension>"
 // (task_scene_for_report, for the held-out report).
-long write_pretrain_data(Env& env, const std::string& path, int scenes, uint64_t seed, const std::string& source = "wide");
+long write_pretrain_data(Env& env, const std::string& path, int scenes, uint64_t seed, const std::string& source = "wide",
+                         Phrasing phrasing = Phrasing::train);
 
 }  // namespace lit::sim

@@ -9,9 +9,12 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <regex>
 #include <set>
+#include <sstream>
 
 namespace {
 
@@ -52,6 +55,30 @@ std::vector<size_t> named_by(const Scene& s, const std::string& text) {
     return out;
 }
 
+// `words` occurs in `text` as whole words
+bool has_words(const std::string& text, const std::string& words) {
+    const std::string padded = " " + text + " ";
+    return padded.find(" " + words + " ") != std::string::npos;
+}
+bool has_word(const std::string& text, const std::string& word) { return has_words(text, word); }
+
+// text is a template with each "{}" filled by some words
+bool fits_a_template(const std::string& text, const std::vector<std::string>& templates) {
+    for (const std::string& t : templates) {
+        std::string pattern;
+        for (size_t i = 0; i < t.size(); ++i) pattern += t.compare(i, 2, "{}") == 0 ? (++i, std::string("[a-z ]+")) : std::string(1, t[i]);
+        if (std::regex_match(text, std::regex(pattern))) return true;
+    }
+    return false;
+}
+
+std::set<std::string> words_of(const std::string& text) {
+    std::set<std::string> out;
+    std::istringstream in(text);
+    for (std::string w; in >> w;) out.insert(w);
+    return out;
+}
+
 TEST(SimPretrain, LabelsAgreeWithTheSceneAndTheImage) {
     constexpr int size = 96;
     Env env(size);
@@ -67,39 +94,53 @@ TEST(SimPretrain, LabelsAgreeWithTheSceneAndTheImage) {
         ASSERT_GE(scene.objects.size(), 1u);
         env.load(scene);
         Rng rng(seed);
-        const std::vector<Question> qs = ask_questions(env, scene, rng);
+        // every other scene in the paraphrase gate's phrasings
+        const Phrasing phrasing = seed % 2 ? Phrasing::heldout : Phrasing::train;
+        const std::vector<Question> qs = ask_questions(env, scene, rng, phrasing);
         const Obs before = env.observe();
         for (const Question& q : qs) {
             ++asked[q.objective];
             SCOPED_TRACE(q.text);
             const std::string answer = q.answer >= 0 ? answer_words().at(size_t(q.answer)) : "";
+            // the question is one of its phrasing's templates, whichever it is asked in
+            EXPECT_TRUE(fits_a_template(q.text, question_templates(q.objective, phrasing)));
             if (q.objective == "count") {
-                int n = 0;
-                for (const auto& o : scene.objects) n += q.text.find(" " + kind_word(o.shape) + "s ") != std::string::npos;
+                int n = 0, kinds_named = 0;
+                for (const Shape k : {Shape::cube, Shape::cylinder, Shape::bowl, Shape::plate}) {
+                    if (!has_word(q.text, kind_word(k) + "s")) continue;
+                    ++kinds_named;
+                    for (const auto& o : scene.objects) n += o.shape == k;
+                }
+                ASSERT_EQ(kinds_named, 1);
                 const char* words[] = {"zero", "one", "two", "three", "four", "five"};
                 EXPECT_EQ(answer, words[n]);
             } else if (q.objective == "exists") {
                 bool present = false;
-                for (const auto& o : scene.objects)
-                    present |= q.text == "is there a " + colour_name(o.rgb) + " " + kind_word(o.shape);
+                for (const auto& o : scene.objects) present |= has_words(q.text, colour_name(o.rgb) + " " + kind_word(o.shape));
                 EXPECT_EQ(answer, present ? "yes" : "no");
             } else if (q.objective == "colour") {
                 const Object* only = nullptr;
                 for (const auto& o : scene.objects)
-                    if (q.text == "what colour is the " + kind_word(o.shape)) {
+                    if (has_word(q.text, kind_word(o.shape))) {
                         EXPECT_EQ(only, nullptr) << "the question names a kind two objects share";
                         only = &o;
                     }
                 ASSERT_NE(only, nullptr);
                 EXPECT_EQ(answer, colour_name(only->rgb));
             } else if (q.objective == "left_of") {
-                const auto a = q.text.find(" left of ");
-                const auto first = named_by(scene, q.text.substr(0, a)), second = named_by(scene, q.text.substr(a + 8));
-                ASSERT_EQ(first.size(), 1u);
-                ASSERT_EQ(second.size(), 1u);
-                const double ya = env.object_pose(scene.objects[first[0]].name).pos[1];
-                const double yb = env.object_pose(scene.objects[second[0]].name).pos[1];
-                EXPECT_EQ(answer, ya < yb ? "yes" : "no");  // left is -y, as the tasks name it
+                // the two objects named, in the order the question names them
+                std::vector<std::pair<size_t, size_t>> at;  // (position in the text, object)
+                for (size_t i = 0; i < scene.objects.size(); ++i) {
+                    const size_t p = (" " + q.text + " ").find(" the " + describe(scene.objects[i]) + " ");
+                    if (p != std::string::npos) at.push_back({p, i});
+                }
+                std::sort(at.begin(), at.end());
+                ASSERT_EQ(at.size(), 2u);
+                const double ya = env.object_pose(scene.objects[at[0].second].name).pos[1];
+                const double yb = env.object_pose(scene.objects[at[1].second].name).pos[1];
+                const bool left = has_word(q.text, "left"), right = has_word(q.text, "right");
+                ASSERT_NE(left, right) << "the question must ask one side";
+                EXPECT_EQ(answer, (left ? ya < yb : ya > yb) ? "yes" : "no");  // left is -y, as the tasks name it
             } else if (q.objective == "gripper") {
                 EXPECT_TRUE(q.hide_state);
                 for (int k = 0; k < 3; ++k) EXPECT_FLOAT_EQ(q.target[k], before.ee_pos[k]);
@@ -185,6 +226,46 @@ TEST(SimPretrain, WideScenesVaryEveryFactor) {
     EXPECT_GE(looks.size(), 30u);  // of 10 colours x 4 kinds, plus checkered cubes
     EXPECT_EQ(tables.size(), 3u);
     EXPECT_GE(azimuths.size(), 20u);
+}
+
+TEST(SimPretrain, HeldOutPhrasingsAreNewTemplatesOfKnownWordsAndNotTheManifestsRewrites) {
+    // the words the language perturbation brings into the tasks' instructions (its synonym levels)
+    std::set<std::string> rewrite_words, task_words;
+    for (const Task& t : all_tasks()) {
+        const auto w = words_of(t.instruction);
+        task_words.insert(w.begin(), w.end());
+    }
+    Rng rng(11);
+    for (int i = 0; i < 400; ++i) {
+        Episode ep = make_episode(all_tasks()[size_t(i) % all_tasks().size()], uint64_t(i));
+        const Perturbation& p = perturbation("language");
+        p.apply(p.sample(2, rng), ep);
+        for (const auto& w : words_of(ep.instruction))
+            if (!task_words.count(w)) rewrite_words.insert(w);
+    }
+    ASSERT_TRUE(rewrite_words.count("block") || rewrite_words.count("box")) << "the manifest's noun synonyms";
+    // the vocabulary pretraining builds holds every training template's words
+    std::set<std::string> trained;
+    for (const auto& o : pretrain_objectives())
+        for (const auto& t : question_templates(o, Phrasing::train)) {
+            const auto w = words_of(t);
+            trained.insert(w.begin(), w.end());
+        }
+    for (const auto& o : pretrain_objectives()) {
+        for (const Phrasing p : {Phrasing::train, Phrasing::heldout})
+            for (const auto& t : question_templates(o, p))
+                for (const auto& w : words_of(t)) EXPECT_FALSE(rewrite_words.count(w)) << o << ": \"" << t << "\" uses the manifest's " << w;
+        for (const auto& t : question_templates(o, Phrasing::heldout)) {
+            const auto& train = question_templates(o, Phrasing::train);
+            EXPECT_EQ(std::find(train.begin(), train.end(), t), train.end()) << o << ": \"" << t << "\" is also trained on";
+            for (const auto& w : words_of(t)) {
+                if (w.find("{}") == std::string::npos) {
+                    EXPECT_TRUE(trained.count(w)) << o << ": \"" << t << "\" has the untrained word " << w;
+                }
+            }
+        }
+    }
+    EXPECT_THROW(phrasing_from_name("paraphrased"), std::runtime_error);
 }
 
 TEST(SimPretrain, FileHoldsTheScenesAndTheirQuestions) {
