@@ -158,6 +158,8 @@ int main(int argc, char** argv) {
     pre_cmd->add_option("--report", pre_reports, "NAME=FILE: a further held-out set for the final report (repeatable)");
     pre_cmd->add_option("--eval-every", pre.eval_every, "steps per held-out evaluation in the log")->capture_default_str();
     pre_cmd->add_option("--position-weight", pre.position_weight, "weight of the regressed positions (metres) in the loss")->capture_default_str();
+    pre_cmd->add_flag("--freeze-backbone", pre.freeze_backbone,
+                      "the gates' random-backbone control: the backbone stays at its initialisation, only the head learns");
     pre_cmd->add_option("--stop-after", pre.stop_after, "stop after this step, resumable (time-boxed runs)");
     pre_cmd->add_option("--device", pre.device, "cpu or cuda")->check(CLI::IsMember({"cpu", "cuda"}));
     pre_cmd->add_option("--threads", pre.threads, "intra-op threads (0: one per core)");

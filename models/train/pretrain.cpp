@@ -471,10 +471,14 @@ PretrainResult run_pretraining(const TrainConfig& cfg, const std::vector<std::st
     PretrainHead head(cfg.model, int(data.answers.size()), std::max<int>(1, int(data.colours.size())), std::max<int>(1, int(data.kinds.size())));
     policy->to(device);
     head->to(device);
-    // only the backbone and the head learn; the expert's parameters stay at their initialisation
+    // only the backbone and the head learn (the head alone for the random-backbone control); the expert's
+    // parameters stay at their initialisation
     std::vector<Tensor> trained;
-    for (auto& item : policy->named_parameters())
-        if (item.key().rfind("backbone.", 0) == 0) trained.push_back(item.value());
+    for (auto& item : policy->named_parameters()) {
+        if (item.key().rfind("backbone.", 0) != 0) continue;
+        if (opt.freeze_backbone) item.value().set_requires_grad(false);
+        else trained.push_back(item.value());
+    }
     for (auto& t : head->parameters()) trained.push_back(t);
     torch::optim::AdamW optimizer(adamw_groups(trained, cfg), torch::optim::AdamWOptions(cfg.lr));
 
@@ -554,6 +558,7 @@ PretrainResult run_pretraining(const TrainConfig& cfg, const std::vector<std::st
                      {"train_scenes", data.scenes}, {"train_questions", data.questions.size()},
                      {"heldout_scenes", heldout.scenes}, {"heldout_questions", heldout.questions.size()},
                      {"steps", cfg.steps}, {"batch_size", cfg.batch_size}, {"training_seconds", trained_s},
+                     {"backbone_frozen", opt.freeze_backbone},
                      {"target_mean", scale.mean}, {"target_std", scale.std}};
     for (const auto& [name, file] : opt.report_sets)
         result.report["sets"][name] = evaluate_pretraining(policy, head, PretrainData::load({file}, cfg.model), data, vocab, device);

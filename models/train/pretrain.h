@@ -81,6 +81,9 @@ struct PretrainOptions {
     int eval_every = 500;     // steps per held-out evaluation (logged)
     // weight of the regressed metres in the loss; pointing and the answers weigh 1
     double position_weight = 1.0;
+    // the gates' control: the backbone stays at its random initialisation and only the head learns, so the report
+    // says what a head alone reads from an untrained backbone (configs/eval/protocol.md)
+    bool freeze_backbone = false;
     // more held-out sets for the final report, by name (e.g. the tasks' layouts under one perturbation)
     std::vector<std::pair<std::string, std::string>> report_sets;
 };
