@@ -4,6 +4,10 @@
 # demonstrations, two at a time (one thread each), then each evaluated in process on the 160 in-distribution
 # episodes and the 560 perturbation instances of configs/sim_perturb.json. Resumable at every step: a finished
 # run or evaluation is skipped, an interrupted one continues (lit-train --resume, lit-sim's PREFIX.jsonl).
+#   EXPERIMENT paper (default: configs/experiment/, a random backbone, in-distribution evaluation seed 0) or
+#              premise (issue 36: configs/experiment/premise/, conv64x8 from the pretrained backbone that
+#              scripts/pretrain.sh makes, evaluation seed 2, its protocol's arms; refused until
+#              scripts/check_gates.py passes on the backbone's report)
 #   RUNS       "variant:seed ..." in the protocol's order (default below); the machine cuts the end of the list
 #   DATA       demonstrations (default data/sim64x50_regrasp, as scripts/train_default.sh collects them)
 #   OUT        run directories (default runs/experiment); EVAL_OUT records (default docs/eval/experiment)
@@ -14,13 +18,27 @@
 # Then: scripts/experiment_report.py EVAL_OUT OUT writes the tables and plots.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-runs=(${RUNS:-lit:0 baseline:0 lit:1 baseline:1 lit:2 baseline:2 lit_no_stage1:0 lit_no_pose:0 lit_direct_visual:0
-  lit_no_stage1_no_pose:0 la4vla:0 baseline_pose:0})
-data=${DATA:-data/sim64x50_regrasp}
-out=${OUT:-runs/experiment}
-eval_out=${EVAL_OUT:-docs/eval/experiment}
 bin=${BIN:-build}
 [ -x "$bin/models/train/lit-train" ] && [ -x "$bin/sim/lit-sim" ] || bash scripts/build.sh
+case ${EXPERIMENT:-paper} in
+paper)
+  default_runs="lit:0 baseline:0 lit:1 baseline:1 lit:2 baseline:2 lit_no_stage1:0 lit_no_pose:0 lit_direct_visual:0
+    lit_no_stage1_no_pose:0 la4vla:0 baseline_pose:0"
+  configs=configs/experiment eval_seed=0 out=${OUT:-runs/experiment} eval_out=${EVAL_OUT:-docs/eval/experiment} ;;
+premise)
+  # configs/eval/protocol.md, "The comparison (after the gates pass)", in its order
+  default_runs="lit:0 baseline:0 lit:1 baseline:1 lit:2 baseline:2 lit:3 baseline:3 lit:4 baseline:4
+    lit_long:0 lit_long:1 lit_long:2 lit_no_stage1:0 lit_no_pose:0 lit_direct_visual:0 lit_no_stage1:1 lit_no_pose:1
+    lit_direct_visual:1 lit_no_stage1_no_pose:0 la4vla:0 baseline_pose:0"
+  configs=configs/experiment/premise eval_seed=2 out=${OUT:-runs/premise} eval_out=${EVAL_OUT:-docs/eval/premise}
+  BIN=$bin bash scripts/pretrain.sh
+  python3 scripts/check_gates.py runs/pretrain_conv64x8/pretrain_report.json ||
+    { echo "experiment.sh: the backbone is not gated; the premise comparison does not start" >&2; exit 1; }
+  cp runs/pretrain_conv64x8/backbone.safetensors models/pretrained/backbone_conv64x8.safetensors ;;
+*) echo "experiment.sh: EXPERIMENT is paper or premise" >&2; exit 1 ;;
+esac
+runs=(${RUNS:-$default_runs})
+data=${DATA:-data/sim64x50_regrasp}
 BIN=$bin bash scripts/collect_all.sh "$data" 0 --demos 50
 mkdir -p "$out" "$eval_out"
 
@@ -29,7 +47,7 @@ train() {  # VARIANT SEED: one rank, one thread; skipped once finished, resumed 
   [ -f "$run/model.safetensors" ] && return 0
   [ -f "$run/resume/state.json" ] && resume=(--resume)
   [ -n "${STOP_AFTER:-}" ] && stop=(--stop-after "$STOP_AFTER")
-  "$bin/models/train/lit-train" train --config "configs/experiment/$1.yaml" --data "$data"/*.hdf5 --seed "$2" \
+  "$bin/models/train/lit-train" train --config "$configs/$1.yaml" --data "$data"/*.hdf5 --seed "$2" \
     --out "$run" --threads 1 --nproc 1 --no-progress "${resume[@]}" "${stop[@]}" > "$run.log" 2>&1
 }
 
@@ -37,7 +55,7 @@ evaluate() {  # VARIANT SEED: both protocols, two simulated robots; lit-sim resu
   local run="$out/$1_s$2" prefix="$eval_out/$1_s$2"
   [ -f "$run/model.safetensors" ] || return 0  # a time-boxed training that has not finished
   [ -f "$prefix"_indist.md ] || OMP_NUM_THREADS=1 "$bin/sim/lit-sim" eval-local --checkpoint "$run/model.safetensors" \
-    --threads 1 --suite all --episodes 10 --seed 0 --exec 4 --size 64 --jobs 2 --out "$prefix"_indist
+    --threads 1 --suite all --episodes 10 --seed "$eval_seed" --exec 4 --size 64 --jobs 2 --out "$prefix"_indist
   for shard in ${PERTURB_SHARDS:-0/2 1/2}; do
     local part="$prefix"_perturb_${shard/\//of}
     [ -f "$part".md ] || OMP_NUM_THREADS=1 "$bin/sim/lit-sim" eval-local --checkpoint "$run/model.safetensors" \

@@ -262,12 +262,15 @@ TEST(TrainConfigs, EveryVariantBuildsTheArchitectureItsNameSays) {
     };
     std::set<std::string> seen, experiment;
     std::vector<fs::path> files;
-    for (const char* dir : {"configs/train", "configs/experiment"})
-        for (const auto& entry : fs::directory_iterator(dir)) files.push_back(entry.path());
+    for (const char* dir : {"configs/train", "configs/experiment", "configs/experiment/premise"})
+        for (const auto& entry : fs::directory_iterator(dir))
+            if (entry.path().extension() == ".yaml" && entry.path().stem() != "premise") files.push_back(entry.path());
+    std::set<std::string> premise;
     const TrainConfig recipe = train_config_from_yaml_file("configs/train/default.yaml");
     for (const fs::path& file : files) {
-        const TrainConfig cfg = train_config_from_yaml_file(file.string());
         SCOPED_TRACE(file.string());
+        TrainConfig cfg;
+        ASSERT_NO_THROW(cfg = train_config_from_yaml_file(file.string()));
         ASSERT_TRUE(expected.count(cfg.variant)) << "unknown variant " << cfg.variant;
         seen.insert(cfg.variant);
         const bool in_experiment = file.parent_path().filename() == "experiment";
@@ -285,6 +288,22 @@ TEST(TrainConfigs, EveryVariantBuildsTheArchitectureItsNameSays) {
             EXPECT_EQ(cfg.data.color_jitter, recipe.data.color_jitter);
             EXPECT_EQ(to_json(cfg.model), to_json(recipe.model));
         }
+        const bool in_premise = file.parent_path().filename() == "premise";
+        if (in_premise) {
+            // the premise experiment: the same variant at the same budget, on conv64x8 from the pretrained backbone
+            const TrainConfig paper = train_config_from_yaml_file("configs/experiment/" +
+                                                                  (file.stem() == "lit_long" ? std::string("lit") : file.stem().string()) + ".yaml");
+            premise.insert(file.stem().string());
+            EXPECT_EQ(cfg.variant, paper.variant);
+            EXPECT_EQ(cfg.steps, file.stem() == "lit_long" ? 13333 : paper.steps);
+            EXPECT_EQ(cfg.batch_size, paper.batch_size);
+            EXPECT_EQ(cfg.lr, paper.lr);
+            EXPECT_EQ(to_json(cfg.model), to_json(config_from_yaml_file("configs/models/conv64x8.yaml")));
+            EXPECT_NE(cfg.backbone_init.find("backbone_conv64x8"), std::string::npos);
+            if (file.stem() == "lit_long") {
+                EXPECT_EQ(cfg.stage_steps().back(), paper.steps);  // the baseline's whole run
+            }
+        }
         auto want = expected.at(cfg.variant);
         // a config that continues a finished run (init) trains the last stages of its variant
         if (!cfg.init.empty()) want.erase(want.begin(), want.end() - std::ptrdiff_t(std::min(want.size(), cfg.stages.size())));
@@ -296,7 +315,7 @@ TEST(TrainConfigs, EveryVariantBuildsTheArchitectureItsNameSays) {
             // which its pretrained-backbone lever keeps, and the three-hour recipe's longer leg (4K + 12K)
             const auto name = file.filename();
             const double first = in_experiment || name == "default.yaml" || name == "recipe_pretrained.yaml" ? 0.4
-                                 : name == "recipe3h_leg.yaml"                                               ? 0.25
+                                 : name == "recipe3h_leg.yaml" || (in_premise && name == "lit_long.yaml")   ? 0.25
                                                                                                              : 1.0 / 3.0;
             EXPECT_NEAR(double(steps[0]) / double(cfg.steps), first, 1e-3);
         }
@@ -316,6 +335,7 @@ TEST(TrainConfigs, EveryVariantBuildsTheArchitectureItsNameSays) {
     }
     EXPECT_EQ(seen.size(), expected.size());
     EXPECT_EQ(experiment.size(), expected.size());  // the experiment has every variant
+    EXPECT_EQ(premise.size(), expected.size() + 1);  // and so has the premise experiment, with lit_long
 }
 
 // base: a config has its base's keys, each written key replacing the base's whole; paths stay the base's; a
@@ -346,6 +366,18 @@ TEST(TrainConfigs, ABaseConfigIsReplacedKeyByKey) {
     EXPECT_EQ(train_config_from_yaml_file(dir / "bf16.yaml").precision, Precision::bf16);
     std::ofstream(dir / "fp16.yaml") << "base: base.yaml\nprecision: fp16\n";
     EXPECT_THROW(train_config_from_yaml_file(dir / "fp16.yaml"), Error);
+    // several bases merge left to right, each one's paths next to it, this file's keys last
+    std::ofstream(sub / "model.yaml") << "model_config: configs/models/conv64x8.yaml\nsteps: 500\nlr: 2.0e-3\n";
+    std::ofstream(sub / "both.yaml") << "base: [../base.yaml, model.yaml]\nlr: 5.0e-4\n";
+    const TrainConfig both = train_config_from_yaml_file((sub / "both.yaml").string());
+    EXPECT_EQ(both.variant, "lit");  // the first base's
+    EXPECT_EQ(both.steps, 500);      // the second base's over the first's
+    EXPECT_DOUBLE_EQ(both.lr, 5e-4); // this file's over both
+    EXPECT_DOUBLE_EQ(both.data.color_jitter, 0.2);
+    EXPECT_EQ(both.model.patch_size, config_from_yaml_file("configs/models/conv64x8.yaml").patch_size);
+    EXPECT_NE(both.model.patch_size, c.model.patch_size);
+    std::ofstream(dir / "empty.yaml") << "base: []\n";
+    EXPECT_THROW(train_config_from_yaml_file(dir / "empty.yaml"), Error);
     std::ofstream(dir / "a.yaml") << "base: b.yaml\n";
     std::ofstream(dir / "b.yaml") << "base: a.yaml\n";
     EXPECT_THROW(train_config_from_yaml_file(dir / "a.yaml"), Error);

@@ -105,9 +105,10 @@ void TrainConfig::validate() const {
 
 namespace {
 
-// a config may name another as its base ("base: ../train/default.yaml"): it has the base's keys, each replaced
-// whole by the one written here (a stages list or a data map is replaced, not merged), so a variant of a recipe
-// states only what differs. The base's file paths are resolved next to the base.
+// a config may name another as its base ("base: ../train/default.yaml"), or several ("base: [../lit.yaml,
+// premise.yaml]", merged left to right: one axis per file, e.g. a variant's stages and an experiment's model): it
+// has the bases' keys, each replaced whole by the one written later (a stages list or a data map is replaced, not
+// merged), so a variant of a recipe states only what differs. A base's file paths are resolved next to that base.
 YAML::Node load_with_base(const std::string& path, int depth = 0) {
     YAML::Node root;
     try {
@@ -118,11 +119,21 @@ YAML::Node load_with_base(const std::string& path, int depth = 0) {
     if (!root.IsMap() || !root["base"]) return root;
     if (depth >= 8) throw Error("train config " + path + ": bases nest more than 8 deep (a cycle?)");
     const fs::path dir = fs::path(path).parent_path();
-    const std::string base_path = resolve(root["base"].as<std::string>(), dir);
-    YAML::Node merged = load_with_base(base_path, depth + 1);
-    const YAML::Node& read = merged;  // a const lookup adds no key
-    for (const char* key : {"model_config", "backbone_init", "init"})
-        if (read[key]) merged[key] = resolve_if_present(read[key].as<std::string>(), fs::path(base_path).parent_path());
+    std::vector<std::string> bases;
+    if (root["base"].IsSequence())
+        for (const auto& b : root["base"]) bases.push_back(b.as<std::string>());
+    else
+        bases.push_back(root["base"].as<std::string>());
+    if (bases.empty()) throw Error("train config " + path + ": base is an empty list");
+    YAML::Node merged(YAML::NodeType::Map);
+    for (const std::string& b : bases) {
+        const std::string base_path = resolve(b, dir);
+        YAML::Node node = load_with_base(base_path, depth + 1);
+        const YAML::Node& read = node;  // a const lookup adds no key
+        for (const char* key : {"model_config", "backbone_init", "init"})
+            if (read[key]) node[key] = resolve_if_present(read[key].as<std::string>(), fs::path(base_path).parent_path());
+        for (const auto& kv : node) merged[kv.first.as<std::string>()] = kv.second;
+    }
     for (const auto& kv : root)
         if (kv.first.as<std::string>() != "base") merged[kv.first.as<std::string>()] = kv.second;
     return merged;
