@@ -48,6 +48,15 @@ find_package(yaml-cpp REQUIRED)
 find_package(spdlog REQUIRED)
 find_package(CLI11 REQUIRED)
 
+# LibTorch: the trainer (models/train, with HDF5) and lit-server's TorchScript backend (server/backends)
+set(LIT_WITH_TORCHSCRIPT OFF)
+if(LIT_WITH_TORCH)
+  find_package(Torch QUIET)
+  if(Torch_FOUND)
+    set(LIT_WITH_TORCHSCRIPT ON)
+  endif()
+endif()
+
 add_subdirectory(cli)
 add_subdirectory(models)
 # trainer, server and client are added here as their issues land (models/train, idl, server, client)
@@ -105,7 +114,6 @@ endif()
 if(LIT_WITH_TORCH)
   # the trainer needs LibTorch and HDF5; without them it is skipped, so the engine still builds
   enable_language(C)  # FindHDF5 probes its C wrapper
-  find_package(Torch QUIET)
   find_package(HDF5 QUIET COMPONENTS C CXX)
   if(Torch_FOUND AND HDF5_FOUND)
     add_subdirectory(models/train)

@@ -10,6 +10,9 @@ packages=(
   ocl-icd-opencl-dev  # dnnl-config.cmake finds OpenCL; only a Recommends of libdnnl-dev, skipped with --no-install-recommends
   # training
   libtorch-dev libhdf5-dev libgloo-dev  # libgloo-dev: the headers of c10d's ProcessGroupGloo (data-parallel lit-train)
+  # TorchScript policies: exported by examples/torchscript and made by the tests (python3-torch is libtorch's 1.13);
+  # python3-h5py reads the sim's demonstrations for examples/torchscript/train.py
+  python3-torch python3-h5py
   # DDS, both vendors (with their DDS Security plugins: built into libfastrtps, libddsc0debian for Cyclone)
   libfastrtps-dev libfastcdr-dev fastdds-tools cyclonedds-dev cyclonedds-tools
   # the server's HTTP endpoints (health, Prometheus metrics); prometheus itself for promtool and the scrape test

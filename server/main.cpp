@@ -10,7 +10,7 @@
 #include <cstdlib>
 
 int main(int argc, char** argv) {
-    CLI::App app{"lit-server: serve LIT policies over DDS"};
+    CLI::App app{"lit-server: serve LIT and TorchScript policies over DDS and openpi's WebSocket protocol"};
     std::string http_address, engine_threads, config, vendor, fastdds_profiles, cyclone_config, security_enclave, repository, server_id, log_level = "info";
     std::vector<std::string> models, sets;
     std::string websocket_address;
@@ -26,8 +26,8 @@ int main(int argc, char** argv) {
     app.add_option("--fastdds-profiles", fastdds_profiles, "Fast DDS XML profiles");
     app.add_option("--cyclone-config", cyclone_config, "Cyclone DDS config file");
     app.add_option("--security-enclave", security_enclave, "DDS Security: keystore/enclaves/<identity> (secure mode)");
-    app.add_option("--repository", repository, "folder of <name>.safetensors");
-    app.add_option("--model", models, "name=checkpoint.safetensors, repeatable");
+    app.add_option("--repository", repository, "folder of <name>.safetensors (LIT) and <name>.pt (TorchScript) files");
+    app.add_option("--model", models, "name=file: a LIT checkpoint (.safetensors) or a TorchScript archive, repeatable");
     app.add_option("--server-id", server_id, "replica name");
     app.add_option("--max-batch-size", max_batch);
     app.add_option("--max-queue-delay-us", max_delay_us);
@@ -36,7 +36,7 @@ int main(int argc, char** argv) {
     app.add_option("--duplicate-window-ms", duplicate_window_ms,
                    "a resent request id is answered from its first reply for this long; 0: off");
     app.add_option("--threads", engine_threads,
-                   "engine threads per batch: auto (the cores other processes leave free, re-measured every second) "
+                   "engine threads per batch (OpenMP, and LibTorch's at::set_num_threads for TorchScript models): auto (the cores other processes leave free, re-measured every second) "
                    "or a count; OMP_NUM_THREADS also fixes it");
     app.add_option("--http-address", http_address, "address of the HTTP endpoints (health, metrics)");
     app.add_option("--http-port", http_port, "port of the HTTP endpoints; 0 turns them off")->check(CLI::Range(0, 65535));

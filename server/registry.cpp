@@ -9,7 +9,7 @@ namespace lit::server {
 
 namespace {
 
-msg::ModelInfo info_of(const Model& model) { return model_info(model.name, model.version, model.policy->config()); }
+msg::ModelInfo info_of(const Model& model) { return model_info(model.name, model.version, model.backend->shape()); }
 
 }  // namespace
 
@@ -26,12 +26,12 @@ std::shared_ptr<const Model> Registry::load(const std::string& name, const std::
     auto m = std::make_shared<Model>();
     m->name = name;
     m->path = path;
-    // the engine checks the size and tensor-count limits before reading; the version is the hash of the bytes the
-    // loaded checkpoint holds, so a file replaced after it was read is never served under the new file's version.
-    // Throws Error naming the problem; the old version stays.
+    // the backend checks the size limits before reading; the version is the hash of the bytes it loaded, so a file
+    // replaced after it was read is never served under the new file's version. Throws Error naming the problem;
+    // the old version stays.
     try {
-        m->policy = Policy::load(path, limits_, storage_, precisions_.of(name));
-        m->version = content_hash_of(m->policy->checkpoint().bytes());
+        m->backend = load_backend(path, {limits_, storage_, precisions_.of(name)});
+        m->version = m->backend->version();
     } catch (...) {
         tell(name, Event::refused, "");
         throw;

@@ -4,6 +4,8 @@
 // got for as long as they use it, so a swap never disturbs a batch in flight.
 #pragma once
 
+#include "backend.h"
+
 #include "lit/policy.h"
 #include "lit/wire.h"
 
@@ -19,9 +21,9 @@ namespace lit::server {
 
 struct Model {
     std::string name;
-    std::string version;  // content hash of the checkpoint's bytes as loaded
+    std::string version;  // content hash of the file's bytes as loaded
     std::string path;
-    std::shared_ptr<const Policy> policy;
+    std::shared_ptr<const Backend> backend;  // lit or torchscript, from the file (backend.h)
     msg::ModelInfo info;  // what clients see in the metadata
     std::chrono::system_clock::time_point loaded_at;
 };
@@ -40,9 +42,10 @@ struct ModelPrecisions {
 
 class Registry {
 public:
-    // bounds on a checkpoint, checked before it is read or hashed; copied: files rewritten in place later cannot
+    // bounds on a model file, checked before it is read or hashed; copied: files rewritten in place later cannot
     // change or crash what is served (lit/checkpoint.h); each name loads at its precision (a bf16 model that this
-    // build or CPU cannot run is refused like a bad checkpoint)
+    // build or CPU cannot run is refused like a bad checkpoint). Each file is loaded by the backend its kind names
+    // (backend.h: a LIT checkpoint or a TorchScript archive).
     explicit Registry(CheckpointLimits limits = {}, CheckpointStorage storage = CheckpointStorage::copied,
                       ModelPrecisions precisions = {})
         : limits_(limits), storage_(storage), precisions_(std::move(precisions)) {}

@@ -25,6 +25,8 @@ std::string model_name_problem(const std::string& name) {
     return "";
 }
 
+bool is_model_file(const fs::path& p) { return p.extension() == ".safetensors" || p.extension() == ".pt"; }
+
 namespace {
 
 // messages go to clients, whose working directory is not the server's: the repository by its absolute path
@@ -39,7 +41,7 @@ std::string models_in(const fs::path& root) {
     std::vector<std::string> names;
     std::error_code ec;
     for (const auto& entry : fs::directory_iterator(root, ec))
-        if (entry.path().extension() == ".safetensors") names.push_back(entry.path().stem().string());
+        if (is_model_file(entry.path())) names.push_back(entry.path().stem().string());
     std::sort(names.begin(), names.end());
     std::string s;
     for (const auto& n : names) s += (s.empty() ? "" : ", ") + n;
@@ -72,7 +74,11 @@ std::string checkpoint_to_load(const std::string& repository, const std::string&
         return !repository.empty() && !ec && path_inside(root, own_file) ? path_in_repository(repository, own_file)
                                                                          : own_file;
     }
-    const std::string own = name + ".safetensors";
+    // the model's own file: <name>.safetensors, or <name>.pt where only that exists
+    const std::string own = !fs::exists(fs::path(repository) / (name + ".safetensors"), ec) &&
+                                    fs::exists(fs::path(repository) / (name + ".pt"), ec)
+                                ? name + ".pt"
+                                : name + ".safetensors";
     std::string real;
     try {
         real = path_in_repository(repository, path.empty() ? own : path);
@@ -85,11 +91,12 @@ std::string checkpoint_to_load(const std::string& repository, const std::string&
                     own + ".part && mv " + root + "/." + own + ".part " + root + "/" + own + "), then load " + name +
                     " without --path");
     }
-    // the repository serves each of its top-level .safetensors files as the model of that file's name: loading
-    // one under another name would serve it twice (files in subfolders, or of other extensions, are not scanned)
+    // the repository serves each of its top-level .safetensors and .pt files as the model of that file's name:
+    // loading one under another name would serve it twice (files in subfolders, or of other extensions, are not
+    // scanned)
     const fs::path root = fs::canonical(repository);
     for (fs::path p : {fs::path(real), (fs::path(path).is_absolute() ? fs::path(path) : root / path).lexically_normal()})
-        if (p.parent_path() == root && p.extension() == ".safetensors" && p.filename() != own)
+        if (p.parent_path() == root && is_model_file(p) && p.stem() != name)
             throw Error(path + " is served by the repository as model '" + p.stem().string() + "'; to serve it as '" +
                         name + "', move it to " + (root / own).string() + " (mv is atomic), or load it as '" +
                         p.stem().string() + "'");
@@ -101,8 +108,11 @@ Repository::ScanResult Repository::scan(Registry& registry) {
     const std::string& dir = dir_;
     ScanResult r;
     std::error_code ec;
+    std::map<std::string, int> files_of;  // name -> its model files: one of each name is served
+    for (const auto& entry : fs::directory_iterator(dir, ec))
+        if (is_model_file(entry.path())) ++files_of[entry.path().stem().string()];
     for (const auto& entry : fs::directory_iterator(dir, ec)) {
-        if (entry.path().extension() != ".safetensors" || !entry.is_regular_file()) continue;
+        if (!is_model_file(entry.path()) || !entry.is_regular_file()) continue;
         // absolute: path_in_repository takes a relative path from the repository, and entry paths of a relative
         // repository (models/repo) already start with it
         const std::string name = entry.path().stem().string(), path = fs::absolute(entry.path()).string();
@@ -111,6 +121,9 @@ Repository::ScanResult Repository::scan(Registry& registry) {
         if (ec || seen_[path] == stamp) continue;
         seen_[path] = stamp;
         try {
+            if (files_of[name] > 1)
+                throw Error("both " + name + ".safetensors and " + name + ".pt are in " + dir +
+                            ": a model has one file; neither is loaded until one is removed");
             const std::string real = path_in_repository(dir, path);  // a symlink out of the repository is not served
             const auto old = registry.get(name);
             if (old && old->path == real && old->version == content_hash(real)) continue;

@@ -1,5 +1,5 @@
-// repository.h - the rules of a model repository: a folder whose top-level <name>.safetensors files are served as
-// the models of those names. Names are checked, paths are confined to the folder (symlinks followed only inside
+// repository.h - the rules of a model repository: a folder whose top-level <name>.safetensors (LIT) and <name>.pt
+// (TorchScript) files are served as the models of those names. Names are checked, paths are confined to the folder (symlinks followed only inside
 // it), and a scan loads what is new or changed into a Registry.
 #pragma once
 
@@ -15,6 +15,9 @@ namespace lit::server {
 // model names are used in file names and logs: 1-64 of [A-Za-z0-9_.-], not starting with '.', no '..'.
 // Empty when fine, else the problem.
 std::string model_name_problem(const std::string& name);
+
+// a file the repository serves: .safetensors (LIT) or .pt (TorchScript)
+bool is_model_file(const std::filesystem::path& p);
 
 // p lies strictly below root, compared component by component (pass canonical paths).
 bool path_inside(const std::filesystem::path& root, const std::filesystem::path& p);
@@ -36,7 +39,7 @@ public:
     explicit Repository(std::string dir) : dir_(std::move(dir)) {}
     const std::string& dir() const { return dir_; }
 
-    // loads every <name>.safetensors that is new or whose file changed (size or mtime, then content) into the
+    // loads every <name>.safetensors or <name>.pt that is new or whose file changed (size or mtime, then content) into the
     // registry. A broken file is reported once per state of the file; a folder that cannot be listed once until
     // that changes.
     struct ScanResult {

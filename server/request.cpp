@@ -11,7 +11,7 @@ ImageEncoding encoding_of(msg::Encoding e) {
 
 }  // namespace
 
-msg::ModelInfo model_info(const std::string& name, const std::string& version, const ModelConfig& c) {
+msg::ModelInfo model_info(const std::string& name, const std::string& version, const ModelShape& c) {
     msg::ModelInfo m;
     m.name(name);
     m.version(version);

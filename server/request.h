@@ -3,6 +3,8 @@
 // target (tests/fuzz/fuzz_request.cpp) both call these, so the fuzzer drives the server's own code.
 #pragma once
 
+#include "backend.h"
+
 #include "lit/policy.h"
 #include "lit/wire.h"
 
@@ -11,7 +13,7 @@
 namespace lit::server {
 
 // the ModelInfo the server publishes (and validates requests against) for a loaded model.
-msg::ModelInfo model_info(const std::string& name, const std::string& version, const ModelConfig& config);
+msg::ModelInfo model_info(const std::string& name, const std::string& version, const ModelShape& shape);
 
 // the two decisions on arrival before any validation: a request for another replica (an empty server_id is for
 // any) is ignored; a handshake ping (lit.idl: no images, state or instruction) is answered OK at once.

@@ -62,7 +62,8 @@ Server::Server(ServerOptions options) : o_(std::move(options)) {
     if (registry_.list().empty()) throw Error("no model to serve (repository '" + o_.repository + "', no --model)");
     if (!o_.default_model.empty() && !registry_.get(o_.default_model))
         throw Error("default model '" + o_.default_model + "' is not loaded");
-    for (const auto& m : registry_.list()) spdlog::info("serving {} version {} from {}", m->name, m->version, m->path);
+    for (const auto& m : registry_.list())
+        spdlog::info("serving {} version {} ({}) from {}", m->name, m->version, m->backend->kind(), m->path);
     threads_ = std::make_unique<EngineThreads>(o_.engine_threads);
     spdlog::info("{}", threads_->describe());
 
@@ -209,7 +210,7 @@ void Server::prepare(Queue::Item&& item) {
                            "deadline passed after " + std::to_string(ms_between(item.arrival, Clock::now())) +
                                " ms waiting to be prepared",
                            item.arrival, item.model);
-    p.prepared = p.model->policy->prepare(observation_of(p.request));
+    p.prepared = p.model->backend->prepare(observation_of(p.request));
     p.request.images().clear();  // decoded into the prepared input: the bytes can go
     if (!p.prepared.ok())
         return reply_error(p.request, p.from, code_of(p.prepared.result.status), std::move(p.prepared.result.error),
@@ -221,7 +222,7 @@ void Server::prepare(Queue::Item&& item) {
                     item.arrival, item.model);
 }
 
-// batch worker: one engine pass per model version among the batch (a swap between arrivals makes two).
+// batch worker: one backend pass per model version among the batch (a swap between arrivals makes two).
 void Server::run_batch(std::vector<Queue::Item>&& batch) {
     const auto start = Clock::now();
     in_flight_ += batch.size();
@@ -242,13 +243,13 @@ void Server::run_batch(std::vector<Queue::Item>&& batch) {
 }
 
 void Server::run_pass(const Model& model, std::vector<Queue::Item*>& items, Clock::time_point start) {
-    std::vector<PreparedObservation> prepared;
+    std::vector<PreparedInput> prepared;
     prepared.reserve(items.size());
     for (auto* i : items) prepared.push_back(std::move(i->job.prepared));
     std::vector<ActionChunk> results;
-    threads_->apply(o_.batching.instances);
+    const int threads = threads_->apply(o_.batching.instances);
     try {
-        results = model.policy->infer(std::span(prepared));
+        results = model.backend->infer(std::span(prepared), threads);
     } catch (const std::exception& e) {
         for (auto* i : items)
             reply_error(i->job.request, i->job.from, msg::INTERNAL, std::string("inference failed: ") + e.what(),
@@ -356,6 +357,7 @@ std::string Server::models_json() const {
                           {"path", m->path},
                           {"loaded_at_unix_s", std::chrono::duration<double>(m->loaded_at.time_since_epoch()).count()},
                           {"default", m->name == default_name},
+                          {"backend", m->backend->kind()},
                           {"cameras", i.cameras()},
                           {"image_size", i.image_size()},
                           {"state_dim", i.state_dim()},

@@ -1,5 +1,5 @@
-// service.h - lit-server: requests from DDS (and openpi WebSocket clients) -> validation -> batcher -> engine ->
-// one reply per request, written back the way the request came.
+// service.h - lit-server: requests from DDS (and openpi WebSocket clients) -> validation -> batcher -> the model's
+// backend (backend.h: the LIT engine or TorchScript) -> one reply per request, written back the way the request came.
 //
 // Threads: the vendor's listener thread (and the WebSocket I/O thread) checks each request without decoding it and
 // hands it to the prepare pool (bad ones are answered at once); the pool's workers decode, resize and tokenise it
@@ -36,7 +36,7 @@ namespace lit::server {
 struct ServerOptions {
     std::string server_id;  // empty: host name and process id
     wire::Options dds;
-    std::string repository;  // folder of <name>.safetensors; may be empty
+    std::string repository;  // folder of <name>.safetensors and <name>.pt files; may be empty
     std::vector<std::pair<std::string, std::string>> models;  // extra name -> checkpoint path
     std::string default_model;  // empty: the first model by name
     bool watch = false;         // reload repository files that change
@@ -87,14 +87,14 @@ private:
         msg::Request request;  // its images are dropped once prepared
         Origin from;
         std::shared_ptr<const Model> model;  // the version it resolved to on arrival
-        PreparedObservation prepared;
+        PreparedInput prepared;
     };
     using Queue = Batcher<Pending>;
 
     void on_request(msg::Request r, Origin from);
     void prepare(Queue::Item&& item);
     void run_batch(std::vector<Queue::Item>&& batch);
-    // one engine pass over items prepared by the same model version
+    // one backend pass over items prepared by the same model version
     void run_pass(const Model& model, std::vector<Queue::Item*>& items, Clock::time_point start);
     // model: the model the request resolved to, when it did ("": none; the reply then names the model asked for
     // and is counted as "unknown")

@@ -1,4 +1,5 @@
 // test_registry: versioned models, atomic swap, refused loads, repository scan, control commands.
+#include "backends/lit.h"
 #include "control.h"
 #include "registry.h"
 #include "repository.h"
@@ -25,6 +26,11 @@ lit::ModelConfig tiny() {
     c.image_size = 16, c.patch_size = 8, c.max_lang_tokens = 8;
     c.horizon = 4, c.n_latents = 8, c.n_goal_tokens = 2, c.flow_steps = 2;
     return c;
+}
+
+// the engine behind a model the registry loaded from a LIT checkpoint
+const lit::Policy& lit_of(const std::shared_ptr<const lit::server::Backend>& b) {
+    return dynamic_cast<const lit::server::LitBackend&>(*b).policy();
 }
 
 class RegistryTest : public ::testing::Test {
@@ -62,13 +68,13 @@ TEST_F(RegistryTest, EachNameLoadsAtItsPrecision) {
     precisions.by_name["fast"] = lit::Precision::bf16;
     Registry r({}, lit::CheckpointStorage::copied, precisions);
     const auto path = ckpt("m", 1);
-    EXPECT_EQ(r.load("plain", path)->policy->precision(), lit::Precision::fp32);
+    EXPECT_EQ(lit_of(r.load("plain", path)->backend).precision(), lit::Precision::fp32);
     const std::string why = lit::precision_unavailable(lit::Precision::bf16);
     if (!why.empty()) {  // refused like a bad checkpoint, naming why
         EXPECT_THROW(r.load("fast", path), lit::Error);
         GTEST_SKIP() << why;
     }
-    EXPECT_EQ(r.load("fast", path)->policy->precision(), lit::Precision::bf16);
+    EXPECT_EQ(lit_of(r.load("fast", path)->backend).precision(), lit::Precision::bf16);
     EXPECT_EQ(r.get("fast")->version, r.get("plain")->version);  // the same bytes: the version is the checkpoint's
 }
 
@@ -80,7 +86,7 @@ TEST_F(RegistryTest, SwapIsAtomicAndOldVersionStaysUsable) {
     EXPECT_NE(v1->version, v2->version);
     EXPECT_EQ(r.get("m")->version, v2->version);
     EXPECT_EQ(held->version, v1->version);
-    EXPECT_EQ(held->policy->config().horizon, 4);  // still alive and whole
+    EXPECT_EQ(held->backend->shape().horizon, 4);  // still alive and whole
 }
 
 TEST_F(RegistryTest, ConcurrentReadersSeeOneWholeVersionOrTheOtherDuringSwaps) {
@@ -101,8 +107,8 @@ TEST_F(RegistryTest, ConcurrentReadersSeeOneWholeVersionOrTheOtherDuringSwaps) {
         threads.emplace_back([&, t] {
             while (!stop) {
                 const auto m = r.get("m");
-                const bool is1 = m->version == v1 && m->path == p1 && m->policy->config().horizon == 4 && m->info.horizon() == 4u;
-                const bool is2 = m->version == v2 && m->path == p2 && m->policy->config().horizon == 6 && m->info.horizon() == 6u;
+                const bool is1 = m->version == v1 && m->path == p1 && m->backend->shape().horizon == 4 && m->info.horizon() == 4u;
+                const bool is2 = m->version == v2 && m->path == p2 && m->backend->shape().horizon == 6 && m->info.horizon() == 6u;
                 if (!is1 && !is2) ++mixed;
                 ++seen[size_t(t)][is2 ? 1 : 0];
             }
@@ -131,6 +137,34 @@ TEST_F(RegistryTest, FailedLoadKeepsTheOldVersion) {
     EXPECT_EQ(r.get("m")->version, v1->version);
 }
 
+// the backend comes from the file's first bytes, whatever its name; a TorchScript file that cannot load (or a build
+// without LibTorch) is refused by name and the old version stays
+TEST_F(RegistryTest, AZipArchiveIsReadAsTorchScriptAndAnyOtherFileAsALitCheckpoint) {
+    const auto zip = (dir_ / "policy.safetensors").string();  // the name does not decide
+    std::ofstream(zip, std::ios::binary) << "PK\x03\x04 not really an archive";
+    EXPECT_EQ(lit::server::file_kind(zip), lit::server::FileKind::torchscript);
+    const auto lit_file = ckpt("m", 1);
+    EXPECT_EQ(lit::server::file_kind(lit_file), lit::server::FileKind::lit);
+    const auto text = (dir_ / "model.pt").string();
+    std::ofstream(text) << "PK";  // shorter than the magic
+    EXPECT_EQ(lit::server::file_kind(text), lit::server::FileKind::lit);
+    Registry r;
+    const auto v1 = r.load("m", lit_file);
+    EXPECT_STREQ(v1->backend->kind(), "lit");
+    try {
+        r.load("m", zip);
+        FAIL() << "loaded a broken archive";
+    } catch (const lit::Error& e) {
+#ifdef LIT_WITH_TORCHSCRIPT
+        EXPECT_NE(std::string(e.what()).find("not a loadable TorchScript archive"), std::string::npos) << e.what();
+#else
+        EXPECT_NE(std::string(e.what()).find("built without LibTorch (LIT_WITH_TORCH=OFF)"), std::string::npos) << e.what();
+#endif
+        EXPECT_EQ(std::string(e.what()).rfind(zip, 0), 0u) << "the message names the file: " << e.what();
+    }
+    EXPECT_EQ(r.get("m")->version, v1->version);
+}
+
 TEST_F(RegistryTest, DefaultModel) {
     Registry r;
     EXPECT_EQ(r.get(""), nullptr);
@@ -140,6 +174,22 @@ TEST_F(RegistryTest, DefaultModel) {
     r.set_default("zeta");
     EXPECT_EQ(r.get("")->name, "zeta");
     EXPECT_EQ(r.get("nope"), nullptr);
+}
+
+// <name>.pt is a model of the repository too; one name with two files is served from neither (which would win?)
+TEST_F(RegistryTest, ScanServesOneFilePerNameAndSaysWhenANameHasTwo) {
+    Registry r;
+    ckpt("a", 1);
+    std::ofstream(dir_ / "a.pt", std::ios::binary) << "PK\x03\x04";
+    lit::server::Repository repository(dir_.string());
+    const auto s = repository.scan(r);
+    EXPECT_TRUE(s.loaded.empty());
+    ASSERT_EQ(s.errors.size(), 2u);
+    EXPECT_NE(s.errors[0].find("both a.safetensors and a.pt"), std::string::npos) << s.errors[0];
+    EXPECT_EQ(r.get("a"), nullptr);
+    fs::remove(dir_ / "a.pt");
+    ckpt("a", 2);  // a new state of the file: tried again
+    EXPECT_EQ(repository.scan(r).loaded, std::vector<std::string>{"a"});
 }
 
 TEST_F(RegistryTest, ScanLoadsNewAndChangedFilesAndReportsBrokenOnesOnce) {

@@ -2,9 +2,12 @@
 #include "preprocess.h"
 
 #include "lit/image.h"
+#include "lit/pixels.h"
 
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+
+#include <algorithm>
 
 namespace lit {
 
@@ -66,15 +69,25 @@ cv::Mat decode_rgb(const CameraImage& img) {
     return rgb;
 }
 
+cv::Mat square(const CameraImage& image, int side) {
+    cv::Mat rgb = decode_rgb(image);
+    if (rgb.cols == side && rgb.rows == side) return rgb;
+    cv::Mat resized;
+    cv::resize(rgb, resized, cv::Size(side, side), 0, 0, cv::INTER_AREA);
+    return resized;
+}
+
 }  // namespace
 
+std::vector<uint8_t> square_rgb(const CameraImage& image, int side) {
+    const cv::Mat rgb = square(image, side);
+    std::vector<uint8_t> out(size_t(side) * side * 3);
+    for (int r = 0; r < side; ++r) std::copy_n(rgb.ptr<uint8_t>(r), size_t(side) * 3, out.data() + size_t(r) * side * 3);
+    return out;
+}
+
 void image_to_patches(const CameraImage& image, int image_size, int patch_size, MatRef out) {
-    cv::Mat rgb = decode_rgb(image);
-    if (rgb.cols != image_size || rgb.rows != image_size) {
-        cv::Mat resized;
-        cv::resize(rgb, resized, cv::Size(image_size, image_size), 0, 0, cv::INTER_AREA);
-        rgb = resized;
-    }
+    const cv::Mat rgb = square(image, image_size);
     // patch (py, px) -> row py * (s / p) + px; inside a patch (row, column, channel) order, pixel / 127.5 - 1
     const int per_side = image_size / patch_size;
     for (int py = 0; py < per_side; ++py)

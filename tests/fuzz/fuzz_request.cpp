@@ -63,7 +63,7 @@ struct Harness {
         lit::write_random_checkpoint(path, c, vocabulary, 7);
         policy = lit::Policy::load(path);
         std::remove(path.c_str());
-        info = lit::server::model_info("tiny", "v0", policy->config());
+        info = lit::server::model_info("tiny", "v0", lit::server::shape_of(policy->config()));
         for (int k = 0; k < 2; ++k) {
             lit::msg::Request r;
             r.client_id("good");
