@@ -24,7 +24,17 @@ CAMERAS = {"agentview": "agentview_rgb", "wrist": "eye_in_hand_rgb"}
 STATE_KEYS = ["ee_pos", "ee_ori", "gripper_states"]
 
 
-def load(folder, demos_per_task):
+def shrink(frames, side):
+    """(T, S, S, 3) uint8 -> (T, side, side, 3) by the mean of each block, as the server's INTER_AREA resize does
+    for a whole factor."""
+    f = frames.shape[1] // side
+    if f == 1:
+        return frames
+    t = frames.reshape(len(frames), side, f, side, f, 3).mean(axis=(2, 4))
+    return np.rint(t).astype(np.uint8)
+
+
+def load(folder, demos_per_task, side):
     images = {c: [] for c in CAMERAS}
     states, actions, instructions, starts = [], [], [], []
     for path in sorted(glob.glob(os.path.join(folder, "*.hdf5"))):
@@ -35,7 +45,7 @@ def load(folder, demos_per_task):
                 g = f["data"][n]
                 starts.append(sum(len(a) for a in actions))
                 for c, key in CAMERAS.items():
-                    images[c].append(g["obs"][key][()])
+                    images[c].append(shrink(g["obs"][key][()], side))
                 states.append(np.concatenate([g["obs"][k][()] for k in STATE_KEYS], axis=1).astype(np.float32))
                 actions.append(g["actions"][()].astype(np.float32))
                 instructions.append(instruction)
@@ -55,6 +65,7 @@ def main():
     ap.add_argument("--horizon", type=int, default=8)
     ap.add_argument("--demos-per-task", type=int, default=25)
     ap.add_argument("--d-model", type=int, default=64)
+    ap.add_argument("--image-size", type=int, default=64, help="the model's side; the demonstrations' 64 shrunk")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--export-every", type=int, default=1000)
     ap.add_argument("--seed", type=int, default=0)
@@ -65,7 +76,7 @@ def main():
     rng = np.random.default_rng(a.seed)
 
     t0 = time.time()
-    images, states, actions, instructions, starts, lengths = load(a.data, a.demos_per_task)
+    images, states, actions, instructions, starts, lengths = load(a.data, a.demos_per_task, a.image_size)
     vocabulary = ["<unk>"] + sorted({w for i in instructions for w in policies.words(i)})
     max_tokens = max(len(policies.words(i)) for i in instructions)
     side = images["agentview"].shape[1]

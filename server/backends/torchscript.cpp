@@ -120,9 +120,9 @@ void check_signature(torch::jit::Module& module, InstructionAs as) {
                     (as == InstructionAs::tokens ? "tokens" : "text") + "' passes: " + want + " (docs/serving.md)");
 }
 
-// what went wrong inside the module: TorchScript's message ends with the Python-style error
-std::string torch_message(const c10::Error& e) {
-    std::string m = e.what_without_backtrace();
+// what went wrong inside the module: TorchScript's message (c10::Error's without its C++ backtrace, or a raise in
+// the module's code) ends with the Python-style error
+std::string last_line(std::string m) {
     while (!m.empty() && (m.back() == '\n' || m.back() == ' ')) m.pop_back();
     const auto last = m.rfind('\n');
     std::string line = last == std::string::npos ? m : m.substr(last + 1);
@@ -297,7 +297,9 @@ private:
             c10::InferenceMode guard;
             out = module_.forward({images, state, instruction, noise});
         } catch (const c10::Error& e) {
-            throw Error("the module raised " + torch_message(e));
+            throw Error("the module raised " + last_line(e.what_without_backtrace()));
+        } catch (const std::exception& e) {  // torch::jit::JITException: a `raise` in the module's code
+            throw Error("the module raised " + last_line(e.what()));
         }
         const std::string want = "a float32 tensor of shape " + shape_text({B, s.horizon, s.action_dim}) + " (batch, horizon, action_dim)";
         if (!out.isTensor()) throw Error("output: the module returned a " + out.tagKind() + ", expected " + want);
@@ -340,7 +342,7 @@ std::shared_ptr<const Backend> load_torchscript(const std::string& path, const B
             std::istringstream in(bytes);
             module = torch::jit::load(in, torch::kCPU, extra);
         } catch (const c10::Error& e) {
-            throw Error("not a loadable TorchScript archive: " + torch_message(e));
+            throw Error("not a loadable TorchScript archive: " + last_line(e.what_without_backtrace()));
         }
         module.eval();
         Meta meta = read_meta(extra[meta_file]);

@@ -28,8 +28,8 @@ def build(name):
     torch.manual_seed({"a": 1, "b": 2, "act": 3, "wrong_output": 4}[name])
     if name == "act":
         return policies.ActPolicy(META, STATS, d=32, layers=1, heads=2)
-    if name == "wrong_output":
-        return policies.FlowPolicy(dict(META, horizon=3), STATS, d=32, layers=1, heads=2, steps=3)
+    if name == "wrong_output":  # ignores the noise, so it runs, and returns 3 steps
+        return policies.ActPolicy(dict(META, horizon=3), STATS, d=32, layers=1, heads=2)
     return policies.FlowPolicy(META, STATS, d=32, layers=1, heads=2, steps=3)
 
 
