@@ -552,7 +552,7 @@ int main(int argc, char** argv) {
         ->capture_default_str();
     std::string p_phrasing = "train";
     pd->add_option("--phrasing", p_phrasing, "train (pretraining's templates) or heldout (the paraphrase gate's)")
-        ->capture_default_str()->check(CLI::IsMember({"train", "heldout"}));
+        ->capture_default_str()->check(CLI::IsMember({phrasing_name(Phrasing::train), phrasing_name(Phrasing::heldout)}));
 
     LIT_CLI_PARSE(app, argc, argv);
     try {

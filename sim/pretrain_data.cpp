@@ -189,6 +189,8 @@ Phrasing phrasing_from_name(const std::string& name) {
     throw std::runtime_error("pretrain-data: unknown phrasing " + name + " (train, heldout)");
 }
 
+const char* phrasing_name(Phrasing p) { return p == Phrasing::train ? "train" : "heldout"; }
+
 const std::vector<std::string>& question_templates(const std::string& objective, Phrasing p) {
     using T = std::vector<std::string>;
     // every word of a held-out template is in some training template: the gate tests phrasing, not new words
@@ -369,7 +371,7 @@ long write_pretrain_data(Env& env, const std::string& path, int scenes, uint64_t
         h5::attr(root, "objectives", json(pretrain_objectives()).dump());
         h5::attr(root, "instructions", instructions.dump());
         h5::attr(root, "generator", json{{"seed", seed}, {"scenes", scenes}, {"image_size", size}, {"source", source},
-                                             {"phrasing", phrasing == Phrasing::train ? "train" : "heldout"}}.dump());
+                                             {"phrasing", phrasing_name(phrasing)}}.dump());
     } catch (const H5::Exception& e) {
         throw std::runtime_error("HDF5: cannot write " + path + ": " + e.getDetailMsg());
     }

@@ -69,6 +69,7 @@ Episode task_scene_for_report(uint64_t seed, const std::string& perturbation);
 // (docs/pretraining.md, "Phrasings"). Neither uses the perturbation manifest's rewrites (grab, block, can, dish ...).
 enum class Phrasing { train, heldout };
 Phrasing phrasing_from_name(const std::string& name);  // "train" | "heldout", else throws
+const char* phrasing_name(Phrasing p);
 // an objective's templates; each "{}" takes a referent in order ("the red cube", "red cube", "cube"). left_of's
 // templates say "left" or "right": the answer is yes when the first referent lies on that side of the second.
 const std::vector<std::string>& question_templates(const std::string& objective, Phrasing p);

@@ -60,7 +60,6 @@ bool has_words(const std::string& text, const std::string& words) {
     const std::string padded = " " + text + " ";
     return padded.find(" " + words + " ") != std::string::npos;
 }
-bool has_word(const std::string& text, const std::string& word) { return has_words(text, word); }
 
 // text is a template with each "{}" filled by some words
 bool fits_a_template(const std::string& text, const std::vector<std::string>& templates) {
@@ -107,7 +106,7 @@ TEST(SimPretrain, LabelsAgreeWithTheSceneAndTheImage) {
             if (q.objective == "count") {
                 int n = 0, kinds_named = 0;
                 for (const Shape k : {Shape::cube, Shape::cylinder, Shape::bowl, Shape::plate}) {
-                    if (!has_word(q.text, kind_word(k) + "s")) continue;
+                    if (!has_words(q.text, kind_word(k) + "s")) continue;
                     ++kinds_named;
                     for (const auto& o : scene.objects) n += o.shape == k;
                 }
@@ -121,7 +120,7 @@ TEST(SimPretrain, LabelsAgreeWithTheSceneAndTheImage) {
             } else if (q.objective == "colour") {
                 const Object* only = nullptr;
                 for (const auto& o : scene.objects)
-                    if (has_word(q.text, kind_word(o.shape))) {
+                    if (has_words(q.text, kind_word(o.shape))) {
                         EXPECT_EQ(only, nullptr) << "the question names a kind two objects share";
                         only = &o;
                     }
@@ -138,7 +137,7 @@ TEST(SimPretrain, LabelsAgreeWithTheSceneAndTheImage) {
                 ASSERT_EQ(at.size(), 2u);
                 const double ya = env.object_pose(scene.objects[at[0].second].name).pos[1];
                 const double yb = env.object_pose(scene.objects[at[1].second].name).pos[1];
-                const bool left = has_word(q.text, "left"), right = has_word(q.text, "right");
+                const bool left = has_words(q.text, "left"), right = has_words(q.text, "right");
                 ASSERT_NE(left, right) << "the question must ask one side";
                 EXPECT_EQ(answer, (left ? ya < yb : ya > yb) ? "yes" : "no");  // left is -y, as the tasks name it
             } else if (q.objective == "gripper") {
