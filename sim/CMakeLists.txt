@@ -10,6 +10,7 @@ add_library(lit_sim
   collect.cpp
   pretrain_data.cpp
   eval.cpp
+  seeds.cpp
   report.cpp
   intervene.cpp
 )

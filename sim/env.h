@@ -25,6 +25,8 @@ using Action = std::array<float, 7>;
 // action scaling of LIBERO's OSC controller: 1.0 means 5 cm / 0.5 rad per step; gripper -1 open, +1 closed.
 constexpr double max_delta_pos = 0.05, max_delta_rot = 0.5;
 constexpr int control_hz = 20;
+// fingers closed past this (of 0.04) may hold something: a cube or cylinder stops them near 0.02-0.025
+constexpr double held_fingers = 0.01;
 
 struct Obs {
     int size = 0;

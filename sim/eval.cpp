@@ -19,7 +19,7 @@ namespace lit::sim {
 
 using nlohmann::json;
 
-EpisodeResult run_episode(Env& env, const Episode& ep, Planner& planner, int n_exec, const StepHook& on_step) {
+EpisodeResult run_episode(Env& env, const Episode& ep, Planner& planner, const ExecRule& exec, const StepHook& on_step) {
     env.load(ep.scene);
     planner.reset(ep);
     GoalProgress progress(env, ep);
@@ -31,7 +31,7 @@ EpisodeResult run_episode(Env& env, const Episode& ep, Planner& planner, int n_e
     for (int t = 0; t < ep.task->max_steps; ++t) {
         Obs obs = env.observe();
         corrupt(ep.noise, obs.agentview, obs.size);
-        if (next >= queue.size() || int(next) >= n_exec) {
+        if (next >= queue.size() || int(next) >= exec.at(obs)) {
             queue = planner.plan(obs, ep.instruction);
             next = 0;
         }
@@ -58,14 +58,25 @@ Outcome outcome_from_json(const json& j) {
             j.value("failure", std::string()), j.value("failed_goal", -1),   j.value("wrong_object", false)};
 }
 
-EvalRecord::EvalRecord(const std::string& path, const json& settings) : path_(path) {
+namespace {
+json record_head(const json& settings, const std::vector<std::string>& warnings) {
+    json head = {{"settings", settings}};
+    if (!warnings.empty()) head["warnings"] = warnings;
+    return head;
+}
+}  // namespace
+
+EvalRecord::EvalRecord(const std::string& path, const json& settings, const std::vector<std::string>& warnings)
+    : path_(path) {
     std::ifstream in(path);
     if (in) {
         std::string line;
         if (!std::getline(in, line)) throw std::runtime_error(path + " is empty: delete it to start over");
         json head;
         try {
-            head = json::parse(line).at("settings");
+            const json first = json::parse(line);
+            head = first.at("settings");
+            warnings_ = first.value("warnings", std::vector<std::string>());
         } catch (const std::exception&) {
             throw std::runtime_error(path + ": the first line is not an evaluation's settings");
         }
@@ -87,17 +98,20 @@ EvalRecord::EvalRecord(const std::string& path, const json& settings) : path_(pa
         in.close();
         for (const auto& o : done_)
             if (!o.version.empty()) version_ = o.version;
+        for (const auto& w : warnings)
+            if (std::find(warnings_.begin(), warnings_.end(), w) == warnings_.end()) warnings_.push_back(w);
         // rewrite without a torn tail, so appends start on a fresh line
         std::ofstream out(path + ".tmp");
-        out << json{{"settings", head}}.dump() << "\n";
+        out << record_head(head, warnings_).dump() << "\n";
         for (const auto& o : done_) out << to_json(o).dump() << "\n";
         out.close();
         std::filesystem::rename(path + ".tmp", path);
         return;
     }
+    warnings_ = warnings;
     std::ofstream out(path);
     if (!out) throw std::runtime_error("cannot write " + path);
-    out << json{{"settings", settings}}.dump() << "\n";
+    out << record_head(settings, warnings_).dump() << "\n";
 }
 
 void EvalRecord::append(const Outcome& o) {
@@ -160,7 +174,7 @@ std::atomic<bool> stop_flag{false};
 void request_stop() { stop_flag = true; }
 bool stop_requested() { return stop_flag; }
 
-std::vector<Outcome> evaluate(const std::vector<Job>& jobs, const PlannerFactory& make, int n_exec, int threads,
+std::vector<Outcome> evaluate(const std::vector<Job>& jobs, const PlannerFactory& make, const ExecRule& exec, int threads,
                               int image_size, bool progress, int videos, const std::string& video_prefix,
                               const std::function<void(const Outcome&)>& on_outcome) {
     std::vector<std::optional<Outcome>> out(jobs.size());
@@ -206,7 +220,7 @@ std::vector<Outcome> evaluate(const std::vector<Job>& jobs, const PlannerFactory
                         trace << '\n';
                     };
                 }
-                EpisodeResult r = run_episode(env, j.ep, *planner, n_exec, record);
+                EpisodeResult r = run_episode(env, j.ep, *planner, exec, record);
                 const Outcome o{j.ep.task->suite, j.ep.task->name, j.dimension, j.level, r.success, r.steps,
                                 j.id, j.ep.seed, planner->version(), r.failure, r.failed_goal, r.wrong_object};
                 std::lock_guard lock(print);

@@ -2,7 +2,7 @@
 // of many jobs and its resumable record; what the outcomes say is report.h.
 //
 //   ExpertPlanner expert(env, seed);
-//   EpisodeResult r = run_episode(env, episode, expert, /*n_exec=*/1, on_step);
+//   EpisodeResult r = run_episode(env, episode, expert, /*exec=*/1, on_step);
 #pragma once
 
 #include "env.h"
@@ -32,7 +32,16 @@ struct EpisodeResult {
 // called with the observation the action was chosen from, before the action runs.
 using StepHook = std::function<void(const Obs&, const Action&)>;
 
-EpisodeResult run_episode(Env& env, const Episode& ep, Planner& planner, int n_exec, const StepHook& on_step = {});
+// how many actions of a chunk run before the planner is asked again: `actions`, or `holding` (when > 0) while the
+// fingers are closed on something (held_fingers), i.e. while carrying and placing, where the last centimetres
+// want feedback; it reads only the robot's own finger joints, as a real robot could
+struct ExecRule {
+    int actions = 4, holding = 0;
+    ExecRule(int n_exec = 4, int n_holding = 0) : actions(n_exec), holding(n_holding) {}  // implicit: n per chunk
+    int at(const Obs& obs) const { return holding > 0 && obs.gripper[0] > held_fingers ? holding : actions; }
+};
+
+EpisodeResult run_episode(Env& env, const Episode& ep, Planner& planner, const ExecRule& exec, const StepHook& on_step = {});
 
 // one rollout's outcome, labelled for the report.
 struct Outcome {
@@ -68,7 +77,7 @@ using PlannerFactory = std::function<std::unique_ptr<Planner>(const Env& env)>;
 // be written as they happen. After request_stop() workers take no new job and the episodes in progress finish;
 // the outcomes returned are those that ran, in job order. A worker's exception stops the others the same way and
 // is rethrown after they finish.
-std::vector<Outcome> evaluate(const std::vector<Job>& jobs, const PlannerFactory& make, int n_exec, int threads,
+std::vector<Outcome> evaluate(const std::vector<Job>& jobs, const PlannerFactory& make, const ExecRule& exec, int threads,
                               int image_size, bool progress, int videos = 0, const std::string& video_prefix = "",
                               const std::function<void(const Outcome&)>& on_outcome = {});
 // async-signal-safe: a SIGINT handler may call it.
@@ -78,15 +87,19 @@ bool stop_requested();
 // PREFIX.jsonl: the settings on the first line, then one Outcome per line, appended and flushed as episodes end.
 // Opening an existing file with the same settings resumes it: done() lists what it holds (a torn last line, from
 // a crash mid-write, is dropped); other settings are refused with an Error naming the difference.
+// warnings (a spent report seed evaluated again, seeds.h) go on the first line beside the settings, kept with
+// those of earlier runs of the same record; they are not settings, so a resume does not compare them.
 class EvalRecord {
 public:
-    EvalRecord(const std::string& path, const nlohmann::json& settings);
+    EvalRecord(const std::string& path, const nlohmann::json& settings, const std::vector<std::string>& warnings = {});
     const std::vector<Outcome>& done() const { return done_; }
+    const std::vector<std::string>& warnings() const { return warnings_; }
     void append(const Outcome& o);  // also checks that the policy version stays the one recorded
 
 private:
     std::string path_;
     std::vector<Outcome> done_;
+    std::vector<std::string> warnings_;
     std::string version_;
 };
 

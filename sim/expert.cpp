@@ -17,7 +17,6 @@ constexpr int min_grip_steps = 2, max_grip_steps = 12;
 // fingers at rest this closed hold nothing (a cube or cylinder stops them near 0.02-0.025): open, rise, try again
 constexpr double empty_grip = 0.037;
 constexpr int max_regrasps = 3;  // per goal
-constexpr double held_grip = 0.01;  // fingers closed past this may hold something (take_over)
 constexpr double low_grip = 0.06;   // a grip point below this height (m above the table) is among the objects
 
 double wrap_quarter(double yaw) {  // a cube looks the same every 90 degrees
@@ -47,7 +46,7 @@ void ExpertPlanner::take_over() {
     const Goal& g = task_->goals[goal_];
     const Object& obj = task_->object(g.object);
     const float fingers = env_.observe_state().gripper[0];
-    if (fingers < held_grip) {  // open (or nearly): go for the object
+    if (fingers < held_fingers) {  // open (or nearly): go for the object
         const auto grip = env_.observe_state().ee_pos;
         const Pose p = env_.object_pose(g.object);
         next(Phase::hover);  // draws this grasp's offsets and yaw

@@ -11,6 +11,7 @@
 #include "eval.h"
 #include "report.h"
 #include "expert.h"
+#include "seeds.h"
 #include "intervene.h"
 #include "perturb.h"
 #include "pretrain_data.h"
@@ -103,8 +104,9 @@ struct EvalArgs {
     std::string checkpoint, manifest, suite = "all", dimension, out = "sim_eval", threads = "auto";
     std::string precision = "fp32", reference_precision;  // eval-local: the engine's, and a second one compared on every chunk
     bool expert = false;
-    int episodes = -1, exec = 4, jobs = 2, size = 128, max_instances = 0, videos = 0;
+    int episodes = -1, exec = 4, exec_holding = 0, jobs = 2, size = 128, max_instances = 0, videos = 0;
     uint64_t seed = 0;
+    std::string seed_registry;  // empty: configs/eval/seeds.json when it is there
     std::vector<int> ids;  // only these episodes of the list (e.g. to record videos of chosen outcomes)
     std::string shard;     // "K/N": only the episodes whose id % N == K (one of N hosts), merged by `lit-sim merge`
 };
@@ -155,29 +157,53 @@ std::vector<Job> make_jobs(const EvalArgs& a) {
 }
 
 // what a resumed evaluation must share with the recorded one: the episodes and how they are run.
-json eval_settings(const EvalArgs& a, const std::vector<Job>& jobs, const std::string& planner, int n_exec) {
+json eval_settings(const EvalArgs& a, const std::vector<Job>& jobs, const std::string& planner, const ExecRule& exec) {
     std::string episodes;  // (task, seed, dimension, level) of every job, hashed like a checkpoint
     for (const Job& j : jobs)
         episodes += j.ep.task->name + "/" + std::to_string(j.ep.seed) + "/" + j.dimension + "/" + std::to_string(j.level) + ";";
     const std::string hex = lit::content_hash_of(episodes);
-    return {{"planner", planner}, {"n_exec", n_exec}, {"size", a.size}, {"episodes", jobs.size()}, {"jobs_hash", hex},
-            {"shard", a.shard}};
+    json s = {{"planner", planner}, {"n_exec", exec.actions}, {"size", a.size}, {"episodes", jobs.size()},
+              {"jobs_hash", hex}, {"shard", a.shard}};
+    if (exec.holding > 0) s["n_exec_holding"] = exec.holding;  // absent otherwise: records made before it resume
+    return s;
+}
+
+// the nominal episodes' seed against the seed registry: warnings (a spent report seed again) for the record and
+// the report, notes for stderr only. A manifest's instances are their own set and are not checked.
+std::vector<std::string> seed_warnings(const EvalArgs& a, const std::vector<Job>& jobs) {
+    if (std::none_of(jobs.begin(), jobs.end(), [](const Job& j) { return j.dimension == "nominal"; })) return {};
+    const std::string fallback = "configs/eval/seeds.json";
+    if (a.seed_registry.empty() && !fs::exists(fallback)) {
+        std::fprintf(stderr, "note: no seed registry at %s (run from the repository's root or give --seed-registry): "
+                             "spent report seeds are not checked\n", fallback.c_str());
+        return {};
+    }
+    const SeedRegistry registry = SeedRegistry::load(a.seed_registry.empty() ? fallback : a.seed_registry);
+    for (const std::string& n : registry.notes(a.seed)) std::fprintf(stderr, "note: %s\n", n.c_str());
+    const std::vector<std::string> warnings = registry.warnings(a.seed);
+    for (const std::string& w : warnings) std::fprintf(stderr, "WARNING: %s\n", w.c_str());
+    return warnings;
 }
 
 // PREFIX.md, .json and .png from a whole evaluation's outcomes; extra: null, or an object of what else this run
 // measured: "latency" (eval: the served policy's), "reference" (eval-local: ChunkDiff against a reference precision).
-void write_reports(std::vector<Outcome> outcomes, const std::string& planner, int n_exec, const std::string& out,
-                   const json& extra, double seconds, int videos) {
+void write_reports(std::vector<Outcome> outcomes, const std::string& planner, const ExecRule& exec,
+                   const std::vector<std::string>& warnings, const std::string& out, const json& extra, double seconds,
+                   int videos) {
     std::sort(outcomes.begin(), outcomes.end(), [](const Outcome& x, const Outcome& y) { return x.id < y.id; });
     json summary = summarize(outcomes);
     summary["seconds_this_run"] = seconds;
     summary["planner"] = planner;
-    summary["n_exec"] = n_exec;
+    summary["n_exec"] = exec.actions;
+    if (exec.holding > 0) summary["n_exec_holding"] = exec.holding;
+    if (!warnings.empty()) summary["warnings"] = warnings;
     std::set<std::string> versions;
     for (const auto& o : outcomes)
         if (!o.version.empty()) versions.insert(o.version);
     if (!versions.empty()) summary["policy_versions"] = versions;
-    std::string md = to_markdown(summary);
+    std::string md;
+    for (const std::string& w : warnings) md += "**WARNING: " + w + "**\n\n";
+    md += to_markdown(summary);
     char line[320];
     if (extra.contains("latency")) {
         const json& l = extra["latency"];
@@ -217,6 +243,7 @@ void write_reports(std::vector<Outcome> outcomes, const std::string& planner, in
 void merge(const std::vector<std::string>& records, const std::string& out) {
     if (records.empty()) throw std::runtime_error("merge: give the shards' PREFIX.jsonl files");
     json first;
+    std::vector<std::string> warnings;
     std::set<std::string> shards;
     std::vector<Outcome> all;
     std::set<int> ids;
@@ -235,6 +262,8 @@ void merge(const std::vector<std::string>& records, const std::string& out) {
         else if (settings != first || n != of)
             throw std::runtime_error("merge: " + path + " comes from another evaluation (" + settings.dump() + ")");
         const EvalRecord record(path, json::parse(line).at("settings"));  // named: done() refers into it
+        for (const auto& w : record.warnings())
+            if (std::find(warnings.begin(), warnings.end(), w) == warnings.end()) warnings.push_back(w);
         for (const auto& o : record.done()) {
             if (!ids.insert(o.id).second) throw std::runtime_error("merge: episode " + std::to_string(o.id) + " appears twice");
             all.push_back(o);
@@ -242,7 +271,8 @@ void merge(const std::vector<std::string>& records, const std::string& out) {
     }
     if (int(shards.size()) != of)
         throw std::runtime_error("merge: " + std::to_string(shards.size()) + " of " + std::to_string(of) + " shards given");
-    write_reports(all, first.at("planner").get<std::string>(), first.at("n_exec").get<int>(), out, json(), 0, 0);
+    write_reports(all, first.at("planner").get<std::string>(),
+                  ExecRule(first.at("n_exec").get<int>(), first.value("n_exec_holding", 0)), warnings, out, json(), 0, 0);
 }
 
 // the episodes of eval-local and eval: the same jobs, the same loop, only the planner differs. Every finished
@@ -250,10 +280,10 @@ void merge(const std::vector<std::string>& records, const std::string& out) {
 // reports (PREFIX.md, .json, .png) are derived from all its records.
 // extra: more to report after the episodes ran (the served policy's latency), as json, or null.
 // Returns false when stopped (Ctrl-C) before every episode ran.
-bool run_and_report(const EvalArgs& a, const PlannerFactory& make, const std::string& planner, int n_exec,
+bool run_and_report(const EvalArgs& a, const PlannerFactory& make, const std::string& planner, const ExecRule& exec,
                     const std::function<json()>& extra = {}) {
     const std::vector<Job> all = make_jobs(a);
-    EvalRecord record(a.out + ".jsonl", eval_settings(a, all, planner, n_exec));
+    EvalRecord record(a.out + ".jsonl", eval_settings(a, all, planner, exec), seed_warnings(a, all));
     std::set<int> recorded;
     for (const auto& o : record.done()) recorded.insert(o.id);
     std::vector<Job> jobs;
@@ -263,14 +293,14 @@ bool run_and_report(const EvalArgs& a, const PlannerFactory& make, const std::st
         std::fprintf(stderr, "resuming %s.jsonl: %zu of %zu episodes recorded, %zu to run\n", a.out.c_str(),
                      recorded.size(), all.size(), jobs.size());
     auto t0 = std::chrono::steady_clock::now();
-    evaluate(jobs, make, n_exec, a.jobs, a.size, true, a.videos, a.out, [&](const Outcome& o) { record.append(o); });
+    evaluate(jobs, make, exec, a.jobs, a.size, true, a.videos, a.out, [&](const Outcome& o) { record.append(o); });
     const std::vector<Outcome>& outcomes = record.done();
     if (outcomes.size() < all.size()) {
         std::fprintf(stderr, "stopped: %zu of %zu episodes recorded in %s.jsonl; run the same command to finish\n",
                      outcomes.size(), all.size(), a.out.c_str());
         return false;
     }
-    write_reports(outcomes, planner, n_exec, a.out, extra && !jobs.empty() ? extra() : json(),
+    write_reports(outcomes, planner, exec, record.warnings(), a.out, extra && !jobs.empty() ? extra() : json(),
                   std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), a.videos);
     return true;
 }
@@ -300,7 +330,7 @@ bool eval_local(const EvalArgs& a) {
             if (reference) p->compare_with(reference, diff);
             return p;
         },
-        planner, a.exec,
+        planner, ExecRule(a.exec, a.exec_holding),
         [&]() -> json {
             if (!reference) return nullptr;
             json r = diff->summary();
@@ -358,7 +388,8 @@ bool eval_remote(const EvalArgs& a, const RemoteArgs& r) {
         LatencyLog latency;
         return run_and_report(
             a, [&](const Env&) { return std::make_unique<ClientPlanner>(connect(), &latency); },
-            "lit-server over openpi's WebSocket protocol, model " + model, a.exec, [&] { return json{{"latency", latency.summary()}}; });
+            "lit-server over openpi's WebSocket protocol, model " + model, ExecRule(a.exec, a.exec_holding),
+            [&] { return json{{"latency", latency.summary()}}; });
     }
     const lit::wire::Options dds = dds_options(r);
     auto participant = lit::wire::Participant::create(dds);
@@ -376,7 +407,7 @@ bool eval_remote(const EvalArgs& a, const RemoteArgs& r) {
             c->wait_for_server(std::chrono::milliseconds(r.wait_ms));
             return std::make_unique<ClientPlanner>(std::move(c), &latency);
         },
-        "lit-server " + (r.model.empty() ? std::string("default model") : r.model), a.exec,
+        "lit-server " + (r.model.empty() ? std::string("default model") : r.model), ExecRule(a.exec, a.exec_holding),
         [&] { return json{{"latency", latency.summary()}}; });
 }
 #endif
@@ -462,7 +493,14 @@ int main(int argc, char** argv) {
         e->add_option("--dimension", ea.dimension, "only this perturbation dimension");
         e->add_option("--max-instances", ea.max_instances, "at most this many manifest instances (0: all)");
         e->add_option("--episodes", ea.episodes, "unperturbed episodes per task (default 10, 0 with --manifest)");
-        e->add_option("--exec", ea.exec, "actions executed from each chunk before replanning")->capture_default_str();
+        e->add_option("--exec", ea.exec, "actions executed from each chunk before replanning")
+            ->capture_default_str()
+            ->check(CLI::Range(1, 64));
+        e->add_option("--exec-holding", ea.exec_holding,
+                      "actions executed per chunk while the fingers hold something (carry and place); 0: --exec")
+            ->check(CLI::Range(0, 64));
+        e->add_option("--seed-registry", ea.seed_registry,
+                      "which --seed values are spent report seeds (default: configs/eval/seeds.json when present)");
         e->add_option("--videos", ea.videos, "record the first N episodes run as PREFIX_<id>_<task>.avi, with a step trace in .csv");
         e->add_option("--ids", ea.ids, "run only these episode ids of the list (ids as in PREFIX.jsonl)")->delimiter(',');
         e->add_option("--shard", ea.shard, "K/N: run only episodes with id % N == K (one host of N; lit-sim merge)");

@@ -188,7 +188,8 @@ if(LIT_WITH_BOTH_VENDORS)
 endif()
 if(LIT_WITH_MUJOCO)
   # the MuJoCo benchmark: tiny images and state-only rollouts keep these fast
-  foreach(t test_sim_env test_sim_tasks test_sim_perturb test_sim_dataset test_sim_eval test_sim_pretrain test_sim_intervene)
+  foreach(t test_sim_env test_sim_tasks test_sim_perturb test_sim_dataset test_sim_eval test_sim_pretrain test_sim_intervene
+            test_sim_seeds)
     lit_add_test(${t} SOURCES ${t}.cpp LIBS lit_sim)
   endforeach()
   target_link_libraries(test_sim_dataset PRIVATE ${HDF5_CXX_LIBRARIES} ${HDF5_LIBRARIES})

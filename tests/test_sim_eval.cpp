@@ -54,6 +54,42 @@ TEST(SimEval, LoopReplansEveryNExecActions) {
     EXPECT_EQ(p.calls, 2);
 }
 
+// closes the fingers on nothing: chunks of 8 "close", counting the calls and the fingers each one saw
+struct ClosingPlanner : Planner {
+    std::vector<int> planned_at;  // steps at which it was asked
+    int step = 0;
+    void reset(const Episode&) override { planned_at.clear(), step = 0; }
+    std::vector<Action> plan(const Obs&, const std::string&) override {
+        planned_at.push_back(step);
+        return std::vector<Action>(8, Action{0, 0, 0, 0, 0, 0, 1});
+    }
+};
+
+TEST(SimEval, WhileTheFingersHoldTheLoopReplansEveryHoldingActions) {
+    Task t = find_task("goal_red_cube_plate");
+    t.max_steps = 24;
+    Episode ep = make_episode(t, 0);
+    ep.task = &t;
+    Env env(8);
+    ClosingPlanner p;
+    std::vector<float> fingers;  // what each step sensed, before its action
+    run_episode(env, ep, p, ExecRule(4, 1), [&](const Obs& o, const Action&) { fingers.push_back(o.gripper[0]), ++p.step; });
+    ASSERT_EQ(fingers.size(), 24u);
+    // the rule, replayed on what was sensed: a new chunk when 4 ran (open) or 1 ran (closed past held_fingers)
+    std::vector<int> expected;
+    for (int s = 0, since = 8; s < 24; ++s, ++since)
+        if (since >= (fingers[size_t(s)] > held_fingers ? 1 : 4)) expected.push_back(s), since = 0;
+    // the premise: the episode has steps of both kinds, so both settings were exercised
+    ASSERT_LE(fingers.front(), held_fingers);
+    ASSERT_GT(fingers.back(), held_fingers);
+    EXPECT_EQ(p.planned_at, expected);
+    EXPECT_GT(p.planned_at.size(), 24u / 4 + 2);  // more often than every 4 alone
+    // without a holding setting it is every 4, closed or not
+    p.step = 0;
+    run_episode(env, ep, p, 4, [&](const Obs&, const Action&) { ++p.step; });
+    EXPECT_EQ(p.planned_at, (std::vector<int>{0, 4, 8, 12, 16, 20}));
+}
+
 TEST(SimEval, CheckpointPlansInProcess) {
     lit::ModelConfig c;
     c.d_model = 32, c.n_layers = 2, c.n_heads = 4, c.mlp_ratio = 2, c.image_size = 16, c.patch_size = 8;

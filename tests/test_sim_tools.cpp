@@ -21,6 +21,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <sstream>
 
 namespace {
@@ -210,6 +211,73 @@ TEST_F(SimTools, ManifestWritesTheLibrarysInstancesAndRenderFindsOne) {
     const ToolRun none = run_tool(sim + " render --manifest " + file + " --instance nope --out " + path("g"));
     EXPECT_EQ(none.status, 1);
     EXPECT_NE(none.out.find("no instance nope in " + file), std::string::npos) << none.out;
+}
+
+// a spent report seed evaluated again: said on stderr, on the record's first line and in the report; an unspent
+// one is not; a bad registry stops the evaluation before any episode with an error naming the file
+TEST_F(SimTools, EvaluatingASpentReportSeedAgainWarnsEverywhereItWrites) {
+    const std::string registry = path("seeds.json");
+    std::ofstream(registry) << R"({"format": "lit-sim seed registry v1", "sets": [
+        {"name": "decision", "kind": "decision", "seeds": [0]},
+        {"name": "restated", "kind": "report", "seeds": [201], "spent": {"date": "2026-12-24", "reported": "85%"}},
+        {"name": "next", "kind": "report", "seeds": [203]}]})";
+    const auto eval = [&](int seed, const std::string& out, const std::string& reg) {
+        return run_tool(sim + " eval-local --expert --size 0 --suite spatial --episodes 1 --jobs 1 --seed " +
+                        std::to_string(seed) + " --seed-registry " + reg + " --out " + path(out));
+    };
+    const auto first_line = [&](const std::string& out) {
+        std::ifstream in(path(out) + ".jsonl");
+        std::string l;
+        std::getline(in, l);
+        return nlohmann::json::parse(l);
+    };
+    const ToolRun spent = eval(201, "spent", registry);
+    ASSERT_EQ(spent.status, 0) << spent.out;
+    const auto stderr_warnings = [](const ToolRun& r) {  // lines as stderr says them (the report's are bold)
+        const auto all = lines(r.out);
+        std::vector<std::string> w;
+        std::copy_if(all.begin(), all.end(), std::back_inserter(w), [](const std::string& l) { return l.rfind("WARNING:", 0) == 0; });
+        return w;
+    };
+    ASSERT_EQ(stderr_warnings(spent).size(), 1u) << spent.out;
+    EXPECT_EQ(stderr_warnings(spent)[0].rfind("WARNING: seed 201 belongs to report set \"restated\", spent 2026-12-24", 0), 0u);
+    const auto head = first_line("spent");
+    ASSERT_EQ(head["warnings"].size(), 1u) << head;
+    EXPECT_NE(head["warnings"][0].get<std::string>().find("spent 2026-12-24"), std::string::npos);
+    const auto report = nlohmann::json::parse(std::ifstream(path("spent") + ".json"));
+    EXPECT_EQ(report["warnings"], head["warnings"]);
+    EXPECT_EQ(report["episodes"], 4);  // the episodes still run: a warning, not a refusal
+    std::stringstream md;
+    md << std::ifstream(path("spent") + ".md").rdbuf();
+    EXPECT_EQ(md.str().rfind("**WARNING: seed 201", 0), 0u) << md.str();
+    // a resume keeps the warning on the first line, even under a registry that no longer says so
+    const std::string unspent = path("unspent.json");
+    std::ofstream(unspent) << R"({"format": "lit-sim seed registry v1", "sets": [
+        {"name": "restated", "kind": "report", "seeds": [201]}]})";
+    const ToolRun resumed = eval(201, "spent", unspent);
+    ASSERT_EQ(resumed.status, 0) << resumed.out;
+    EXPECT_TRUE(stderr_warnings(resumed).empty()) << resumed.out;  // stderr says nothing now; the report keeps it
+    EXPECT_EQ(first_line("spent")["warnings"], head["warnings"]);
+    EXPECT_EQ(nlohmann::json::parse(std::ifstream(path("spent") + ".json"))["warnings"], head["warnings"]);
+
+    for (const int seed : {0, 203}) {
+        const ToolRun fresh = eval(seed, "fresh" + std::to_string(seed), registry);
+        ASSERT_EQ(fresh.status, 0) << fresh.out;
+        EXPECT_EQ(fresh.out.find("WARNING"), std::string::npos) << fresh.out;
+        EXPECT_FALSE(first_line("fresh" + std::to_string(seed)).contains("warnings"));
+    }
+    EXPECT_NE(eval(203, "again203", registry).out.find("note: seed 203 belongs to report set \"next\""), std::string::npos);
+
+    std::ofstream(path("bad.json")) << R"({"format": "lit-sim seed registry v1", "sets": [
+        {"name": "a", "kind": "decision", "seeds": [0]}, {"name": "b", "kind": "report", "seeds": [0]}]})";
+    const ToolRun bad = eval(0, "bad", path("bad.json"));
+    EXPECT_EQ(bad.status, 1);
+    EXPECT_NE(bad.out.find("lit-sim: seed registry " + path("bad.json") + ": seed 0 is in more than one set"),
+              std::string::npos) << bad.out;
+    EXPECT_FALSE(fs::exists(path("bad") + ".jsonl"));  // refused before anything ran
+    const ToolRun missing = eval(0, "missing", path("nope.json"));
+    EXPECT_EQ(missing.status, 1);
+    EXPECT_NE(missing.out.find("seed registry " + path("nope.json") + ": cannot read it"), std::string::npos) << missing.out;
 }
 
 TEST_F(SimTools, PretrainDataWritesWhatTheLibraryWrites) {
