@@ -47,7 +47,10 @@ TEST(SimSeeds, TheCommittedRegistryNamesTheSetsTheProtocolsUse) {
     EXPECT_NE(r.find(201), r.find(203));
     EXPECT_EQ(r.find(203), r.find(204));
     EXPECT_EQ(r.find(301)->name, "issue-40 bf16");
+    EXPECT_TRUE(r.find(201)->spent());    // today's default re-stated on it, once
     EXPECT_FALSE(r.find(203)->spent());  // issue 39's new default's, not used yet
+    EXPECT_EQ(r.warnings(202).size(), 1u);
+    EXPECT_TRUE(r.warnings(0).empty());
     EXPECT_EQ(r.find(7), nullptr);
 }
 
