@@ -5,8 +5,10 @@
 // the same process, so ratios are fair. LIT_BENCH_CONFIG picks another model yaml, LIT_BENCH_CHECKPOINT a trained
 // checkpoint instead of random weights, LIT_BENCH_PRECISION=bf16 the engine's bf16 products. BM_Attention times
 // the engine's attention of one forward pass per part of the model, beside (with oneDNN) the same attention as
-// batched products over all requests and heads (issue 12's lever).
+// batched products over all requests and heads (issue 12's lever). BM_Parts times a whole request per part of
+// the forward pass in fp32 and bf16 side by side, for the roofline of scripts/roofline.py (issue 40).
 //   build/bench/bench_engine --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
+#include "forward.h"
 #include "layers.h"
 #include "lit/policy.h"
 
@@ -26,6 +28,7 @@
 #include <sys/resource.h>
 
 #include <cmath>
+#include <ctime>
 #include <filesystem>
 #include <random>
 
@@ -52,6 +55,9 @@ struct Fixture {
         policy = lit::Policy::load(path, {}, lit::CheckpointStorage::mapped,
                                    lit::parse_precision(precision ? precision : "fp32"));
         const int side = policy->config().image_size;
+        // a state near the checkpoint's mean: a trained policy refuses one far outside its data (lit::max_state_deviations)
+        std::vector<float> state = policy->normalization().state_mean;
+        for (size_t i = 0; i < state.size(); ++i) state[i] += 0.1f * policy->normalization().state_std[i] * float(i % 3);
         std::mt19937 rng(3);
         pixels.resize(64 * 2);
         for (auto& p : pixels) {
@@ -63,7 +69,7 @@ struct Fixture {
             o.images = {{"agentview", lit::ImageEncoding::raw_rgb8, side, side, pixels[2 * i]},
                         {"wrist", lit::ImageEncoding::raw_rgb8, side, side, pixels[2 * i + 1]}};
             o.instruction = "pick up the red cube and place it on the plate";
-            o.state = {0.1f, 0.0f, 0.9f, 3.1f, 0.0f, 0.0f, 0.04f, -0.04f};
+            o.state = state;
             o.seed = uint64_t(i);
             observations.push_back(std::move(o));
         }
@@ -90,6 +96,49 @@ void BM_Engine(benchmark::State& state) {
     struct rusage usage {};
     getrusage(RUSAGE_SELF, &usage);
     state.counters["peak_rss_MiB"] = double(usage.ru_maxrss) / 1024.0;  // the process so far: model + buffers
+}
+
+double thread_cpu_seconds() {
+    timespec ts{};
+    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+    return double(ts.tv_sec) + 1e-9 * double(ts.tv_nsec);
+}
+
+const char* part_names[] = {"stem", "backbone", "interface", "expert", "attention"};
+
+// a whole request per part, state.range(0): precision (0 fp32, 1 bf16), range(1): batch. The engine's own forward
+// pass (forward.h) on the fixture's checkpoint, preprocessing timed beside it; the time is the whole request
+// (prepare + encode + sample), so fp32 and bf16 are measured in one process, side by side. Rates are per second
+// of this thread's CPU time (run it with OMP_NUM_THREADS=1): on a shared machine the wall clock counts others' turns.
+void BM_Parts(benchmark::State& state) {
+    auto& f = fixture();
+    const auto precision = state.range(0) ? lit::Precision::bf16 : lit::Precision::fp32;
+    if (const std::string why = lit::precision_unavailable(precision); !why.empty()) return state.SkipWithError(why.c_str());
+    const int B = int(state.range(1));
+    const lit::Model model(f.policy->config(), f.policy->checkpoint(), precision);
+    lit::Workspace ws;
+    lit::PartTimes times;
+    ws.times = &times;
+    std::vector<lit::Prepared> inputs(B);
+    double preprocess_s = 0;
+    for (auto _ : state) {
+        const double t0 = thread_cpu_seconds();
+        for (int b = 0; b < B; ++b) inputs[b] = std::move(*f.policy->prepare(f.observations[b]).input);
+        preprocess_s += thread_cpu_seconds() - t0;
+        model.encode(inputs, ws);
+        benchmark::DoNotOptimize(model.sample(inputs, ws).data());
+    }
+    const double n = double(state.iterations());
+    const lit::PartFlops flops = model.flops_per_part(instruction_tokens);
+    for (size_t p = 0; p < size_t(lit::Part::count); ++p) {
+        state.counters[std::string(part_names[p]) + "_ms"] = times.seconds[p] * 1e3 / n;  // per batch
+        state.counters[std::string(part_names[p]) + "_GFLOPs"] = flops.flops[p] * B * n / times.seconds[p] * 1e-9;
+        state.counters[std::string(part_names[p]) + "_GFLOP_per_request"] = flops.flops[p] * 1e-9;
+    }
+    state.counters["preprocess_ms"] = preprocess_s * 1e3 / n;
+    state.counters["requests_per_s"] = benchmark::Counter(B, benchmark::Counter::kIsIterationInvariantRate);
+    state.counters["GFLOPs"] = benchmark::Counter(flops.total() * B * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
+    state.counters["GFLOP_per_request"] = flops.total() * 1e-9;
 }
 
 // the engine's most common product: (rows, d) @ (d, mlp_ratio d), rows = the batch's backbone rows.
@@ -130,13 +179,9 @@ void BM_EigenGemm(benchmark::State& state) {
 // the same product through oneDNN (issue 12's bf16 lever; the engine's `precision: bf16`): the weight converted once,
 // the activations converted on every call as a bf16 engine would have to, products accumulated and written in fp32;
 // Bf16 = 1 with bf16 operands (AVX512_BF16 where the CPU has it), 0 with fp32 ones (oneDNN's own fp32 kernel).
-template <bool Bf16> void BM_DnnlGemm(benchmark::State& state) {
+template <bool Bf16> void dnnl_gemm(benchmark::State& state, int M, int K, int N) {
     using dt = dnnl::memory::data_type;
     using tag = dnnl::memory::format_tag;
-    auto& f = fixture();
-    const auto& c = f.policy->config();
-    const int B = int(state.range(0));
-    const int M = B * (instruction_tokens + 1 + c.visual_tokens()), K = c.d_model, N = c.mlp_ratio * c.d_model;
     const dt op = Bf16 ? dt::bf16 : dt::f32;
     dnnl::engine engine(dnnl::engine::kind::cpu, 0);
     dnnl::stream stream(engine);
@@ -158,6 +203,20 @@ template <bool Bf16> void BM_DnnlGemm(benchmark::State& state) {
     state.SetLabel(pd.impl_info_str());
     state.counters["GFLOPs"] =
         benchmark::Counter(2.0 * M * N * K * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
+}
+
+template <bool Bf16> void BM_DnnlGemm(benchmark::State& state) {
+    auto& f = fixture();
+    const auto& c = f.policy->config();
+    const int B = int(state.range(0));
+    dnnl_gemm<Bf16>(state, B * (instruction_tokens + 1 + c.visual_tokens()), c.d_model, c.mlp_ratio * c.d_model);
+}
+
+// the machine's best: a square product of state.range(0), large enough for the kernels' full speed, the roofline's
+// peak (scripts/roofline.py takes the best of these and of the model's own shapes)
+template <bool Bf16> void BM_DnnlPeak(benchmark::State& state) {
+    const int n = int(state.range(0));
+    dnnl_gemm<Bf16>(state, n, n, n);
 }
 #endif
 
@@ -327,14 +386,17 @@ void BM_LibTorch(benchmark::State& state) {
 
 }  // namespace
 
-BENCHMARK(BM_EigenGemm)->Arg(1)->Arg(4)->Arg(8)->Arg(16)->Arg(64)->Unit(benchmark::kMillisecond)->UseRealTime();
-BENCHMARK(BM_Engine)->Arg(1)->Arg(4)->Arg(8)->Arg(16)->Arg(64)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_EigenGemm)->Arg(1)->Arg(4)->Arg(8)->Arg(16)->Arg(32)->Arg(64)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_Engine)->Arg(1)->Arg(4)->Arg(8)->Arg(16)->Arg(32)->Arg(64)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_Parts)->ArgsProduct({{0, 1}, {1, 8, 32}})->Unit(benchmark::kMillisecond);  // CPU time
 BENCHMARK(BM_Sgemm)->Arg(1)->Arg(4)->Arg(8)->Arg(16)->Arg(64)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_Attention)->ArgsProduct({{0, 1, 2}, {1, 8, 64}})->Unit(benchmark::kMillisecond)->UseRealTime();
 #ifdef LIT_BENCH_DNNL
 BENCHMARK(BM_DnnlAttention)->ArgsProduct({{0, 1, 2}, {1, 8, 64}})->Unit(benchmark::kMillisecond)->UseRealTime();
-BENCHMARK(BM_DnnlGemm<false>)->Arg(1)->Arg(8)->Arg(64)->Unit(benchmark::kMillisecond)->UseRealTime();
-BENCHMARK(BM_DnnlGemm<true>)->Arg(1)->Arg(8)->Arg(64)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_DnnlGemm<false>)->Arg(1)->Arg(8)->Arg(32)->Arg(64)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_DnnlGemm<true>)->Arg(1)->Arg(8)->Arg(32)->Arg(64)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_DnnlPeak<false>)->Arg(256)->Arg(512)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_DnnlPeak<true>)->Arg(256)->Arg(512)->Unit(benchmark::kMillisecond)->UseRealTime();
 #endif
 #ifdef LIT_BENCH_TORCH
 BENCHMARK(BM_LibTorch)->Arg(1)->Arg(4)->Arg(8)->Arg(16)->Arg(64)->Unit(benchmark::kMillisecond)->UseRealTime();

@@ -5,18 +5,21 @@
 #include "bf16.h"
 #include "lit/error.h"
 
+#include <ctime>
+#include <utility>
+
 namespace lit {
 
 namespace {
 
 // a block of rows per request, to be concatenated into conditioning or decoder inputs.
-struct Part {
+struct RowBlock {
     const MatMap& rows;
     const Segments& seg;
 };
 
 // out rows of request b = [part_0 rows of b; part_1 rows of b; ...]; seg receives the per-request lengths.
-MatMap gather(std::initializer_list<Part> parts, Buffer& buffer, Segments& seg, int cols) {
+MatMap gather(std::initializer_list<RowBlock> parts, Buffer& buffer, Segments& seg, int cols) {
     seg.clear();
     const int B = parts.begin()->seg.size();
     for (int b = 0; b < B; ++b) {
@@ -40,7 +43,44 @@ void set_uniform(Segments& seg, int B, int n) {
     for (int b = 0; b < B; ++b) seg.add(n);
 }
 
+// counts its scope as `part` in times, then goes back to the part it was inside; nothing when times is null
+class Timed {
+public:
+    Timed(PartTimes* times, Part part) : times_(times), outer_(times ? times->enter(part) : Part::count) {}
+    ~Timed() {
+        if (times_) times_->enter(outer_);
+    }
+    Timed(const Timed&) = delete;
+    Timed& operator=(const Timed&) = delete;
+
+private:
+    PartTimes* times_;
+    Part outer_;
+};
+
+// the attention kernel (layers.h), timed as its own part
+void attend(Workspace& ws, const ConstMatRef& q, const Segments& q_seg, const ConstMatRef& k, const ConstMatRef& v,
+            const Segments& kv_seg, int n_heads, MatRef out, RowMat* weights = nullptr) {
+    Timed timed(ws.times, Part::attention);
+    attention(q, q_seg, k, v, kv_seg, n_heads, out, weights);
+}
+
 }  // namespace
+
+double PartFlops::total() const {
+    double t = 0;
+    for (double f : flops) t += f;
+    return t;
+}
+
+Part PartTimes::enter(Part p) {
+    timespec ts{};
+    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+    const double now = double(ts.tv_sec) + 1e-9 * double(ts.tv_nsec);
+    if (current_ != Part::count) seconds[size_t(current_)] += now - since_;
+    since_ = now;
+    return std::exchange(current_, p);
+}
 
 Model::Model(const ModelConfig& config, const Checkpoint& checkpoint, Precision precision)
     : config_(config), w_(bind_weights(config, checkpoint)) {
@@ -60,12 +100,15 @@ Model::Model(const ModelConfig& config, const Checkpoint& checkpoint, Precision 
 
 void Model::encode(std::span<const Prepared> batch, Workspace& ws) const {
     backbone(batch, ws);
+    // the interface's part also holds what feeds the expert: the C_l keys/values and the pose decoder
+    Timed timed(ws.times, Part::interface);
     if (config_.uses_interface()) latent_interface(ws);
     build_conditioning(batch, ws);
     if (config_.pose_decoder != PoseDecoder::none) pose_decoder(ws);
 }
 
 void Model::backbone(std::span<const Prepared> batch, Workspace& ws) const {
+    Timed timed(ws.times, Part::backbone);
     const int d = config_.d_model, B = int(batch.size()), S = config_.state_dim;
     const int P = config_.patches_per_camera(), V = config_.uses_images() ? config_.visual_tokens() : 0;
     ws.seq.clear(), ws.sem.clear(), ws.vis.clear();
@@ -90,6 +133,7 @@ void Model::backbone(std::span<const Prepared> batch, Workspace& ws) const {
 
     // visual rows: stem features (B V, token_in_dim) @ W_p^T + position + camera embedding
     if (V > 0) {
+        Timed stem(ws.times, Part::stem);
         MatMap emb = ws.att.view(B * V, d);
         linear(w_.patch_embed, visual_features(batch, ws), emb);
         const ConstMatMap pos(w_.pos_embed, P, d), cam(w_.cam_embed, int(config_.cameras.size()), d);
@@ -111,7 +155,7 @@ void Model::backbone(std::span<const Prepared> batch, Workspace& ws) const {
         MatMap h = ws.h.view(N, d), qkv = ws.qkv.view(N, 3 * d), att = ws.att.view(N, d), m = ws.mlp.view(N, M);
         layer_norm(L.ln1, x, h);
         linear(L.qkv, h, qkv);
-        attention(qkv.leftCols(d), ws.seq, qkv.middleCols(d, d), qkv.rightCols(d), ws.seq, config_.n_heads, att);
+        attend(ws, qkv.leftCols(d), ws.seq, qkv.middleCols(d, d), qkv.rightCols(d), ws.seq, config_.n_heads, att);
         linear(L.out, att, h);
         x += h;
         layer_norm(L.ln2, x, h);
@@ -176,7 +220,7 @@ void Model::latent_interface(Workspace& ws) const {
         // Z = Z + SA(LN(Z))
         layer_norm(I.ln_sa, z, h);
         linear(I.sa_qkv, h, qkv);
-        attention(qkv.leftCols(d), ws.lat, qkv.middleCols(d, d), qkv.rightCols(d), ws.lat, config_.n_heads, att);
+        attend(ws, qkv.leftCols(d), ws.lat, qkv.middleCols(d, d), qkv.rightCols(d), ws.lat, config_.n_heads, att);
         linear(I.sa_out, att, h);
         z += h;
         // Z = Z + CA(LN_q(Z); LN_kv(H)): latents are queries, backbone rows keys and values
@@ -188,7 +232,7 @@ void Model::latent_interface(Workspace& ws) const {
             linear(ca.kv, src_norm, kv);
             layer_norm(ln_q, z, h);
             linear(ca.q, h, q);
-            attention(q, ws.lat, kv.leftCols(d), kv.rightCols(d), src, config_.n_heads, att, weights);
+            attend(ws, q, ws.lat, kv.leftCols(d), kv.rightCols(d), src, config_.n_heads, att, weights);
             linear(ca.out, att, h);
             z += h;
         };
@@ -262,6 +306,7 @@ void Model::pose_decoder(Workspace& ws) const {
 }
 
 MatMap Model::sample(std::span<const Prepared> batch, Workspace& ws) const {
+    Timed timed(ws.times, Part::expert);
     const int B = int(batch.size()), H = config_.horizon, A = config_.action_dim;
     MatMap a = ws.a.view(B * H, A);
     for (int b = 0; b < B; ++b) a.middleRows(b * H, H) = batch[b].noise;  // A_0 = eps
@@ -322,7 +367,7 @@ void Model::expert_step(float tau, Workspace& ws) const {
         if (cross) {
             // x = x + gate_1 * SA(mod(LN(x)))
             linear(E.sa_qkv, h, qkv);
-            attention(qkv.leftCols(d), ws.act, qkv.middleCols(d, d), qkv.rightCols(d), ws.act, config_.n_heads, att);
+            attend(ws, qkv.leftCols(d), ws.act, qkv.middleCols(d, d), qkv.rightCols(d), ws.act, config_.n_heads, att);
             linear(E.sa_out, att, h);
             add_gated(x, h, mod + 2 * d);
             // x = x + gate_2 * CA(mod(LN(x)); C_l), keys/values of C_l precomputed in encode
@@ -330,7 +375,7 @@ void Model::expert_step(float tau, Workspace& ws) const {
             modulate(h, mod + 3 * d, mod + 4 * d);
             MatMap q = ws.qkv.view(BH, d);
             linear(E.ca.q, h, q);
-            attention(q, ws.act, cond_kv.leftCols(d), cond_kv.rightCols(d), ws.cond_seg, config_.n_heads, att, weights);
+            attend(ws, q, ws.act, cond_kv.leftCols(d), cond_kv.rightCols(d), ws.cond_seg, config_.n_heads, att, weights);
             record(l);
             linear(E.ca.out, att, h);
             add_gated(x, h, mod + 5 * d);
@@ -344,7 +389,7 @@ void Model::expert_step(float tau, Workspace& ws) const {
                 joint.middleRows(off, nc) = cond_kv.middleRows(ws.cond_seg.offset[b], nc);
                 joint.middleRows(off + nc, H) = qkv.block(b * H, d, H, 2 * d);
             }
-            attention(qkv.leftCols(d), ws.act, joint.leftCols(d), joint.rightCols(d), ws.joint_seg, config_.n_heads,
+            attend(ws, qkv.leftCols(d), ws.act, joint.leftCols(d), joint.rightCols(d), ws.joint_seg, config_.n_heads,
                       att, weights);
             record(l);  // keys [C_l; actions]: the C_l part
             linear(E.attn_out, att, h);
@@ -362,7 +407,7 @@ void Model::expert_step(float tau, Workspace& ws) const {
     a += v / float(config_.flow_steps);
 }
 
-double Model::flops_per_request(int T) const {
+PartFlops Model::flops_per_part(int T) const {
     // counts 2 flops per multiply-add of every matrix product a request owns; the time embedding and adaLN
     // rows are shared by the whole batch and not counted, so the figure is conservative.
     const double d = config_.d_model, M = config_.mlp_ratio * d, S = config_.state_dim, A = config_.action_dim;
@@ -370,13 +415,15 @@ double Model::flops_per_request(int T) const {
     const double V = config_.uses_images() ? config_.visual_tokens() : 0, n = T + 1 + V;
     auto mm = [](double rows, double in, double out) { return 2 * rows * in * out; };
     auto attn = [](double nq, double nk, double width) { return 4 * nq * nk * width; };  // scores + weighted sum
+    PartFlops f;
 
-    double f = mm(V, config_.token_in_dim(), d) + mm(1, S, d);
+    f[Part::stem] = mm(V, config_.token_in_dim(), d);
     if (V > 0 && config_.visual_stem == VisualStem::conv)
         for (int i = 0, in = 3, cells = config_.image_size * config_.image_size; i < config_.stem_layers();
              in = config_.stem_channels(i++))
-            f += config_.cameras.size() * mm(cells /= 4, 9.0 * in, config_.stem_channels(i));
-    f += L * (mm(n, d, 3 * d) + attn(n, n, d) + mm(n, d, d) + mm(n, d, M) + mm(n, M, d));
+            f[Part::stem] += config_.cameras.size() * mm(cells /= 4, 9.0 * in, config_.stem_channels(i));
+    f[Part::backbone] = mm(1, S, d) + L * (mm(n, d, 3 * d) + mm(n, d, d) + mm(n, d, M) + mm(n, M, d));
+    f[Part::attention] = L * attn(n, n, d);
     double C = 0;
     switch (config_.conditioning) {
         case Conditioning::baseline: C = n; break;
@@ -385,21 +432,28 @@ double Model::flops_per_request(int T) const {
         case Conditioning::lit: C = K; break;
         case Conditioning::lit_direct_visual: C = K + V; break;
     }
+    double& interface = f[Part::interface];
     if (config_.uses_interface()) {
-        auto ca = [&](double nk) { return mm(K, d, d) + mm(nk, d, 2 * d) + attn(K, nk, d) + mm(K, d, d); };
-        f += L * (mm(K, d, 3 * d) + attn(K, K, d) + mm(K, d, d) + ca(T + 1) + ca(V));
+        auto ca = [&](double nk) { return mm(K, d, d) + mm(nk, d, 2 * d) + mm(K, d, d); };
+        interface += L * (mm(K, d, 3 * d) + mm(K, d, d) + ca(T + 1) + ca(V));
+        f[Part::attention] += L * (attn(K, K, d) + attn(K, T + 1, d) + attn(K, V, d));
     }
     if (config_.conditioning == Conditioning::stage1)
-        f += mm(1, S, d) + mm(1, d, d) + mm(1, d, config_.n_goal_tokens * d);
-    if (config_.pose_decoder != PoseDecoder::none) f += mm(1, d, d) + mm(1, d, S);
-    f += L * mm(C, d, 2 * d);  // keys/values of every C_l, once
+        interface += mm(1, S, d) + mm(1, d, d) + mm(1, d, config_.n_goal_tokens * d);
+    if (config_.pose_decoder != PoseDecoder::none) interface += mm(1, d, d) + mm(1, d, S);
+    interface += L * mm(C, d, 2 * d);  // keys/values of every C_l, once
 
-    double step = mm(H, A, d) + mm(H, d, A) + L * (mm(H, d, M) + mm(H, M, d));
-    if (config_.coupling == Coupling::cross)
-        step += L * (mm(H, d, 3 * d) + attn(H, H, d) + mm(H, d, d) + mm(H, d, d) + attn(H, C, d) + mm(H, d, d));
-    else
-        step += L * (mm(H, d, 3 * d) + attn(H, C + H, d) + mm(H, d, d));
-    return f + N * step;
+    double step = mm(H, A, d) + mm(H, d, A) + L * (mm(H, d, M) + mm(H, M, d)), step_attention = 0;
+    if (config_.coupling == Coupling::cross) {
+        step += L * (mm(H, d, 3 * d) + mm(H, d, d) + mm(H, d, d) + mm(H, d, d));
+        step_attention = L * (attn(H, H, d) + attn(H, C, d));
+    } else {
+        step += L * (mm(H, d, 3 * d) + mm(H, d, d));
+        step_attention = L * attn(H, C + H, d);
+    }
+    f[Part::expert] = N * step;
+    f[Part::attention] += N * step_attention;
+    return f;
 }
 
 }  // namespace lit

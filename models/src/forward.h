@@ -4,6 +4,7 @@
 #include "layers.h"
 #include "weights.h"
 
+#include <array>
 #include <span>
 #include <vector>
 
@@ -23,6 +24,32 @@ struct AttentionProbe {
     std::vector<RowMat> latent_to_visual;     // per layer l: (K, V), latent queries over H_l^vis
     std::vector<RowMat> action_to_condition;  // per layer l: (H, C_l rows), averaged over the N Euler steps
     RowMat step;                              // one attention call's weights
+};
+
+// the parts of a forward pass, as bench_engine's roofline reports them. attention is every part's attention
+// (scores, softmax, weighted sum); each other part is its own products and element-wise work without it.
+enum class Part { stem, backbone, interface, expert, attention, count };
+
+// 2 x multiply-adds of one request's matrix products, per part.
+struct PartFlops {
+    std::array<double, size_t(Part::count)> flops{};
+    double& operator[](Part p) { return flops[size_t(p)]; }
+    double operator[](Part p) const { return flops[size_t(p)]; }
+    double total() const;
+};
+
+// where a pass spends its time, per part, none counted twice: entering a part pauses the one it is inside. The
+// calling thread's CPU time: the roofline runs one engine thread, and on a shared machine the wall clock would also
+// count the other processes' turns.
+class PartTimes {
+public:
+    std::array<double, size_t(Part::count)> seconds{};
+    // the part now running (count: none); returns the one it replaces
+    Part enter(Part p);
+
+private:
+    Part current_ = Part::count;
+    double since_ = 0;  // seconds of CPU time
 };
 
 // scratch and results of one batch; reused across batches so steady-state serving does not allocate.
@@ -46,6 +73,8 @@ struct Workspace {
     Buffer a, xa, ha, qkva, atta, mlpa, joint_kv, velocity, temb, mods;
     // set only by the read-out, for a batch of one; serving leaves it null
     AttentionProbe* probe = nullptr;
+    // set only by bench_engine's roofline; serving leaves it null and reads no clock
+    PartTimes* times = nullptr;
 };
 
 class Model {
@@ -61,8 +90,9 @@ public:
     MatMap conditioning(Workspace& ws, int layer) const;
 
     const ModelConfig& config() const { return config_; }
-    // 2 x multiply-adds of one request with T instruction tokens (matrix products only).
-    double flops_per_request(int T) const;
+    // 2 x multiply-adds of one request with T instruction tokens (matrix products only), in all and per part.
+    double flops_per_request(int T) const { return flops_per_part(T).total(); }
+    PartFlops flops_per_part(int T) const;
 
 private:
     void backbone(std::span<const Prepared> batch, Workspace& ws) const;
