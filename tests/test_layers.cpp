@@ -237,14 +237,11 @@ TEST(Layers, SincosEmbeddingMatchesOpenpiFormula) {
 }
 
 // multi-head attention per request against a triple loop, with requests of different lengths in one batch.
-TEST(Layers, AttentionPerRequestMatchesLoops) {
-    const int d = 12, heads = 3, hd = d / heads;
-    lit::Segments qs, ks;
-    qs.add(2), qs.add(5), qs.add(1);
-    ks.add(4), ks.add(1), ks.add(6);
-    RowMat q = random_matrix(qs.total, d, 14), k = random_matrix(ks.total, d, 15), v = random_matrix(ks.total, d, 16);
-    RowMat out(qs.total, d), ref(qs.total, d);
-    lit::attention(q, qs, k, v, ks, heads, out);
+// softmax(q k^T / sqrt(hd)) v per request and head, in double
+RowMat reference_attention(const RowMat& q, const lit::Segments& qs, const RowMat& k, const RowMat& v,
+                           const lit::Segments& ks, int heads) {
+    const int hd = int(q.cols()) / heads;
+    RowMat ref(qs.total, q.cols());
     for (int b = 0; b < qs.size(); ++b)
         for (int h = 0; h < heads; ++h)
             for (int i = 0; i < qs.length[b]; ++i) {
@@ -260,10 +257,35 @@ TEST(Layers, AttentionPerRequestMatchesLoops) {
                 for (int c = 0; c < hd; ++c) {
                     double acc = 0;
                     for (int j = 0; j < ks.length[b]; ++j) acc += w[j] / z * v(ks.offset[b] + j, h * hd + c);
-                    ref(qs.offset[b] + i, h * hd + c) = float(acc);
+                    ref(qs.offset[b] + i, h * hd + c) = ks.length[b] ? float(acc) : 0.0f;
                 }
             }
-    expect_near(out, ref, 1e-5f);
+    return ref;
+}
+
+// tiny heads, and the engine's own shapes: heads of 16 and 32 columns (compiled for them), query counts that are
+// not a multiple of the kernel's block of rows, key counts that are not a multiple of its vector, views into a
+// wider matrix (the qkv projection's row stride), a request with no keys
+TEST(Layers, AttentionPerRequestMatchesLoops) {
+    struct Case {
+        int d, heads;
+        std::vector<int> nq, nk;
+    };
+    for (const Case& c : {Case{12, 3, {2, 5, 1}, {4, 1, 6}}, Case{64, 4, {139, 8}, {139, 100}},
+                          Case{128, 4, {100, 9}, {11, 128}}, Case{40, 2, {17, 3}, {33, 0}}}) {
+        SCOPED_TRACE("d " + std::to_string(c.d) + ", heads " + std::to_string(c.heads));
+        lit::Segments qs, ks;
+        for (size_t b = 0; b < c.nq.size(); ++b) qs.add(c.nq[b]), ks.add(c.nk[b]);
+        // queries, keys and values as column blocks of one (rows, 3d) matrix, keys a second request's rows
+        RowMat qkv = random_matrix(std::max(qs.total, ks.total), 3 * c.d, 14, 2.0f);
+        const RowMat q = qkv.topRows(qs.total).leftCols(c.d), k = qkv.topRows(ks.total).middleCols(c.d, c.d),
+                     v = qkv.topRows(ks.total).rightCols(c.d);
+        RowMat out = RowMat::Constant(qs.total, c.d + 3, 7.0f);  // a view into a wider matrix, too
+        lit::attention(qkv.topRows(qs.total).leftCols(c.d), qs, qkv.topRows(ks.total).middleCols(c.d, c.d),
+                       qkv.topRows(ks.total).rightCols(c.d), ks, c.heads, out.leftCols(c.d));
+        expect_near(out.leftCols(c.d), reference_attention(q, qs, k, v, ks, c.heads), 1e-5f);
+        EXPECT_EQ(out.rightCols(3), RowMat::Constant(qs.total, 3, 7.0f));  // nothing written beside the view
+    }
 }
 
 // the read-out's weights: the softmax of each head averaged over heads, against the same loop reference; the

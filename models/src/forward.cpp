@@ -84,7 +84,11 @@ Part PartTimes::enter(Part p) {
 
 Model::Model(const ModelConfig& config, const Checkpoint& checkpoint, Precision precision)
     : config_(config), w_(bind_weights(config, checkpoint)) {
-    if (precision == Precision::fp32) return;
+    if (precision == Precision::bf16) convert_to_bf16();
+    precompute_time_conditioning();
+}
+
+void Model::convert_to_bf16() {
     if (const std::string why = bf16_unavailable(); !why.empty()) throw Error("precision bf16: " + why);
     // one allocation for all of them, then each Linear points at its part
     size_t total = 0;
@@ -316,12 +320,36 @@ MatMap Model::sample(std::span<const Prepared> batch, Workspace& ws) const {
         for (int b = 0; b < B; ++b) ws.joint_seg.add(ws.cond_seg.length[b] + H);
     }
     if (ws.probe) ws.probe->action_to_condition.assign(config_.n_layers, RowMat::Zero(H, ws.cond_seg.length[0]));
-    // Euler from tau = 0 (noise) to tau = 1 (data): A <- A + v(A, tau_i) / N
-    for (int i = 0; i < config_.flow_steps; ++i) expert_step(float(i) / float(config_.flow_steps), ws);
+    // Euler from tau = 0 (noise) to tau = 1 (data): A <- A + v(A, tau_i) / N, tau_i = i / N
+    for (int i = 0; i < config_.flow_steps; ++i) expert_step(i, ws);
     return a;
 }
 
-void Model::expert_step(float tau, Workspace& ws) const {
+void Model::precompute_time_conditioning() {
+    // time embedding t = SiLU(fc2(SiLU(fc1(sincos(tau))))), then each layer's adaLN row ada(t) and the final
+    // one: the same products the steps ran before, once per model instead of once per step and batch
+    const int d = config_.d_model, per_step = time_conditioning_width();
+    time_conditioning_.resize(size_t(config_.flow_steps) * per_step);
+    RowMat t_in(1, d), t_hidden(1, d), t(1, d);
+    for (int i = 0; i < config_.flow_steps; ++i) {
+        sincos_embedding(float(i) / float(config_.flow_steps), d, t_in.data());
+        linear(w_.time_fc1, t_in, t_hidden);
+        silu(t_hidden);
+        linear(w_.time_fc2, t_hidden, t);
+        silu(t);
+        float* row = time_conditioning_.data() + size_t(i) * per_step;
+        for (const ExpertLayer& E : w_.expert) linear(E.ada, t, MatMap(row, 1, E.ada.out)), row += E.ada.out;
+        linear(w_.final_ada, t, MatMap(row, 1, w_.final_ada.out));
+    }
+}
+
+int Model::time_conditioning_width() const {
+    int width = w_.final_ada.out;
+    for (const ExpertLayer& E : w_.expert) width += E.ada.out;
+    return width;
+}
+
+void Model::expert_step(int step, Workspace& ws) const {
     const int d = config_.d_model, H = config_.horizon, A = config_.action_dim, B = ws.act.size(), BH = B * H;
     const int M = config_.mlp_ratio * d;
     const bool cross = config_.coupling == Coupling::cross;
@@ -332,13 +360,8 @@ void Model::expert_step(float tau, Workspace& ws) const {
         if (weights) ws.probe->action_to_condition[l] += weights->leftCols(ws.cond_seg.length[0]) / float(config_.flow_steps);
     };
 
-    // time embedding, one row for the whole batch (every request is at the same tau): SiLU(t) feeds adaLN
-    MatMap t_in = ws.small_in.view(1, d), t_hidden = ws.small_out.view(1, d), t = ws.temb.view(1, d);
-    sincos_embedding(tau, d, t_in.data());
-    linear(w_.time_fc1, t_in, t_hidden);
-    silu(t_hidden);
-    linear(w_.time_fc2, t_hidden, t);
-    silu(t);
+    // this step's adaLN rows, one for the whole batch (every request is at the same tau), computed at load
+    const float* time_row = time_conditioning_.data() + size_t(step) * time_conditioning_width();
 
     // action tokens: a_tau W_in^T + b_in + E_act
     MatMap x = ws.x.view(BH, d), h = ws.h.view(BH, d), att = ws.att.view(BH, d), m = ws.mlp.view(BH, M);
@@ -357,9 +380,8 @@ void Model::expert_step(float tau, Workspace& ws) const {
 
     for (int l = 0; l < config_.n_layers; ++l) {
         const ExpertLayer& E = w_.expert[l];
-        MatMap mods = ws.mods.view(1, E.ada.out);
-        linear(E.ada, t, mods);
-        const float* mod = mods.data();  // [shift_1, scale_1, gate_1, shift_2, ...], each d wide
+        const float* mod = time_row;  // ada(t): [shift_1, scale_1, gate_1, shift_2, ...], each d wide
+        time_row += E.ada.out;
         const MatMap cond_kv = ws.cond_kv[l].view(ws.cond_seg.total, 2 * d);
         MatMap qkv = ws.qkv.view(BH, 3 * d);
         layer_norm({}, x, h);
@@ -399,10 +421,9 @@ void Model::expert_step(float tau, Workspace& ws) const {
     }
 
     // v = out(mod(LN(x), shift_f, scale_f)); A <- A + v / N
-    MatMap f = ws.mods.view(1, 2 * d), v = ws.velocity.view(BH, A);
-    linear(w_.final_ada, t, f);
+    MatMap v = ws.velocity.view(BH, A);
     layer_norm({}, x, h);
-    modulate(h, f.data(), f.data() + d);
+    modulate(h, time_row, time_row + d);
     linear(w_.action_out, h, v);
     a += v / float(config_.flow_steps);
 }

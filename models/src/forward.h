@@ -70,7 +70,7 @@ struct Workspace {
     Buffer goal_hat;                    // (B, S) normalised, when the config has a pose decoder
     // expert
     Segments act, joint_seg;
-    Buffer a, xa, ha, qkva, atta, mlpa, joint_kv, velocity, temb, mods;
+    Buffer a, xa, ha, qkva, atta, mlpa, joint_kv, velocity;
     // set only by the read-out, for a batch of one; serving leaves it null
     AttentionProbe* probe = nullptr;
     // set only by bench_engine's roofline; serving leaves it null and reads no clock
@@ -101,11 +101,18 @@ private:
     void latent_interface(Workspace& ws) const;
     void build_conditioning(std::span<const Prepared> batch, Workspace& ws) const;
     void pose_decoder(Workspace& ws) const;
-    void expert_step(float tau, Workspace& ws) const;
+    // one Euler step i of N (tau = i / N)
+    void expert_step(int step, Workspace& ws) const;
+    // every Linear's weight in bf16 (bf16_weights_)
+    void convert_to_bf16();
+    // fills time_conditioning_: per step, each expert layer's adaLN row, then the final adaLN row
+    void precompute_time_conditioning();
+    int time_conditioning_width() const;  // floats per step
 
     ModelConfig config_;
     Weights w_;
     std::vector<uint16_t> bf16_weights_;  // every Linear's weight in bf16, where the precision is bf16
+    std::vector<float> time_conditioning_;  // (N, time_conditioning_width()): depends on the step alone
 };
 
 }  // namespace lit

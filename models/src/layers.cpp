@@ -9,6 +9,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 
 namespace lit {
 
@@ -118,6 +119,92 @@ void sincos_embedding(float tau, int dim, float* out) {
     }
 }
 
+namespace {
+
+constexpr int query_block = 8;  // query rows computed together: each key and value row loaded serves all of them
+constexpr int lanes = 16;       // key counts padded to a multiple of one vector
+
+// 16 floats: one AVX-512 register (or two, four narrower ones); GCC/Clang vector extensions, so the kernel below
+// is vectorised as written instead of as the auto-vectoriser guesses
+typedef float vec16 __attribute__((vector_size(64)));
+inline vec16 load(const float* p) {
+    vec16 v;
+    std::memcpy(&v, p, sizeof v);
+    return v;
+}
+inline void store(float* p, vec16 v) { std::memcpy(p, &v, sizeof v); }
+
+using AlignedFloats = std::vector<float, Eigen::aligned_allocator<float>>;
+
+// one (request, head): out (nq, hd) = softmax(q k^T scale) v, every operand a row-strided view (its leading
+// dimension ld). The keys are copied once, transposed and scaled, so a block of query rows scores a vector of keys
+// at a time; the softmax exponentiates whole padded vectors. HV: hd / 16 where hd is a multiple of 16, so a
+// block's outputs stay in registers (0: any hd, scalar sums). weights, when given, accumulates p / n_heads.
+template <int HV>
+void attend_head(const float* q, int64_t ldq, const float* k, int64_t ldk, const float* v, int64_t ldv, float* out,
+                 int64_t ldo, int nq, int nk, int hd, float scale, float head_share, RowMat* weights,
+                 AlignedFloats& kt, AlignedFloats& p) {
+    if (nk == 0) {  // nothing to attend to: a zero output, as an empty weighted sum
+        for (int i = 0; i < nq; ++i) std::fill_n(out + int64_t(i) * ldo, hd, 0.0f);
+        return;
+    }
+    const int nkp = (nk + lanes - 1) / lanes * lanes;
+    kt.assign(size_t(hd) * nkp, 0.0f);  // (hd, nkp): kt[j][c] = k[c][j] scale, zero past nk
+    for (int c = 0; c < nk; ++c)
+        for (int j = 0; j < hd; ++j) kt[size_t(j) * nkp + c] = k[c * ldk + j] * scale;
+    p.resize(size_t(query_block) * nkp);
+    for (int i0 = 0; i0 < nq; i0 += query_block) {
+        const int rows = std::min(query_block, nq - i0);
+        const float* qr[query_block];  // past the last query, repeat it: the block's size stays fixed, those rows are dropped
+        for (int r = 0; r < query_block; ++r) qr[r] = q + int64_t(i0 + std::min(r, rows - 1)) * ldq;
+        // scores (query_block, nkp)
+        for (int c0 = 0; c0 < nkp; c0 += lanes) {
+            vec16 acc[query_block] = {};
+            for (int j = 0; j < hd; ++j) {
+                const vec16 kj = load(kt.data() + size_t(j) * nkp + c0);
+                for (int r = 0; r < query_block; ++r) acc[r] += qr[r][j] * kj;
+            }
+            for (int r = 0; r < query_block; ++r) store(p.data() + size_t(r) * nkp + c0, acc[r]);
+        }
+        // softmax of each row over its nk keys (the padding is exponentiated and never read)
+        float inv_sum[query_block];
+        for (int r = 0; r < query_block; ++r) {
+            Eigen::Map<Eigen::ArrayXf, Eigen::Aligned64> row(p.data() + size_t(r) * nkp, nkp);
+            row = (row - row.head(nk).maxCoeff()).exp();
+            inv_sum[r] = 1.0f / row.head(nk).sum();
+        }
+        // out rows = p v / sum
+        if constexpr (HV > 0) {
+            vec16 o[query_block][HV] = {};
+            for (int c = 0; c < nk; ++c) {
+                vec16 vc[HV];
+                for (int t = 0; t < HV; ++t) vc[t] = load(v + int64_t(c) * ldv + t * lanes);
+                for (int r = 0; r < query_block; ++r) {
+                    const float w = p[size_t(r) * nkp + c];
+                    for (int t = 0; t < HV; ++t) o[r][t] += w * vc[t];
+                }
+            }
+            for (int r = 0; r < rows; ++r)
+                for (int t = 0; t < HV; ++t) store(out + int64_t(i0 + r) * ldo + t * lanes, o[r][t] * inv_sum[r]);
+        } else {
+            for (int r = 0; r < rows; ++r) {
+                float* dst = out + int64_t(i0 + r) * ldo;
+                std::fill_n(dst, hd, 0.0f);
+                for (int c = 0; c < nk; ++c)
+                    for (int t = 0; t < hd; ++t) dst[t] += p[size_t(r) * nkp + c] * v[int64_t(c) * ldv + t];
+                for (int t = 0; t < hd; ++t) dst[t] *= inv_sum[r];
+            }
+        }
+        if (weights) {
+#pragma omp critical(lit_attention_weights)
+            for (int r = 0; r < rows; ++r)
+                for (int c = 0; c < nk; ++c) (*weights)(i0 + r, c) += p[size_t(r) * nkp + c] * inv_sum[r] * head_share;
+        }
+    }
+}
+
+}  // namespace
+
 void attention(const ConstMatRef& q, const Segments& q_seg, const ConstMatRef& k, const ConstMatRef& v,
                const Segments& kv_seg, int n_heads, MatRef out, RowMat* weights) {
     const int hd = int(q.cols()) / n_heads;
@@ -125,26 +212,21 @@ void attention(const ConstMatRef& q, const Segments& q_seg, const ConstMatRef& k
         if (q_seg.size() != 1) throw Error("attention weights are read for one request at a time");
         weights->setZero(q_seg.length[0], kv_seg.length[0]);
     }
-    const float scale = 1.0f / std::sqrt(float(hd));
+    const float scale = 1.0f / std::sqrt(float(hd)), head_share = 1.0f / float(n_heads);
+    const auto head = hd == 16 ? attend_head<1> : hd == 32 ? attend_head<2> : hd == 64 ? attend_head<4> : attend_head<0>;
     const int jobs = q_seg.size() * n_heads;
     // one job per (request, head); each job writes its own block of out, so jobs run in parallel.
 #pragma omp parallel
     {
-        RowMat scores;
+        std::vector<float, Eigen::aligned_allocator<float>> kt, p;
 #pragma omp for schedule(static)
         for (int job = 0; job < jobs; ++job) {
             const int b = job / n_heads, h = job % n_heads;
-            const auto qh = q.block(q_seg.offset[b], h * hd, q_seg.length[b], hd);
-            const auto kh = k.block(kv_seg.offset[b], h * hd, kv_seg.length[b], hd);
-            const auto vh = v.block(kv_seg.offset[b], h * hd, kv_seg.length[b], hd);
-            scores.resize(q_seg.length[b], kv_seg.length[b]);
-            scores.noalias() = (qh * kh.transpose()) * scale;  // (nq, hd) @ (hd, nk) -> (nq, nk)
-            softmax_rows(scores);
-            if (weights) {
-#pragma omp critical(lit_attention_weights)
-                *weights += scores / float(n_heads);
-            }
-            out.block(q_seg.offset[b], h * hd, q_seg.length[b], hd).noalias() = scores * vh;  // (nq, nk) @ (nk, hd)
+            const int64_t qo = q_seg.offset[b], ko = kv_seg.offset[b];
+            head(q.data() + qo * q.outerStride() + h * hd, q.outerStride(), k.data() + ko * k.outerStride() + h * hd,
+                 k.outerStride(), v.data() + ko * v.outerStride() + h * hd, v.outerStride(),
+                 out.data() + qo * out.outerStride() + h * hd, out.outerStride(), q_seg.length[b], kv_seg.length[b], hd,
+                 scale, head_share, weights, kt, p);
         }
     }
 }
