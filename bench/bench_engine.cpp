@@ -27,6 +27,7 @@
 
 #include <sys/resource.h>
 
+#include <chrono>
 #include <cmath>
 #include <ctime>
 #include <filesystem>
@@ -107,9 +108,11 @@ double thread_cpu_seconds() {
 const char* part_names[] = {"stem", "backbone", "interface", "expert", "attention"};
 
 // a whole request per part, state.range(0): precision (0 fp32, 1 bf16), range(1): batch. The engine's own forward
-// pass (forward.h) on the fixture's checkpoint, preprocessing timed beside it; the time is the whole request
-// (prepare + encode + sample), so fp32 and bf16 are measured in one process, side by side. Rates are per second
-// of this thread's CPU time (run it with OMP_NUM_THREADS=1): on a shared machine the wall clock counts others' turns.
+// pass (forward.h) on the fixture's checkpoint with the preprocessing of its observations; the time is the whole
+// request (prepare + encode + sample), so fp32 and bf16 are measured in one process, side by side. Rates are per
+// second of this thread's CPU time (run it with OMP_NUM_THREADS=1): on a shared machine the wall clock counts
+// others' turns. The parts' shares come from as many passes again with the part clocks on (PartTimes), scaled to
+// the untimed passes' CPU time, so the clocks cost the request nothing.
 void BM_Parts(benchmark::State& state) {
     auto& f = fixture();
     const auto precision = state.range(0) ? lit::Precision::bf16 : lit::Precision::fp32;
@@ -117,25 +120,27 @@ void BM_Parts(benchmark::State& state) {
     const int B = int(state.range(1));
     const lit::Model model(f.policy->config(), f.policy->checkpoint(), precision);
     lit::Workspace ws;
-    lit::PartTimes times;
-    ws.times = &times;
     std::vector<lit::Prepared> inputs(B);
-    double preprocess_s = 0;
-    for (auto _ : state) {
-        const double t0 = thread_cpu_seconds();
+    auto pass = [&] {
         for (int b = 0; b < B; ++b) inputs[b] = std::move(*f.policy->prepare(f.observations[b]).input);
-        preprocess_s += thread_cpu_seconds() - t0;
         model.encode(inputs, ws);
         benchmark::DoNotOptimize(model.sample(inputs, ws).data());
-    }
-    const double n = double(state.iterations());
+    };
+    const double cpu0 = thread_cpu_seconds();
+    for (auto _ : state) pass();
+    const double n = double(state.iterations()), cpu_s = (thread_cpu_seconds() - cpu0) / n;  // per batch
+    lit::PartTimes times;
+    ws.times = &times;
+    const auto t0 = std::chrono::steady_clock::now();
+    for (int i = 0; i < int(n); ++i) pass();
+    const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     const lit::PartFlops flops = model.flops_per_part(instruction_tokens);
     for (size_t p = 0; p < size_t(lit::Part::count); ++p) {
-        state.counters[std::string(part_names[p]) + "_ms"] = times.seconds[p] * 1e3 / n;  // per batch
-        state.counters[std::string(part_names[p]) + "_GFLOPs"] = flops.flops[p] * B * n / times.seconds[p] * 1e-9;
+        const double part_s = times.seconds[p] / wall_s * cpu_s;  // this part's share of the request's CPU time
+        state.counters[std::string(part_names[p]) + "_ms"] = part_s * 1e3;  // per batch
+        state.counters[std::string(part_names[p]) + "_GFLOPs"] = flops.flops[p] * B / part_s * 1e-9;
         state.counters[std::string(part_names[p]) + "_GFLOP_per_request"] = flops.flops[p] * 1e-9;
     }
-    state.counters["preprocess_ms"] = preprocess_s * 1e3 / n;
     state.counters["requests_per_s"] = benchmark::Counter(B, benchmark::Counter::kIsIterationInvariantRate);
     state.counters["GFLOPs"] = benchmark::Counter(flops.total() * B * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
     state.counters["GFLOP_per_request"] = flops.total() * 1e-9;

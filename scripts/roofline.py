@@ -68,7 +68,7 @@ def table(results):
                      f"fp32 {fp32_peak:.0f} GFLOP/s (`{fp32_at}`).")
         lines.append("")
         lines.append("| precision | batch | ms per request | GFLOP/s | of best bf16 product | "
-                     + " | ".join(PARTS) + " | preprocess, ms per request |")
+                     + " | ".join(PARTS) + " | other |")
         lines.append("|---|---|---|---|---|" + "---|" * len(PARTS) + "---|")
         for precision, label in ((0, "fp32"), (1, "bf16")):
             for B in BATCHES:
@@ -79,8 +79,9 @@ def table(results):
                 for p in PARTS:
                     share = 100 * b[p + "_ms"] / total_ms
                     cells.append(f"{b[p + '_GFLOPs']:.0f} ({share:.0f}%)")
+                other = 100 - sum(100 * b[p + "_ms"] / total_ms for p in PARTS)  # preprocessing, the pass's glue
                 lines.append(f"| {label} | {B} | {total_ms / B:.3f} | {rate:.0f} | {100 * rate / bf16_peak:.0f}% | "
-                             + " | ".join(cells) + f" | {b['preprocess_ms'] / B:.3f} |")
+                             + " | ".join(cells) + f" | {other:.0f}% |")
         lines.append("")
     return "\n".join(lines)
 
@@ -100,7 +101,7 @@ def main():
     results = [(name, run_bench(binary, env, args.repetitions)) for name, env in MODELS]
     body = (f"Measured {started} on {cpu}, {os.cpu_count()} cores (load average {load:.1f} at the start), "
             f"one engine thread, medians of {args.repetitions} interleaved repetitions; a part's cell is its "
-            "GFLOP/s (its share of the request's time).\n\n" + table(results))
+            "GFLOP/s (its share of the request's time); other: preprocessing and what lies between the parts.\n\n" + table(results))
     if not args.update:
         print(body)
         return

@@ -70,17 +70,21 @@ TEST(Layers, Bf16RoundsToNearestEven) {
 
 TEST(Layers, Bf16LinearIsTheProductOfRoundedOperands) {
     if (const std::string why = lit::bf16_unavailable(); !why.empty()) GTEST_SKIP() << why;
-    // the expert's few rows and the backbone's many; y is a block of a wider matrix (a row stride), as the
-    // engine's workspaces are
-    for (auto [n, in, out] : {std::tuple{3, 40, 24}, std::tuple{150, 128, 512}}) {
+    // the expert's few rows and the backbone's many, the conv stem's first layer (9 x 3 inputs: no multiple of the
+    // packed layout's blocks); y is a block of a wider matrix (a row stride), as the engine's workspaces are. The
+    // weight is packed once and serves every row count.
+    for (auto [n, in, out] : {std::tuple{3, 40, 24}, std::tuple{150, 128, 512}, std::tuple{1, 64, 576},
+                              std::tuple{8, 256, 64}, std::tuple{2048, 27, 16}}) {
         SCOPED_TRACE(std::to_string(n) + "x" + std::to_string(in) + "x" + std::to_string(out));
         RowMat x = random_matrix(n, in, 31), w = random_matrix(out, in, 32, 0.1f);
         std::vector<float> b = random_vector(out, 33);
         std::vector<uint16_t> xb(size_t(n) * in), wb(size_t(out) * in);
         lit::to_bf16(x.data(), xb.data(), xb.size());
         lit::to_bf16(w.data(), wb.data(), wb.size());
+        const lit::PackedBf16Ptr packed = lit::pack_bf16(w.data(), out, in);
+        EXPECT_GE(lit::packed_bytes(*packed), wb.size() * 2);
         RowMat wide = RowMat::Zero(n, out + 5);
-        lit::linear({w.data(), b.data(), out, in, wb.data()}, x, wide.leftCols(out));
+        lit::linear({w.data(), b.data(), out, in, packed.get()}, x, wide.leftCols(out));
         RowMat ref(n, out), fp32(n, out);
         for (int i = 0; i < n; ++i)
             for (int o = 0; o < out; ++o) {
@@ -107,7 +111,7 @@ TEST(Layers, Bf16ProductsFromManyThreadsAtOnceEqualTheirProductAlone) {
         int n, in, out;
         RowMat x, w;
         std::vector<float> b;
-        std::vector<uint16_t> wb;
+        lit::PackedBf16Ptr wb;
         RowMat alone;
     };
     std::vector<Case> cases;
@@ -115,9 +119,9 @@ TEST(Layers, Bf16ProductsFromManyThreadsAtOnceEqualTheirProductAlone) {
     for (size_t i = 0; i < shapes.size(); ++i) {
         const auto [n, in, out] = shapes[i];
         Case c{n, in, out, random_matrix(n, in, 40 + int(i)), random_matrix(out, in, 50 + int(i), 0.1f),
-               random_vector(out, 60 + int(i)), std::vector<uint16_t>(size_t(out) * in), RowMat(n, out)};
-        lit::to_bf16(c.w.data(), c.wb.data(), c.wb.size());
-        lit::linear({c.w.data(), c.b.data(), out, in, c.wb.data()}, c.x, c.alone);
+               random_vector(out, 60 + int(i)), nullptr, RowMat(n, out)};
+        c.wb = lit::pack_bf16(c.w.data(), out, in);
+        lit::linear({c.w.data(), c.b.data(), out, in, c.wb.get()}, c.x, c.alone);
         cases.push_back(std::move(c));
     }
     std::atomic<int> mismatches{0};
@@ -127,7 +131,7 @@ TEST(Layers, Bf16ProductsFromManyThreadsAtOnceEqualTheirProductAlone) {
             for (int rep = 0; rep < 300; ++rep) {
                 const Case& c = cases[size_t(t + rep) % cases.size()];
                 RowMat y(c.n, c.out);
-                lit::linear({c.w.data(), c.b.data(), c.out, c.in, c.wb.data()}, c.x, y);
+                lit::linear({c.w.data(), c.b.data(), c.out, c.in, c.wb.get()}, c.x, y);
                 if (y != c.alone) ++mismatches;
             }
         });

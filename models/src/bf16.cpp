@@ -50,20 +50,32 @@ struct Product {
     dnnl::matmul matmul;
 };
 
+// how B is laid out: dense row-major (k, n), the rows of an (n, k) matrix, or packed (pack_bf16)
+enum class Layout { rows, columns, packed };
+
+// the layout pack_bf16 gives a (k, n) weight: the one oneDNN's kernel picks for it, asked with a mid-sized product
+// (the blocking depends on k and n, not on the rows, so the packed weight serves every batch)
+dnnl::memory::desc packed_layout(int64_t k, int64_t n) {
+    const dnnl::memory::desc a({32, k}, dt::bf16, dims{k, 1}), c({32, n}, dt::f32, dims{n, 1});
+    const dnnl::memory::desc any({k, n}, dt::bf16, dnnl::memory::format_tag::any);
+    return dnnl::matmul::primitive_desc(dnnl::matmul::desc(a, any, c), cpu()).weights_desc();
+}
+
 // the shape and layouts a primitive is made for
-using ProductKey = std::tuple<int64_t, int64_t, int64_t, int64_t, bool, bool>;  // m, k, n, ldc, B's rows, bias
+using ProductKey = std::tuple<int64_t, int64_t, int64_t, int64_t, Layout, bool>;  // m, k, n, ldc, B, bias
 
 // one primitive per shape, made once: creating a primitive descriptor costs more than a small product. Its
 // scratchpad is the caller's (scratchpad_mode::user): the library's own is one buffer shared by every primitive,
 // so two threads running products at once would overwrite each other's partial results.
 class Products {
 public:
-    const Product& get(int64_t m, int64_t k, int64_t n, int64_t ldc, bool b_rows_are_columns, bool has_bias) {
+    const Product& get(int64_t m, int64_t k, int64_t n, int64_t ldc, Layout layout, bool has_bias) {
         std::lock_guard lock(mutex_);
-        auto& p = cache_[{m, k, n, ldc, b_rows_are_columns, has_bias}];
+        auto& p = cache_[{m, k, n, ldc, layout, has_bias}];
         if (!p) {
             const dnnl::memory::desc a({m, k}, dt::bf16, dims{k, 1});
-            const dnnl::memory::desc b({k, n}, dt::bf16, b_rows_are_columns ? dims{1, k} : dims{n, 1});
+            const dnnl::memory::desc b = layout == Layout::packed ? packed_layout(k, n)
+                                         : dnnl::memory::desc({k, n}, dt::bf16, layout == Layout::columns ? dims{1, k} : dims{n, 1});
             const dnnl::memory::desc bias = has_bias ? dnnl::memory::desc({1, n}, dt::f32, dims{n, 1}) : dnnl::memory::desc();
             const dnnl::memory::desc c({m, n}, dt::f32, dims{ldc, 1});
             dnnl::primitive_attr attr;
@@ -105,11 +117,12 @@ std::string bf16_unavailable() {
     return why;
 }
 
-void matmul_bf16(const uint16_t* a, const uint16_t* b, bool b_rows_are_columns, const float* bias, float* c,
-                 int64_t m, int64_t k, int64_t n, int64_t ldc) {
-    if (m == 0 || n == 0) return;
-    if (const std::string why = bf16_unavailable(); !why.empty()) throw Error("bf16 product: " + why);
-    const Product& p = products().get(m, k, n, ldc, b_rows_are_columns, bias != nullptr);
+namespace {
+
+using AlignedBytes = Eigen::aligned_allocator<uint8_t>;  // 64 bytes with AVX-512, as oneDNN's kernels prefer
+
+// C = A B [+ bias] with the product's primitive, on this thread's stream and scratchpad
+void run(const Product& p, const uint16_t* a, const void* b, const float* bias, float* c) {
     // this thread's scratchpad, reused, 64-byte aligned as oneDNN's kernels prefer
     thread_local std::vector<uint8_t> scratch;
     const size_t need = p.scratch.get_size() + 64;
@@ -118,13 +131,44 @@ void matmul_bf16(const uint16_t* a, const uint16_t* b, bool b_rows_are_columns, 
     size_t space = scratch.size();
     std::align(64, p.scratch.get_size(), aligned, space);
     thread_local dnnl::stream stream(cpu());
-    dnnl::memory am(p.a, cpu(), const_cast<uint16_t*>(a)), bm(p.b, cpu(), const_cast<uint16_t*>(b));
+    dnnl::memory am(p.a, cpu(), const_cast<uint16_t*>(a)), bm(p.b, cpu(), const_cast<void*>(b));
     dnnl::memory cm(p.c, cpu(), c), sm(p.scratch, cpu(), aligned);
     std::unordered_map<int, dnnl::memory> args = {
         {DNNL_ARG_SRC, am}, {DNNL_ARG_WEIGHTS, bm}, {DNNL_ARG_DST, cm}, {DNNL_ARG_SCRATCHPAD, sm}};
     if (bias) args.emplace(DNNL_ARG_BIAS, dnnl::memory(p.bias, cpu(), const_cast<float*>(bias)));
     p.matmul.execute(stream, args);
     stream.wait();
+}
+
+}  // namespace
+
+struct PackedBf16 {
+    int64_t k, n;
+    std::vector<uint8_t, AlignedBytes> bytes;  // packed_layout(k, n)
+};
+
+void PackedBf16Deleter::operator()(PackedBf16* p) const { delete p; }
+
+size_t packed_bytes(const PackedBf16& w) { return w.bytes.size(); }
+
+PackedBf16Ptr pack_bf16(const float* weight, int out, int in) {
+    if (const std::string why = bf16_unavailable(); !why.empty()) throw Error("bf16 weights: " + why);
+    std::vector<uint16_t> plain(size_t(out) * in);  // W (out, in) = (k, n) with its rows as columns
+    to_bf16(weight, plain.data(), plain.size());
+    const dnnl::memory::desc from({in, out}, dt::bf16, dims{1, in}), to = packed_layout(in, out);
+    PackedBf16Ptr w(new PackedBf16{in, out, std::vector<uint8_t, AlignedBytes>(to.get_size())});
+    dnnl::memory src(from, cpu(), plain.data()), dst(to, cpu(), w->bytes.data());
+    dnnl::stream stream(cpu());
+    dnnl::reorder(src, dst).execute(stream, src, dst);
+    stream.wait();
+    return w;
+}
+
+void matmul_bf16(const uint16_t* a, const uint16_t* b, bool b_rows_are_columns, const float* bias, float* c,
+                 int64_t m, int64_t k, int64_t n, int64_t ldc) {
+    if (m == 0 || n == 0) return;
+    if (const std::string why = bf16_unavailable(); !why.empty()) throw Error("bf16 product: " + why);
+    run(products().get(m, k, n, ldc, b_rows_are_columns ? Layout::columns : Layout::rows, bias != nullptr), a, b, bias, c);
 }
 
 void linear_bf16(const Linear& l, const ConstMatRef& x, MatRef y) {
@@ -134,10 +178,16 @@ void linear_bf16(const Linear& l, const ConstMatRef& x, MatRef y) {
     thread_local std::vector<uint16_t> xb;
     if (xb.size() < size_t(n * l.in)) xb.resize(size_t(n * l.in));
     for (int64_t r = 0; r < n; ++r) to_bf16(x.row(r).data(), xb.data() + r * l.in, size_t(l.in));
-    matmul_bf16(xb.data(), l.weight_bf16, true, l.bias, y.data(), n, l.in, l.out, y.outerStride());
+    const Product& p = products().get(n, l.in, l.out, y.outerStride(), Layout::packed, l.bias != nullptr);
+    run(p, xb.data(), l.bf16->bytes.data(), l.bias, y.data());
 }
 
 #else
+
+struct PackedBf16 {};
+void PackedBf16Deleter::operator()(PackedBf16* p) const { delete p; }
+size_t packed_bytes(const PackedBf16&) { return 0; }
+PackedBf16Ptr pack_bf16(const float*, int, int) { throw Error("bf16 weights: " + bf16_unavailable()); }
 
 std::string bf16_unavailable() { return "this build has no oneDNN (install libdnnl-dev and rebuild)"; }
 

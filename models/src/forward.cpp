@@ -5,7 +5,6 @@
 #include "bf16.h"
 #include "lit/error.h"
 
-#include <ctime>
 #include <utility>
 
 namespace lit {
@@ -74,10 +73,8 @@ double PartFlops::total() const {
 }
 
 Part PartTimes::enter(Part p) {
-    timespec ts{};
-    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
-    const double now = double(ts.tv_sec) + 1e-9 * double(ts.tv_nsec);
-    if (current_ != Part::count) seconds[size_t(current_)] += now - since_;
+    const auto now = std::chrono::steady_clock::now();
+    if (current_ != Part::count) seconds[size_t(current_)] += std::chrono::duration<double>(now - since_).count();
     since_ = now;
     return std::exchange(current_, p);
 }
@@ -90,15 +87,9 @@ Model::Model(const ModelConfig& config, const Checkpoint& checkpoint, Precision 
 
 void Model::convert_to_bf16() {
     if (const std::string why = bf16_unavailable(); !why.empty()) throw Error("precision bf16: " + why);
-    // one allocation for all of them, then each Linear points at its part
-    size_t total = 0;
-    for_each_linear(w_, [&](Linear& l) { total += size_t(l.out) * l.in; });
-    bf16_weights_.resize(total);
-    size_t at = 0;
     for_each_linear(w_, [&](Linear& l) {
-        to_bf16(l.weight, bf16_weights_.data() + at, size_t(l.out) * l.in);
-        l.weight_bf16 = bf16_weights_.data() + at;
-        at += size_t(l.out) * l.in;
+        bf16_weights_.push_back(pack_bf16(l.weight, l.out, l.in));
+        l.bf16 = bf16_weights_.back().get();
     });
 }
 

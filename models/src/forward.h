@@ -1,10 +1,12 @@
 // forward.h - the batched LIT forward pass: encode (once per request) and sample (N expert steps).
 #pragma once
 
+#include "bf16.h"
 #include "layers.h"
 #include "weights.h"
 
 #include <array>
+#include <chrono>
 #include <span>
 #include <vector>
 
@@ -38,9 +40,10 @@ struct PartFlops {
     double total() const;
 };
 
-// where a pass spends its time, per part, none counted twice: entering a part pauses the one it is inside. The
-// calling thread's CPU time: the roofline runs one engine thread, and on a shared machine the wall clock would also
-// count the other processes' turns.
+// where a pass spends its time, per part, none counted twice: entering a part pauses the one it is inside. Wall
+// time from the cheap clock (a thread's CPU clock is a system call, which cost the conv64 model 15% at batch 1):
+// on a shared machine other processes' turns land in the parts in proportion to their time, so the roofline
+// reads shares from it and scales them to the request's CPU time.
 class PartTimes {
 public:
     std::array<double, size_t(Part::count)> seconds{};
@@ -49,7 +52,7 @@ public:
 
 private:
     Part current_ = Part::count;
-    double since_ = 0;  // seconds of CPU time
+    std::chrono::steady_clock::time_point since_;
 };
 
 // scratch and results of one batch; reused across batches so steady-state serving does not allocate.
@@ -103,7 +106,7 @@ private:
     void pose_decoder(Workspace& ws) const;
     // one Euler step i of N (tau = i / N)
     void expert_step(int step, Workspace& ws) const;
-    // every Linear's weight in bf16 (bf16_weights_)
+    // every Linear's weight packed in bf16 (bf16_weights_)
     void convert_to_bf16();
     // fills time_conditioning_: per step, each expert layer's adaLN row, then the final adaLN row
     void precompute_time_conditioning();
@@ -111,7 +114,7 @@ private:
 
     ModelConfig config_;
     Weights w_;
-    std::vector<uint16_t> bf16_weights_;  // every Linear's weight in bf16, where the precision is bf16
+    std::vector<PackedBf16Ptr> bf16_weights_;  // every Linear's weight packed in bf16, where the precision is bf16
     std::vector<float> time_conditioning_;  // (N, time_conditioning_width()): depends on the step alone
 };
 

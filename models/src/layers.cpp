@@ -17,7 +17,7 @@ namespace lit {
 constexpr Eigen::Index parallel_rows = 64;
 
 void linear(const Linear& l, const ConstMatRef& x, MatRef y) {
-    if (l.weight_bf16) return linear_bf16(l, x, y);
+    if (l.bf16) return linear_bf16(l, x, y);
     // bias first, then accumulate: Eigen's "+=" product skips the zero fill that "=" does
     y.rowwise() = Eigen::Map<const RowVec>(l.bias, l.out);
     y.noalias() += x * ConstMatMap(l.weight, l.out, l.in).transpose();

@@ -15,12 +15,14 @@ using ConstMatRef = Eigen::Ref<const RowMat>;
 using MatMap = Eigen::Map<RowMat>;
 using ConstMatMap = Eigen::Map<const RowMat>;
 
+struct PackedBf16;  // a weight in bf16, in the layout oneDNN's product reads (bf16.h)
+
 // weights point into the memory-mapped checkpoint.
 struct Linear {
     const float* weight = nullptr;  // (out, in)
     const float* bias = nullptr;    // (out)
     int out = 0, in = 0;
-    const uint16_t* weight_bf16 = nullptr;  // (out, in) in bf16 where the model runs in bf16 (bf16.h); else null
+    const PackedBf16* bf16 = nullptr;  // the weight packed in bf16 where the model runs in bf16 (bf16.h); else null
 };
 struct Norm {
     const float* weight = nullptr;  // (dim)
