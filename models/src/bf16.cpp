@@ -12,7 +12,6 @@
 #include <memory>
 #include <mutex>
 #include <tuple>
-#include <unordered_map>
 
 namespace lit {
 
@@ -121,30 +120,51 @@ namespace {
 
 using AlignedBytes = Eigen::aligned_allocator<uint8_t>;  // 64 bytes with AVX-512, as oneDNN's kernels prefer
 
-// C = A B [+ bias] with the product's primitive, on this thread's stream and scratchpad
-void run(const Product& p, const uint16_t* a, const void* b, const float* bias, float* c) {
+// a product's primitive and this thread's memory objects for its operands: a call only points them at its data
+// (constructing them and an argument map on every call cost a small model a tenth of its time at batch 1)
+struct Bound {
+    const Product* product;
+    dnnl::memory a, b, c, bias, scratch;
+};
+
+Bound& bound(int64_t m, int64_t k, int64_t n, int64_t ldc, Layout layout, bool has_bias) {
+    thread_local std::map<ProductKey, Bound> cache;
+    const ProductKey key{m, k, n, ldc, layout, has_bias};
+    auto it = cache.find(key);
+    if (it == cache.end()) {
+        const Product& p = products().get(m, k, n, ldc, layout, has_bias);
+        auto unbound = [](const dnnl::memory::desc& d) { return dnnl::memory(d, cpu(), DNNL_MEMORY_NONE); };
+        it = cache.emplace(key, Bound{&p, unbound(p.a), unbound(p.b), unbound(p.c), unbound(p.bias), unbound(p.scratch)}).first;
+    }
+    return it->second;
+}
+
+// C = A B [+ bias] with the bound primitive, on this thread's stream and scratchpad; B is the bound b pointed at
+// b_data, or (packed weights) a memory object of its own
+void run(Bound& p, const uint16_t* a, const dnnl::memory& b, const float* bias, float* c) {
     // this thread's scratchpad, reused, 64-byte aligned as oneDNN's kernels prefer
     thread_local std::vector<uint8_t> scratch;
-    const size_t need = p.scratch.get_size() + 64;
+    const size_t size = p.product->scratch.get_size(), need = size + 64;
     if (scratch.size() < need) scratch.resize(need);
     void* aligned = scratch.data();
     size_t space = scratch.size();
-    std::align(64, p.scratch.get_size(), aligned, space);
+    std::align(64, size, aligned, space);
     thread_local dnnl::stream stream(cpu());
-    dnnl::memory am(p.a, cpu(), const_cast<uint16_t*>(a)), bm(p.b, cpu(), const_cast<void*>(b));
-    dnnl::memory cm(p.c, cpu(), c), sm(p.scratch, cpu(), aligned);
-    std::unordered_map<int, dnnl::memory> args = {
-        {DNNL_ARG_SRC, am}, {DNNL_ARG_WEIGHTS, bm}, {DNNL_ARG_DST, cm}, {DNNL_ARG_SCRATCHPAD, sm}};
-    if (bias) args.emplace(DNNL_ARG_BIAS, dnnl::memory(p.bias, cpu(), const_cast<float*>(bias)));
-    p.matmul.execute(stream, args);
-    stream.wait();
+    p.a.set_data_handle(const_cast<uint16_t*>(a));
+    p.c.set_data_handle(c);
+    p.scratch.set_data_handle(aligned);
+    dnnl_exec_arg_t args[5] = {{DNNL_ARG_SRC, p.a.get()}, {DNNL_ARG_WEIGHTS, b.get()}, {DNNL_ARG_DST, p.c.get()},
+                               {DNNL_ARG_SCRATCHPAD, p.scratch.get()}, {DNNL_ARG_BIAS, p.bias.get()}};
+    if (bias) p.bias.set_data_handle(const_cast<float*>(bias));
+    if (dnnl_primitive_execute(p.product->matmul.get(), stream.get(), bias ? 5 : 4, args) != dnnl_success)
+        throw Error("bf16 product: oneDNN failed to run a product");
 }
 
 }  // namespace
 
 struct PackedBf16 {
-    int64_t k, n;
     std::vector<uint8_t, AlignedBytes> bytes;  // packed_layout(k, n)
+    dnnl::memory memory;                       // over bytes; only read, by any thread
 };
 
 void PackedBf16Deleter::operator()(PackedBf16* p) const { delete p; }
@@ -156,10 +176,11 @@ PackedBf16Ptr pack_bf16(const float* weight, int out, int in) {
     std::vector<uint16_t> plain(size_t(out) * in);  // W (out, in) = (k, n) with its rows as columns
     to_bf16(weight, plain.data(), plain.size());
     const dnnl::memory::desc from({in, out}, dt::bf16, dims{1, in}), to = packed_layout(in, out);
-    PackedBf16Ptr w(new PackedBf16{in, out, std::vector<uint8_t, AlignedBytes>(to.get_size())});
-    dnnl::memory src(from, cpu(), plain.data()), dst(to, cpu(), w->bytes.data());
+    PackedBf16Ptr w(new PackedBf16{std::vector<uint8_t, AlignedBytes>(to.get_size()), {}});
+    w->memory = dnnl::memory(to, cpu(), w->bytes.data());
+    dnnl::memory src(from, cpu(), plain.data());
     dnnl::stream stream(cpu());
-    dnnl::reorder(src, dst).execute(stream, src, dst);
+    dnnl::reorder(src, w->memory).execute(stream, src, w->memory);
     stream.wait();
     return w;
 }
@@ -168,7 +189,9 @@ void matmul_bf16(const uint16_t* a, const uint16_t* b, bool b_rows_are_columns, 
                  int64_t m, int64_t k, int64_t n, int64_t ldc) {
     if (m == 0 || n == 0) return;
     if (const std::string why = bf16_unavailable(); !why.empty()) throw Error("bf16 product: " + why);
-    run(products().get(m, k, n, ldc, b_rows_are_columns ? Layout::columns : Layout::rows, bias != nullptr), a, b, bias, c);
+    Bound& p = bound(m, k, n, ldc, b_rows_are_columns ? Layout::columns : Layout::rows, bias != nullptr);
+    p.b.set_data_handle(const_cast<uint16_t*>(b));
+    run(p, a, p.b, bias, c);
 }
 
 void linear_bf16(const Linear& l, const ConstMatRef& x, MatRef y) {
@@ -178,8 +201,8 @@ void linear_bf16(const Linear& l, const ConstMatRef& x, MatRef y) {
     thread_local std::vector<uint16_t> xb;
     if (xb.size() < size_t(n * l.in)) xb.resize(size_t(n * l.in));
     for (int64_t r = 0; r < n; ++r) to_bf16(x.row(r).data(), xb.data() + r * l.in, size_t(l.in));
-    const Product& p = products().get(n, l.in, l.out, y.outerStride(), Layout::packed, l.bias != nullptr);
-    run(p, xb.data(), l.bf16->bytes.data(), l.bias, y.data());
+    run(bound(n, l.in, l.out, y.outerStride(), Layout::packed, l.bias != nullptr), xb.data(), l.bf16->memory, l.bias,
+        y.data());
 }
 
 #else
