@@ -2,8 +2,9 @@
 """Paired comparison of two evaluations of the same episodes (lit-sim eval PREFIX.jsonl records).
 
   scripts/compare_evals.py A.jsonl B.jsonl
+  scripts/compare_evals.py A1.jsonl,A2.jsonl B1.jsonl,B2.jsonl     # several runs pooled per side, in pairs
 
-Episodes are matched on (id, seed); the two runs must share their episode list (the jobs hash in the
+Episodes are matched on (id, seed); each pair of runs must share its episode list (the jobs hash in the
 settings line). Prints successes per suite for both, the discordant pairs (episodes only A or only B
 completes) and the exact two-sided McNemar p-value (binomial test on the discordant pairs).
 """
@@ -42,10 +43,18 @@ def mcnemar_exact(b, c):
 def main():
     if len(sys.argv) != 3:
         sys.exit(__doc__)
-    (sa, a), (sb, b) = load(sys.argv[1]), load(sys.argv[2])
-    if sa.get("jobs_hash") != sb.get("jobs_hash") or a.keys() != b.keys():
-        sys.exit("compare_evals: the two runs do not hold the same episodes (jobs hash %s vs %s)"
-                 % (sa.get("jobs_hash"), sb.get("jobs_hash")))
+    paths_a, paths_b = sys.argv[1].split(","), sys.argv[2].split(",")
+    if len(paths_a) != len(paths_b):
+        sys.exit("compare_evals: %d runs against %d" % (len(paths_a), len(paths_b)))
+    a, b = {}, {}
+    for path_a, path_b in zip(paths_a, paths_b):
+        (sa, ea), (sb, eb) = load(path_a), load(path_b)
+        if sa.get("jobs_hash") != sb.get("jobs_hash") or ea.keys() != eb.keys():
+            sys.exit("compare_evals: %s and %s do not hold the same episodes (jobs hash %s vs %s)"
+                     % (path_a, path_b, sa.get("jobs_hash"), sb.get("jobs_hash")))
+        if a.keys() & ea.keys():
+            sys.exit("compare_evals: %s repeats episodes of an earlier run" % path_a)
+        a.update(ea), b.update(eb)
     suites = sorted({r["suite"] for r in a.values()})
     print("%-8s %22s %22s" % ("suite", "A", "B"))
     for suite in suites + ["all"]:
