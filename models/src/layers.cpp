@@ -1,4 +1,5 @@
-// layers.cpp - numeric kernels. The large products go to Eigen's GEMM; the rest are plain row loops.
+// layers.cpp - numeric kernels. The large products go to Eigen's GEMM (oneDNN in bf16), attention to its own kernel; the
+// rest are plain row loops.
 #include "layers.h"
 
 #include "bf16.h"
@@ -169,7 +170,7 @@ void attend_head(const float* q, int64_t ldq, const float* k, int64_t ldk, const
         // softmax of each row over its nk keys (the padding is exponentiated and never read)
         float inv_sum[query_block];
         for (int r = 0; r < query_block; ++r) {
-            Eigen::Map<Eigen::ArrayXf, Eigen::Aligned64> row(p.data() + size_t(r) * nkp, nkp);
+            Eigen::Map<Eigen::ArrayXf, Eigen::AlignedMax> row(p.data() + size_t(r) * nkp, nkp);
             row = (row - row.head(nk).maxCoeff()).exp();
             inv_sum[r] = 1.0f / row.head(nk).sum();
         }
