@@ -12,6 +12,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include <chrono>
 #include <filesystem>
 #include <random>
 #include <thread>
@@ -243,6 +244,45 @@ TEST_F(PolicyTest, PreparedOnOtherThreadsEqualsInferAndNeedsNoBytes) {
     EXPECT_NE(got[4].error.find("another policy"), std::string::npos) << got[4].error;
     // consumed: the same prepared inputs do not run twice
     for (const auto& p : prepared) EXPECT_FALSE(p.ok());
+}
+
+// the roofline's accounting (bench_engine BM_Parts): the part clocks cover a pass once, attention apart from the
+// part it runs in, and turning them on does not change the chunks; the per-part FLOPs add up to the request's.
+TEST_F(PolicyTest, PartTimesCoverThePassOnceAndChangeNothing) {
+    lit::ModelConfig c = tiny_config();
+    c.vocab_size = int(vocab.size());
+    const std::string p = (dir_ / "parts.safetensors").string();
+    lit::write_random_checkpoint(p, c, vocab, 5);
+    const auto ck = lit::Checkpoint::open(p);
+    const lit::Model model(c, ck);
+    std::vector<lit::Prepared> batch(3);
+    for (int b = 0; b < 3; ++b) {
+        batch[b].tokens.assign(4, 1);
+        batch[b].state.assign(8, 0.1f * b);
+        batch[b].patches = lit::RowMat::Random(c.visual_tokens(), c.patch_dim());
+        batch[b].noise = lit::RowMat::Random(c.horizon, c.action_dim);
+    }
+    lit::Workspace plain, timed;
+    lit::PartTimes times;
+    timed.times = &times;
+    model.encode(batch, plain);
+    const lit::RowMat want = model.sample(batch, plain);
+    const auto t0 = std::chrono::steady_clock::now();
+    for (int i = 0; i < 20; ++i) {
+        model.encode(batch, timed);
+        EXPECT_EQ(lit::RowMat(model.sample(batch, timed)), want);
+    }
+    const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    double sum = 0;
+    for (size_t part = 0; part < size_t(lit::Part::count); ++part) {
+        EXPECT_GT(times.seconds[part], 0.0) << "part " << part;
+        sum += times.seconds[part];
+    }
+    EXPECT_LE(sum, wall);        // nothing counted twice
+    EXPECT_GE(sum, 0.5 * wall);  // and the pass is covered: only the calls between the parts are outside
+    const lit::PartFlops flops = model.flops_per_part(4);
+    EXPECT_DOUBLE_EQ(flops.total(), model.flops_per_request(4));
+    for (double f : flops.flops) EXPECT_GT(f, 0.0);
 }
 
 // the rows of C_l for each variant, and what they are made of.
