@@ -15,8 +15,10 @@ models:
   storage: copy               # copy: read each checkpoint into private memory, safe against files overwritten in
                               # place; map: memory-map (page cache shared by replicas; then only ever mv files in)
   checkpoints: {}             # more models outside the repository, name: path
-  precision: fp32             # the engine's products for every model: fp32, or bf16 operands with fp32 accumulation
-                              # (oneDNN, AVX512_BF16; docs/performance.md); a CPU or build without it refuses bf16
+  precision: auto             # the engine's products for every model: fp32, bf16 operands with fp32 accumulation
+                              # (oneDNN, AVX512_BF16; docs/performance.md; a CPU or build without it refuses bf16),
+                              # or auto: bf16 where the CPU runs it, else fp32 (the shipped policy keeps its
+                              # success in bf16: docs/results.md, "The present default in bf16")
   precisions: {}              # per model name, overriding precision, e.g. {small: bf16}
 batching:                     # Triton's dynamic batcher semantics
   max_batch_size: 16

@@ -97,11 +97,15 @@ ServerOptions load_server_options(const std::string& path, const std::vector<std
             if (storage != "copy" && storage != "map") throw Error(where + ": models.storage must be copy or map");
             o.checkpoint_storage = storage == "map" ? CheckpointStorage::mapped : CheckpointStorage::copied;
             for (const auto& kv : m["checkpoints"]) o.models.emplace_back(kv.first.as<std::string>(), kv.second.as<std::string>());
+            // auto: bf16 where this build and CPU run its products (the shipped policy keeps its success in bf16,
+            // docs/results.md), else fp32, so the shipped config serves on any CPU
             const auto precision = [&](const std::string& key, const std::string& text) {
+                if (text == "auto")
+                    return precision_unavailable(Precision::bf16).empty() ? Precision::bf16 : Precision::fp32;
                 try {
                     return parse_precision(text);
                 } catch (const Error&) {
-                    throw Error(where + ": " + key + " must be fp32 or bf16, not '" + text + "'");
+                    throw Error(where + ": " + key + " must be fp32, bf16 or auto, not '" + text + "'");
                 }
             };
             if (m["precision"]) o.precisions.all = precision("models.precision", m["precision"].as<std::string>());

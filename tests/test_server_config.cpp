@@ -239,6 +239,16 @@ TEST(Quoted, EscapesReplacesInvalidUtf8AndCutsLongStrings) {
         EXPECT_NO_THROW((void)nlohmann::json(lit::quote(s)).dump()) << lit::quote(s);  // strict: throws on bad UTF-8
 }
 
+// auto (the shipped config's): bf16 where this build and CPU run it, else fp32, resolved when the config is read
+TEST_F(ServerConfig, AutoPrecisionIsBf16WhereTheCpuRunsIt) {
+    const auto o = load_server_options(write("models: {precision: auto, precisions: {big: fp32, other: auto}}\n"));
+    const auto want = lit::precision_unavailable(lit::Precision::bf16).empty() ? lit::Precision::bf16 : lit::Precision::fp32;
+    EXPECT_EQ(o.precisions.all, want);
+    EXPECT_EQ(o.precisions.of("other"), want);
+    EXPECT_EQ(o.precisions.of("big"), lit::Precision::fp32);
+    EXPECT_EQ(load_server_options("configs/server.yaml").precisions.all, want);  // the shipped one
+}
+
 TEST_F(ServerConfig, AbsentKeysKeepTheBuiltInDefaults) {
     const auto o = load_server_options(write("server_id: x\n"));
     const lit::server::ServerOptions d;
@@ -298,9 +308,9 @@ TEST_F(ServerConfig, UnknownKeysAndBadValuesAreNamed) {
     EXPECT_NE(error_of("models: {repo: x}\n").find("models: unknown key 'repo'"), std::string::npos);
     EXPECT_NE(error_of("batching: {max_batch: 4}\n").find("batching: unknown key 'max_batch'"), std::string::npos);
     EXPECT_NE(error_of("models: {storage: mmap}\n").find("models.storage must be copy or map"), std::string::npos);
-    EXPECT_NE(error_of("models: {precision: fp16}\n").find("models.precision must be fp32 or bf16, not 'fp16'"),
+    EXPECT_NE(error_of("models: {precision: fp16}\n").find("models.precision must be fp32, bf16 or auto, not 'fp16'"),
               std::string::npos);
-    EXPECT_NE(error_of("models: {precisions: {small: int8}}\n").find("models.precisions.small must be fp32 or bf16"),
+    EXPECT_NE(error_of("models: {precisions: {small: int8}}\n").find("models.precisions.small must be fp32, bf16 or auto"),
               std::string::npos);
     EXPECT_NE(error_of("dds: {vendor: opendds}\n").find("opendds"), std::string::npos);
     EXPECT_NE(error_of("batching: {max_batch_size: 0}\n").find("max_batch_size must be at least 1"), std::string::npos);
