@@ -70,17 +70,21 @@ TEST(Layers, Bf16RoundsToNearestEven) {
 
 TEST(Layers, Bf16LinearIsTheProductOfRoundedOperands) {
     if (const std::string why = lit::bf16_unavailable(); !why.empty()) GTEST_SKIP() << why;
-    // the expert's few rows and the backbone's many; y is a block of a wider matrix (a row stride), as the
-    // engine's workspaces are
-    for (auto [n, in, out] : {std::tuple{3, 40, 24}, std::tuple{150, 128, 512}}) {
+    // the expert's few rows and the backbone's many, the conv stem's first layer (9 x 3 inputs: no multiple of the
+    // packed layout's blocks); y is a block of a wider matrix (a row stride), as the engine's workspaces are. The
+    // weight is packed once and serves every row count.
+    for (auto [n, in, out] : {std::tuple{3, 40, 24}, std::tuple{150, 128, 512}, std::tuple{1, 64, 576},
+                              std::tuple{8, 256, 64}, std::tuple{2048, 27, 16}}) {
         SCOPED_TRACE(std::to_string(n) + "x" + std::to_string(in) + "x" + std::to_string(out));
         RowMat x = random_matrix(n, in, 31), w = random_matrix(out, in, 32, 0.1f);
         std::vector<float> b = random_vector(out, 33);
         std::vector<uint16_t> xb(size_t(n) * in), wb(size_t(out) * in);
         lit::to_bf16(x.data(), xb.data(), xb.size());
         lit::to_bf16(w.data(), wb.data(), wb.size());
+        const lit::PackedBf16Ptr packed = lit::pack_bf16(w.data(), out, in);
+        EXPECT_GE(lit::packed_bytes(*packed), wb.size() * 2);
         RowMat wide = RowMat::Zero(n, out + 5);
-        lit::linear({w.data(), b.data(), out, in, wb.data()}, x, wide.leftCols(out));
+        lit::linear({w.data(), b.data(), out, in, packed.get()}, x, wide.leftCols(out));
         RowMat ref(n, out), fp32(n, out);
         for (int i = 0; i < n; ++i)
             for (int o = 0; o < out; ++o) {
@@ -107,7 +111,7 @@ TEST(Layers, Bf16ProductsFromManyThreadsAtOnceEqualTheirProductAlone) {
         int n, in, out;
         RowMat x, w;
         std::vector<float> b;
-        std::vector<uint16_t> wb;
+        lit::PackedBf16Ptr wb;
         RowMat alone;
     };
     std::vector<Case> cases;
@@ -115,9 +119,9 @@ TEST(Layers, Bf16ProductsFromManyThreadsAtOnceEqualTheirProductAlone) {
     for (size_t i = 0; i < shapes.size(); ++i) {
         const auto [n, in, out] = shapes[i];
         Case c{n, in, out, random_matrix(n, in, 40 + int(i)), random_matrix(out, in, 50 + int(i), 0.1f),
-               random_vector(out, 60 + int(i)), std::vector<uint16_t>(size_t(out) * in), RowMat(n, out)};
-        lit::to_bf16(c.w.data(), c.wb.data(), c.wb.size());
-        lit::linear({c.w.data(), c.b.data(), out, in, c.wb.data()}, c.x, c.alone);
+               random_vector(out, 60 + int(i)), nullptr, RowMat(n, out)};
+        c.wb = lit::pack_bf16(c.w.data(), out, in);
+        lit::linear({c.w.data(), c.b.data(), out, in, c.wb.get()}, c.x, c.alone);
         cases.push_back(std::move(c));
     }
     std::atomic<int> mismatches{0};
@@ -127,7 +131,7 @@ TEST(Layers, Bf16ProductsFromManyThreadsAtOnceEqualTheirProductAlone) {
             for (int rep = 0; rep < 300; ++rep) {
                 const Case& c = cases[size_t(t + rep) % cases.size()];
                 RowMat y(c.n, c.out);
-                lit::linear({c.w.data(), c.b.data(), c.out, c.in, c.wb.data()}, c.x, y);
+                lit::linear({c.w.data(), c.b.data(), c.out, c.in, c.wb.get()}, c.x, y);
                 if (y != c.alone) ++mismatches;
             }
         });
@@ -237,14 +241,11 @@ TEST(Layers, SincosEmbeddingMatchesOpenpiFormula) {
 }
 
 // multi-head attention per request against a triple loop, with requests of different lengths in one batch.
-TEST(Layers, AttentionPerRequestMatchesLoops) {
-    const int d = 12, heads = 3, hd = d / heads;
-    lit::Segments qs, ks;
-    qs.add(2), qs.add(5), qs.add(1);
-    ks.add(4), ks.add(1), ks.add(6);
-    RowMat q = random_matrix(qs.total, d, 14), k = random_matrix(ks.total, d, 15), v = random_matrix(ks.total, d, 16);
-    RowMat out(qs.total, d), ref(qs.total, d);
-    lit::attention(q, qs, k, v, ks, heads, out);
+// softmax(q k^T / sqrt(hd)) v per request and head, in double
+RowMat reference_attention(const RowMat& q, const lit::Segments& qs, const RowMat& k, const RowMat& v,
+                           const lit::Segments& ks, int heads) {
+    const int hd = int(q.cols()) / heads;
+    RowMat ref(qs.total, q.cols());
     for (int b = 0; b < qs.size(); ++b)
         for (int h = 0; h < heads; ++h)
             for (int i = 0; i < qs.length[b]; ++i) {
@@ -260,10 +261,35 @@ TEST(Layers, AttentionPerRequestMatchesLoops) {
                 for (int c = 0; c < hd; ++c) {
                     double acc = 0;
                     for (int j = 0; j < ks.length[b]; ++j) acc += w[j] / z * v(ks.offset[b] + j, h * hd + c);
-                    ref(qs.offset[b] + i, h * hd + c) = float(acc);
+                    ref(qs.offset[b] + i, h * hd + c) = ks.length[b] ? float(acc) : 0.0f;
                 }
             }
-    expect_near(out, ref, 1e-5f);
+    return ref;
+}
+
+// tiny heads, and the engine's own shapes: heads of 16 and 32 columns (compiled for them), query counts that are
+// not a multiple of the kernel's block of rows, key counts that are not a multiple of its vector, views into a
+// wider matrix (the qkv projection's row stride), a request with no keys
+TEST(Layers, AttentionPerRequestMatchesLoops) {
+    struct Case {
+        int d, heads;
+        std::vector<int> nq, nk;
+    };
+    for (const Case& c : {Case{12, 3, {2, 5, 1}, {4, 1, 6}}, Case{64, 4, {139, 8}, {139, 100}},
+                          Case{128, 4, {100, 9}, {11, 128}}, Case{40, 2, {17, 3}, {33, 0}}}) {
+        SCOPED_TRACE("d " + std::to_string(c.d) + ", heads " + std::to_string(c.heads));
+        lit::Segments qs, ks;
+        for (size_t b = 0; b < c.nq.size(); ++b) qs.add(c.nq[b]), ks.add(c.nk[b]);
+        // queries, keys and values as column blocks of one (rows, 3d) matrix, keys a second request's rows
+        RowMat qkv = random_matrix(std::max(qs.total, ks.total), 3 * c.d, 14, 2.0f);
+        const RowMat q = qkv.topRows(qs.total).leftCols(c.d), k = qkv.topRows(ks.total).middleCols(c.d, c.d),
+                     v = qkv.topRows(ks.total).rightCols(c.d);
+        RowMat out = RowMat::Constant(qs.total, c.d + 3, 7.0f);  // a view into a wider matrix, too
+        lit::attention(qkv.topRows(qs.total).leftCols(c.d), qs, qkv.topRows(ks.total).middleCols(c.d, c.d),
+                       qkv.topRows(ks.total).rightCols(c.d), ks, c.heads, out.leftCols(c.d));
+        expect_near(out.leftCols(c.d), reference_attention(q, qs, k, v, ks, c.heads), 1e-5f);
+        EXPECT_EQ(out.rightCols(3), RowMat::Constant(qs.total, 3, 7.0f));  // nothing written beside the view
+    }
 }
 
 // the read-out's weights: the softmax of each head averaged over heads, against the same loop reference; the

@@ -1,9 +1,12 @@
 // forward.h - the batched LIT forward pass: encode (once per request) and sample (N expert steps).
 #pragma once
 
+#include "bf16.h"
 #include "layers.h"
 #include "weights.h"
 
+#include <array>
+#include <chrono>
 #include <span>
 #include <vector>
 
@@ -25,6 +28,33 @@ struct AttentionProbe {
     RowMat step;                              // one attention call's weights
 };
 
+// the parts of a forward pass, as bench_engine's roofline reports them. attention is every part's attention
+// (scores, softmax, weighted sum); each other part is its own products and element-wise work without it.
+enum class Part { stem, backbone, interface, expert, attention, count };
+
+// 2 x multiply-adds of one request's matrix products, per part.
+struct PartFlops {
+    std::array<double, size_t(Part::count)> flops{};
+    double& operator[](Part p) { return flops[size_t(p)]; }
+    double operator[](Part p) const { return flops[size_t(p)]; }
+    double total() const;
+};
+
+// where a pass spends its time, per part, none counted twice: entering a part pauses the one it is inside. Wall
+// time from the cheap clock (a thread's CPU clock is a system call, which cost the conv64 model 15% at batch 1):
+// on a shared machine other processes' turns land in the parts in proportion to their time, so the roofline
+// reads shares from it and scales them to the request's CPU time.
+class PartTimes {
+public:
+    std::array<double, size_t(Part::count)> seconds{};
+    // the part now running (count: none); returns the one it replaces
+    Part enter(Part p);
+
+private:
+    Part current_ = Part::count;
+    std::chrono::steady_clock::time_point since_;
+};
+
 // scratch and results of one batch; reused across batches so steady-state serving does not allocate.
 struct Workspace {
     // backbone
@@ -43,9 +73,11 @@ struct Workspace {
     Buffer goal_hat;                    // (B, S) normalised, when the config has a pose decoder
     // expert
     Segments act, joint_seg;
-    Buffer a, xa, ha, qkva, atta, mlpa, joint_kv, velocity, temb, mods;
+    Buffer a, xa, ha, qkva, atta, mlpa, joint_kv, velocity;
     // set only by the read-out, for a batch of one; serving leaves it null
     AttentionProbe* probe = nullptr;
+    // set only by bench_engine's roofline; serving leaves it null and reads no clock
+    PartTimes* times = nullptr;
 };
 
 class Model {
@@ -61,8 +93,9 @@ public:
     MatMap conditioning(Workspace& ws, int layer) const;
 
     const ModelConfig& config() const { return config_; }
-    // 2 x multiply-adds of one request with T instruction tokens (matrix products only).
-    double flops_per_request(int T) const;
+    // 2 x multiply-adds of one request with T instruction tokens (matrix products only), in all and per part.
+    double flops_per_request(int T) const { return flops_per_part(T).total(); }
+    PartFlops flops_per_part(int T) const;
 
 private:
     void backbone(std::span<const Prepared> batch, Workspace& ws) const;
@@ -71,11 +104,18 @@ private:
     void latent_interface(Workspace& ws) const;
     void build_conditioning(std::span<const Prepared> batch, Workspace& ws) const;
     void pose_decoder(Workspace& ws) const;
-    void expert_step(float tau, Workspace& ws) const;
+    // one Euler step i of N (tau = i / N)
+    void expert_step(int step, Workspace& ws) const;
+    // every Linear's weight packed in bf16 (bf16_weights_)
+    void convert_to_bf16();
+    // fills time_conditioning_: per step, each expert layer's adaLN row, then the final adaLN row
+    void precompute_time_conditioning();
+    int time_conditioning_width() const;  // floats per step
 
     ModelConfig config_;
     Weights w_;
-    std::vector<uint16_t> bf16_weights_;  // every Linear's weight in bf16, where the precision is bf16
+    std::vector<PackedBf16Ptr> bf16_weights_;  // every Linear's weight packed in bf16, where the precision is bf16
+    std::vector<float> time_conditioning_;  // (N, time_conditioning_width()): depends on the step alone
 };
 
 }  // namespace lit
