@@ -269,8 +269,10 @@ std::vector<Question> ask_questions(const Env& env, const Scene& scene, Rng& rng
     {
         std::string key;
         bool yes = rng.uniform() < 0.5;
+        size_t present = 0;
         if (yes) {
-            key = colour_key(objs[size_t(rng.below(int(objs.size())))]);
+            present = size_t(rng.below(int(objs.size())));
+            key = colour_key(objs[present]);
         } else {
             for (int attempt = 0; attempt < 20 && key.empty(); ++attempt) {
                 std::string k = colour_names()[size_t(rng.below(int(colour_names().size())))] + " " +
@@ -278,7 +280,11 @@ std::vector<Question> ask_questions(const Env& env, const Scene& scene, Rng& rng
                 if (!same.count(k)) key = k;
             }
         }
-        if (!key.empty()) out.push_back({"exists", phrase("exists", phrasing, rng, {key}), answer_index(yes ? "yes" : "no"), {}, false});
+        if (!key.empty()) {
+            out.push_back({"exists", phrase("exists", phrasing, rng, {key}), answer_index(yes ? "yes" : "no"), {}, false});
+            // a look-alike pair has no one object to point at
+            if (yes && unique(present)) out.back().referents = 1, out.back().target = f3(pos[present]);
+        }
     }
     // left_of: two objects named uniquely, clearly apart in y
     {
@@ -293,7 +299,8 @@ std::vector<Question> ask_questions(const Env& env, const Scene& scene, Rng& rng
                 std::string t;
                 const std::string q = phrase("left_of", phrasing, rng, {describe(objs[a]), describe(objs[b])}, &t);
                 const bool asks_left = t.find("left") != std::string::npos;  // left is -y, as the tasks say it
-                out.push_back({"left_of", q, answer_index((pos[a][1] < pos[b][1]) == asks_left ? "yes" : "no"), {}, false});
+                out.push_back({"left_of", q, answer_index((pos[a][1] < pos[b][1]) == asks_left ? "yes" : "no"), f3(pos[a]), false});
+                out.back().referents = 2, out.back().target_b = f3(pos[b]);
             }
         }
     }
@@ -310,13 +317,19 @@ std::vector<Question> ask_questions(const Env& env, const Scene& scene, Rng& rng
         if (!alone.empty()) {
             const size_t i = alone[size_t(rng.below(int(alone.size())))];
             out.push_back({"colour", phrase("colour", phrasing, rng, {kind_word(objs[i].shape)}),
-                           answer_index(colour_name(objs[i].rgb)), {}, false});
+                           answer_index(colour_name(objs[i].rgb)), f3(pos[i]), false});
+            out.back().referents = 1;
         }
     }
+    auto pixel_of = [&](const std::array<float, 3>& p) {
+        const auto uv = project_to_image(scene.agentview, {p[0], p[1], p[2]});
+        return uv[0] >= 0 && uv[0] < 1 && uv[1] >= 0 && uv[1] < 1 ? std::array<float, 2>{float(uv[0]), float(uv[1])}
+                                                                  : std::array<float, 2>{-1.f, -1.f};
+    };
     for (Question& q : out) {
-        if (q.answer >= 0) continue;
-        const auto uv = project_to_image(scene.agentview, {q.target[0], q.target[1], q.target[2]});
-        if (uv[0] >= 0 && uv[0] < 1 && uv[1] >= 0 && uv[1] < 1) q.point = {float(uv[0]), float(uv[1])};
+        if (q.answer < 0) q.referents = 1;
+        if (q.referents >= 1) q.point = pixel_of(q.target);
+        if (q.referents == 2) q.point_b = pixel_of(q.target_b);
     }
     return out;
 }
@@ -351,7 +364,8 @@ long write_pretrain_data(Env& env, const std::string& path, int scenes, uint64_t
         Rng rng(scene_seed ^ 0x717565737469ull);
         for (const Question& q : ask_questions(env, ep.scene, rng, phrasing))
             questions.push_back({{"scene", i}, {"objective", q.objective}, {"text", q.text}, {"answer", q.answer},
-                                 {"target", q.target}, {"hide_state", q.hide_state}, {"point", q.point}});
+                                 {"target", q.target}, {"hide_state", q.hide_state}, {"point", q.point},
+                                 {"point_b", q.point_b}});
     }
     json instructions = json::array();
     for (const Task& t : all_tasks()) instructions.push_back(t.instruction);

@@ -31,6 +31,12 @@ struct Question {
     // where / gripper: the target's agentview pixel as fractions of the side, (column, row); -1 off the image.
     // The trainer points at the visual token holding it (camera-invariant, dense: docs/pretraining.md).
     std::array<float, 2> point{-1.f, -1.f};
+    // what the question is about, for the head that answers from where it points (docs/pretraining.md, "The head"):
+    // 1 - target is the object (colour, exists when present; where and gripper always), 2 - also target_b, the
+    // second object of left_of; point and point_b are their agentview pixels
+    int referents = 0;
+    std::array<float, 3> target_b{};
+    std::array<float, 2> point_b{-1.f, -1.f};
 };
 
 // what covers the agentview image where one object lies: its colour (index into colour_names()), its kind

@@ -20,6 +20,7 @@
 namespace fs = std::filesystem;
 using namespace lit;
 using namespace lit::train;
+using torch::Tensor;
 
 namespace {
 
@@ -42,6 +43,7 @@ protected:
         cfg.steps = 300, cfg.batch_size = 32, cfg.log_every = 10, cfg.warmup_steps = 20, cfg.checkpoint_every = 1000;
         PretrainOptions o;
         o.out_dir = (dir / "run").string(), o.threads = 1, o.progress = false, o.eval_every = 300;
+        o.answer_from = AnswerFrom::pointed;
         o.report_sets = {{"tasks_camera", (dir / "tasks_camera.hdf5").string()}};
         const PretrainResult r = run_pretraining(cfg, {(dir / "train.hdf5").string()}, {(dir / "heldout.hdf5").string()}, o);
         checkpoint = r.checkpoint;
@@ -76,6 +78,15 @@ TEST_F(TrainPretrain, LowersItsLossOnRenderedScenes) {
         EXPECT_EQ(all, r["questions"].get<int>()) << o;
         EXPECT_NEAR(double(right) / all, r["accuracy"].get<double>(), 1e-9) << o;
     }
+    // the pointed head is scored on finding the classification questions' referents too
+    EXPECT_EQ(report["answer_from"], "pointed");
+    for (const char* o : {"colour", "left_of", "exists"}) {
+        ASSERT_TRUE(report["heldout"][o].contains("referent_pointing_accuracy")) << o;
+        EXPECT_GT(report["heldout"][o]["referents"].get<int>(), 0) << o;
+    }
+    // left_of points at two objects per question, colour at one
+    EXPECT_GT(report["heldout"]["left_of"]["referents"].get<int>(), report["heldout"]["left_of"]["questions"].get<int>());
+    EXPECT_LE(report["heldout"]["colour"]["referents"].get<int>(), report["heldout"]["colour"]["questions"].get<int>());
     // the dense "what is here" objective is scored on the tokens objects cover, beside its chance
     ASSERT_TRUE(report["heldout"].contains("here"));
     EXPECT_GT(report["heldout"]["here"]["tokens"].get<int>(), 20);
@@ -155,6 +166,35 @@ TEST_F(TrainPretrain, TheRandomBackboneControlTrainsTheHeadAlone) {
     for (std::string line; std::getline(in, line);) frozen_log.push_back(nlohmann::json::parse(line));
     ASSERT_EQ(frozen_log.size(), 6u);
     EXPECT_LT(frozen_log.back()["answer_loss"].get<double>(), frozen_log.front()["answer_loss"].get<double>());
+}
+
+TEST(PretrainHead, ThePointedHeadReadsTheRowItPointsAtAndThePooledOneDoesNot) {
+    torch::manual_seed(3);
+    const ModelConfig c = config_from_yaml_file("configs/models/tiny.yaml");
+    const int64_t P = c.patches_per_camera(), d = c.d_model, n = P + 5;
+    ASSERT_GE(P, 4);
+    const Tensor rows = torch::randn({1, n, d}), bias = torch::zeros({1, 1, 1, n});
+    const Tensor agentview = torch::randn({1, P, d});
+    Tensor other = agentview.clone();
+    other[0][2] = torch::randn({d});  // only token 2 differs (not by a constant, which a layer norm removes)
+    auto at = [&](int64_t t) {  // a pointer certain of token t
+        Tensor l = torch::full({1, P}, -1e4);
+        l[0][t] = 0;
+        return l;
+    };
+    torch::NoGradGuard no_grad;
+    PretrainHead pointed(c, 19, 10, 4, AnswerFrom::pointed), pooled(c, 19, 10, 4, AnswerFrom::pooled);
+    auto differ = [](const Tensor& a, const Tensor& b) { return (a - b).abs().max().item<float>() > 1e-4; };
+    // pointing elsewhere, the changed row is not read; pointing at it, by either pointer, it is
+    EXPECT_FALSE(differ(pointed->forward(rows, bias, agentview, at(1), at(3)), pointed->forward(rows, bias, other, at(1), at(3))));
+    EXPECT_TRUE(differ(pointed->forward(rows, bias, agentview, at(2), at(3)), pointed->forward(rows, bias, other, at(2), at(3))));
+    EXPECT_TRUE(differ(pointed->forward(rows, bias, agentview, at(1), at(2)), pointed->forward(rows, bias, other, at(1), at(2))));
+    // where it points matters by itself: the same rows everywhere, pointed at two places
+    const Tensor same = torch::randn({1, 1, d}).expand({1, P, d}).contiguous();
+    EXPECT_TRUE(differ(pointed->forward(rows, bias, same, at(0), at(3)), pointed->forward(rows, bias, same, at(P - 1), at(3))));
+    // the pooled head answers from the pooled rows alone
+    EXPECT_FALSE(differ(pooled->forward(rows, bias, agentview, at(2), at(2)), pooled->forward(rows, bias, other, at(1), at(3))));
+    EXPECT_THROW(answer_from_name("nearest"), Error);
 }
 
 TEST_F(TrainPretrain, RefusesWhatIsNotPretrainData) {

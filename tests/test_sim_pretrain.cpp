@@ -97,6 +97,24 @@ TEST(SimPretrain, LabelsAgreeWithTheSceneAndTheImage) {
         const Phrasing phrasing = seed % 2 ? Phrasing::heldout : Phrasing::train;
         const std::vector<Question> qs = ask_questions(env, scene, rng, phrasing);
         const Obs before = env.observe();
+        auto expect_refers_to = [&](const std::array<float, 3>& target, const Object& o) {
+            const Vec3 p = env.object_pose(o.name).pos;
+            EXPECT_LT(std::hypot(p[0] - target[0], p[1] - target[1]), 1e-4) << o.name;
+        };
+        auto expect_points_at = [&](const std::array<float, 2>& point, bool refers, const std::array<float, 3>& target) {
+            if (!refers) {
+                EXPECT_LT(point[0], 0.f);
+                return;
+            }
+            const auto px = project(scene.agentview, target, size);
+            const bool on_image = px[0] >= 0 && px[0] < size && px[1] >= 0 && px[1] < size;
+            if (!on_image || point[0] < 0) {
+                EXPECT_EQ(on_image, point[0] >= 0) << "pixel " << px[0] << "," << px[1];
+                return;
+            }
+            EXPECT_NEAR(point[0] * size, px[0], 1.0);
+            EXPECT_NEAR(point[1] * size, px[1], 1.0);
+        };
         for (const Question& q : qs) {
             ++asked[q.objective];
             SCOPED_TRACE(q.text);
@@ -114,9 +132,13 @@ TEST(SimPretrain, LabelsAgreeWithTheSceneAndTheImage) {
                 const char* words[] = {"zero", "one", "two", "three", "four", "five"};
                 EXPECT_EQ(answer, words[n]);
             } else if (q.objective == "exists") {
-                bool present = false;
-                for (const auto& o : scene.objects) present |= has_words(q.text, colour_name(o.rgb) + " " + kind_word(o.shape));
-                EXPECT_EQ(answer, present ? "yes" : "no");
+                std::vector<const Object*> looks;
+                for (const auto& o : scene.objects)
+                    if (has_words(q.text, colour_name(o.rgb) + " " + kind_word(o.shape))) looks.push_back(&o);
+                EXPECT_EQ(answer, looks.empty() ? "no" : "yes");
+                // it refers to the object only when one object has the look
+                EXPECT_EQ(q.referents, looks.size() == 1 ? 1 : 0);
+                if (looks.size() == 1) expect_refers_to(q.target, *looks[0]);
             } else if (q.objective == "colour") {
                 const Object* only = nullptr;
                 for (const auto& o : scene.objects)
@@ -126,6 +148,8 @@ TEST(SimPretrain, LabelsAgreeWithTheSceneAndTheImage) {
                     }
                 ASSERT_NE(only, nullptr);
                 EXPECT_EQ(answer, colour_name(only->rgb));
+                EXPECT_EQ(q.referents, 1);
+                expect_refers_to(q.target, *only);
             } else if (q.objective == "left_of") {
                 // the two objects named, in the order the question names them
                 std::vector<std::pair<size_t, size_t>> at;  // (position in the text, object)
@@ -140,11 +164,16 @@ TEST(SimPretrain, LabelsAgreeWithTheSceneAndTheImage) {
                 const bool left = has_words(q.text, "left"), right = has_words(q.text, "right");
                 ASSERT_NE(left, right) << "the question must ask one side";
                 EXPECT_EQ(answer, (left ? ya < yb : ya > yb) ? "yes" : "no");  // left is -y, as the tasks name it
+                EXPECT_EQ(q.referents, 2);
+                expect_refers_to(q.target, scene.objects[at[0].second]);
+                expect_refers_to(q.target_b, scene.objects[at[1].second]);
             } else if (q.objective == "gripper") {
+                EXPECT_EQ(q.referents, 1);
                 EXPECT_TRUE(q.hide_state);
                 for (int k = 0; k < 3; ++k) EXPECT_FLOAT_EQ(q.target[k], before.ee_pos[k]);
             } else if (q.objective == "where") {
                 ASSERT_EQ(q.answer, -1);
+                EXPECT_EQ(q.referents, 1);
                 const auto named = named_by(scene, q.text);
                 ASSERT_GE(named.size(), 1u);
                 // the labelled object is the one at the target (a look-alike pair names both; the target picks one)
@@ -162,13 +191,11 @@ TEST(SimPretrain, LabelsAgreeWithTheSceneAndTheImage) {
                 env.load(scene);
                 ++where_checked;
                 where_seen += window_change(before.agentview, after.agentview, size, project(scene.agentview, q.target, size)) > 20;
-                // the pointing label is the same pixel
-                const auto px = project(scene.agentview, q.target, size);
-                if (q.point[0] >= 0) {
-                    EXPECT_NEAR(q.point[0] * size, px[0], 1.0);
-                    EXPECT_NEAR(q.point[1] * size, px[1], 1.0);
-                }
             }
+            // every pointing label is its referent's pixel (seen where the object was taken away, above), and a
+            // question without a referent points nowhere
+            expect_points_at(q.point, q.referents >= 1, q.target);
+            expect_points_at(q.point_b, q.referents == 2, q.target_b);
         }
     }
     for (const auto& o : pretrain_objectives()) EXPECT_GE(asked[o], 5) << o << " is rarely asked";

@@ -158,6 +158,10 @@ int main(int argc, char** argv) {
     pre_cmd->add_option("--report", pre_reports, "NAME=FILE: a further held-out set for the final report (repeatable)");
     pre_cmd->add_option("--eval-every", pre.eval_every, "steps per held-out evaluation in the log")->capture_default_str();
     pre_cmd->add_option("--position-weight", pre.position_weight, "weight of the regressed positions (metres) in the loss")->capture_default_str();
+    pre_cmd->add_option_function<std::string>("--answer-from", [&](const std::string& v) { pre.answer_from = lit::train::answer_from_name(v); },
+                                              "pooled: the answers from one learned query; pointed: also from the rows the head "
+                                              "points at, every referent pointed at (docs/pretraining.md)")
+        ->check(CLI::IsMember({"pooled", "pointed"}))->default_str("pooled");
     pre_cmd->add_flag("--freeze-backbone", pre.freeze_backbone,
                       "the gates' random-backbone control: the backbone stays at its initialisation, only the head learns");
     pre_cmd->add_option("--stop-after", pre.stop_after, "stop after this step, resumable (time-boxed runs)");

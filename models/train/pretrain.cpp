@@ -64,7 +64,8 @@ struct QuestionBatch {
     Tensor answer;        // (B) int64, -1 for position questions
     Tensor target;        // (B, 3) normalised
     Tensor is_position;   // (B) bool
-    Tensor point;         // (B) int64: the agentview token holding the target, -1 for none
+    Tensor point;         // (B) int64: the agentview token holding the target (the first referent), -1 for none
+    Tensor point_b;       // (B) int64: the token holding left_of's second object, -1 for none
     Tensor here_colour, here_kind;  // (B, P) int64: what covers each agentview token, 0 nothing; undefined without footprints
 };
 
@@ -102,6 +103,7 @@ QuestionBatch make_batch(const PretrainData& d, std::span<const int64_t> ids, co
     qb.target = torch::zeros({B, 3});
     qb.is_position = torch::zeros({B}, torch::kBool);
     qb.point = torch::full({B}, -1, torch::kInt64);
+    qb.point_b = torch::full({B}, -1, torch::kInt64);
     const int grid = m.image_size / m.patch_size;
     if (!d.footprints.empty()) {
         qb.here_colour = torch::empty({B, int64_t(grid) * grid}, torch::kInt64);
@@ -124,20 +126,21 @@ QuestionBatch make_batch(const PretrainData& d, std::span<const int64_t> ids, co
         std::copy_n(d.pixels.data() + size_t(q.scene) * frame, frame, pixels.data_ptr<uint8_t>() + i * frame);
         qb.answer[i] = q.answer;
         qb.is_position[i] = q.answer < 0;
-        if (q.point[0] >= 0) {
-            const int col = std::min(grid - 1, int(q.point[0] * float(grid))), row = std::min(grid - 1, int(q.point[1] * float(grid)));
-            qb.point[i] = row * grid + col;
-        }
+        auto token_of = [&](const std::array<float, 2>& uv) {
+            return int64_t(std::min(grid - 1, int(uv[1] * float(grid))) * grid + std::min(grid - 1, int(uv[0] * float(grid))));
+        };
+        if (q.point[0] >= 0) qb.point[i] = token_of(q.point);
+        if (q.point_b[0] >= 0) qb.point_b[i] = token_of(q.point_b);
         for (int k = 0; k < 3; ++k) qb.target[i][k] = (q.target[size_t(k)] - scale.mean[size_t(k)]) / scale.std[size_t(k)];
     }
     b.patches = pixels.to(torch::kFloat32).div_(127.5f).sub_(1.0f);  // as the engine does
     return qb;
 }
 
-// the head's outputs on a batch: answers and positions (B, n_answers + 3), pointing logits (B, P), what is at each
-// agentview token (B, P, 1 + colours), (B, P, 1 + kinds)
+// the head's outputs on a batch: answers and positions (B, n_answers + 3), the two pointers' logits (B, P), what
+// is at each agentview token (B, P, 1 + colours), (B, P, 1 + kinds)
 struct Answers {
-    Tensor out, point, here_colour, here_kind;
+    Tensor out, point, point_b, here_colour, here_kind;
 };
 Answers answer(TorchPolicy& p, PretrainHead& head, const Batch& b) {
     const Encoded e = p->backbone->forward(b, true);
@@ -146,14 +149,15 @@ Answers answer(TorchPolicy& p, PretrainHead& head, const Batch& b) {
     // agentview is the first camera: its P rows lead the visual rows
     const Tensor agentview = e.vis.back().slice(1, 0, p->c.patches_per_camera());
     auto [colour, kind] = head->here_logits(agentview);
-    return {head->forward(rows, torch::cat({e.sem_bias, vis_bias}, -1)), head->point_logits(agentview), colour, kind};
+    const Tensor point = head->point_logits(agentview), point_b = head->point_b_logits(agentview);
+    return {head->forward(rows, torch::cat({e.sem_bias, vis_bias}, -1), agentview, point, point_b), point, point_b, colour, kind};
 }
 
 struct Loss {
     Tensor total, answer, position, point, here;
 };
 
-Loss loss_of(const Answers& a, const QuestionBatch& qb, int n_answers, double position_weight) {
+Loss loss_of(const Answers& a, const QuestionBatch& qb, int n_answers, double position_weight, AnswerFrom from) {
     const Tensor& out = a.out;
     Loss l;
     const Tensor cls = qb.is_position.logical_not();
@@ -164,10 +168,12 @@ Loss loss_of(const Answers& a, const QuestionBatch& qb, int n_answers, double po
     l.position = qb.is_position.any().item<bool>()
                      ? (out.index({qb.is_position}).slice(1, n_answers) - qb.target.index({qb.is_position})).pow(2).sum(1).mean()
                      : zero;
-    const Tensor pointed = qb.point >= 0;
-    l.point = pointed.any().item<bool>()
-                  ? torch::nn::functional::cross_entropy(a.point.index({pointed}), qb.point.index({pointed}))
-                  : zero;
+    // the pooled head points for the position questions only; the pointed one at every referent
+    auto pointing = [&](const Tensor& logits, const Tensor& target) {
+        const Tensor pointed = from == AnswerFrom::pointed ? target >= 0 : (target >= 0).logical_and(qb.is_position);
+        return pointed.any().item<bool>() ? torch::nn::functional::cross_entropy(logits.index({pointed}), target.index({pointed})) : zero;
+    };
+    l.point = pointing(a.point, qb.point) + pointing(a.point_b, qb.point_b);
     // every token of every scene: dense, so the visual rows learn colour and kind wherever an object lies
     auto dense = [](const Tensor& logits, const Tensor& target) {
         return torch::nn::functional::cross_entropy(logits.reshape({-1, logits.size(-1)}), target.reshape({-1}));
@@ -228,6 +234,7 @@ PretrainData PretrainData::load(const std::vector<std::string>& files, const Mod
                 if (pq.answer >= int(answers.size())) throw Error(path + ": an answer index is out of range");
                 pq.target = q["target"].get<std::array<float, 3>>();
                 pq.point = q.value("point", std::array<float, 2>{-1.f, -1.f});
+                pq.point_b = q.value("point_b", std::array<float, 2>{-1.f, -1.f});
                 d.questions.push_back(pq);
             }
             if (has_footprints) {
@@ -274,28 +281,51 @@ std::vector<std::string> PretrainData::vocabulary() const {
     return v;
 }
 
-PretrainHeadImpl::PretrainHeadImpl(const ModelConfig& c, int n_answers, int n_colours, int n_kinds) : n_heads(c.n_heads) {
+AnswerFrom answer_from_name(const std::string& name) {
+    if (name == "pooled") return AnswerFrom::pooled;
+    if (name == "pointed") return AnswerFrom::pointed;
+    throw Error("pretrain: --answer-from is pooled or pointed, not " + name);
+}
+
+PretrainHeadImpl::PretrainHeadImpl(const ModelConfig& c, int n_answers, int n_colours, int n_kinds, AnswerFrom from)
+    : n_heads(c.n_heads), grid(c.image_size / c.patch_size), from(from) {
     query = register_parameter("query", torch::randn({1, 1, c.d_model}) * 0.02);
     ln = register_module("ln", torch::nn::LayerNorm(torch::nn::LayerNormOptions({c.d_model})));
     pool = register_module("pool", CrossAttention(c.d_model));
-    mlp = register_module("mlp", Mlp(c.d_model, c.d_model * c.mlp_ratio, n_answers + 3));
+    // pointed: the pooled row, then per pointer the row it reads and where it points (column, row)
+    const int64_t in = from == AnswerFrom::pointed ? 3 * c.d_model + 4 : c.d_model;
+    mlp = register_module("mlp", Mlp(in, c.d_model * c.mlp_ratio, n_answers + 3));
     ln_point = register_module("ln_point", torch::nn::LayerNorm(torch::nn::LayerNormOptions({c.d_model})));
     point = register_module("point", torch::nn::Linear(c.d_model, 1));
+    point_b = register_module("point_b", torch::nn::Linear(c.d_model, 1));
     ln_here = register_module("ln_here", torch::nn::LayerNorm(torch::nn::LayerNormOptions({c.d_model})));
     here_colour = register_module("here_colour", torch::nn::Linear(c.d_model, 1 + n_colours));
     here_kind = register_module("here_kind", torch::nn::Linear(c.d_model, 1 + n_kinds));
 }
 
 Tensor PretrainHeadImpl::point_logits(const Tensor& rows) { return point(ln_point(rows)).squeeze(-1); }
+Tensor PretrainHeadImpl::point_b_logits(const Tensor& rows) { return point_b(ln_point(rows)).squeeze(-1); }
 
 std::pair<Tensor, Tensor> PretrainHeadImpl::here_logits(const Tensor& rows) {
     const Tensor x = ln_here(rows);
     return {here_colour(x), here_kind(x)};
 }
 
-Tensor PretrainHeadImpl::forward(const Tensor& rows, const Tensor& key_bias) {
+Tensor PretrainHeadImpl::forward(const Tensor& rows, const Tensor& key_bias, const Tensor& agentview_rows,
+                                 const Tensor& point_logits, const Tensor& point_b_logits) {
     const Tensor q = query.expand({rows.size(0), 1, query.size(2)});
-    return mlp->forward(pool->forward(q, pool->kv(ln(rows)), key_bias, n_heads)).squeeze(1);
+    const Tensor pooled = pool->forward(q, pool->kv(ln(rows)), key_bias, n_heads).squeeze(1);  // (B, d)
+    if (from == AnswerFrom::pooled) return mlp->forward(pooled);
+    // token t sits at column t % grid, row t / grid, both scaled to [-1, 1]
+    const Tensor t = torch::arange(int64_t(grid) * grid, agentview_rows.options());
+    const Tensor xy = torch::stack({torch::remainder(t, grid), torch::floor(t / grid)}, 1) * (2.0 / std::max(1, grid - 1)) - 1.0;  // (P, 2)
+    const Tensor x = ln(agentview_rows);
+    // softmax(logits) (B, P) @ rows (B, P, d) -> the row pointed at (B, d); @ xy (P, 2) -> where (B, 2)
+    auto read = [&](const Tensor& logits) {
+        const Tensor w = logits.softmax(-1);
+        return torch::cat({torch::bmm(w.unsqueeze(1), x).squeeze(1), w.matmul(xy)}, 1);
+    };
+    return mlp->forward(torch::cat({pooled, read(point_logits), read(point_b_logits)}, 1));
 }
 
 json evaluate_pretraining(TorchPolicy& p, PretrainHead& head, const PretrainData& data, const PretrainData& train,
@@ -312,6 +342,8 @@ json evaluate_pretraining(TorchPolicy& p, PretrainHead& head, const PretrainData
     std::vector<double> correct(n_obj), error_cm(n_obj), chance_correct(n_obj), chance_cm(n_obj), pointed_right(n_obj),
         chance_pointed(n_obj);
     std::vector<int> count(n_obj), pointed(n_obj);
+    // a classification's referents (colour's object, left_of's two): how often the pointers find them
+    std::vector<int> referents(n_obj), referents_found(n_obj);
     // chance: the best constant answer on the evaluated set itself - its most frequent answer per objective, its
     // mean position, its most frequent target token (a bound no input-blind model can beat)
     std::vector<std::map<int, int>> freq(n_obj);
@@ -356,7 +388,8 @@ json evaluate_pretraining(TorchPolicy& p, PretrainHead& head, const PretrainData
         for (int64_t i = begin; i < std::min<int64_t>(begin + chunk, int64_t(data.questions.size())); ++i) ids.push_back(i);
         const QuestionBatch qb = make_batch(data, ids, tok, p->c, scale);
         const Answers a = answer(p, head, qb.batch.to(device));
-        const Tensor out = a.out.to(torch::kCPU), point_guess = a.point.argmax(1).to(torch::kCPU);
+        const Tensor out = a.out.to(torch::kCPU), point_guess = a.point.argmax(1).to(torch::kCPU),
+                     point_b_guess = a.point_b.argmax(1).to(torch::kCPU);
         const Tensor guess = out.slice(1, 0, n_answers).argmax(1);
         if (qb.here_colour.defined()) {
             const Tensor colour_guess = a.here_colour.argmax(-1).to(torch::kCPU), kind_guess = a.here_kind.argmax(-1).to(torch::kCPU);
@@ -381,6 +414,12 @@ json evaluate_pretraining(TorchPolicy& p, PretrainHead& head, const PretrainData
                 correct[o] += guess[int64_t(i)].item<int64_t>() == q.answer;
                 ++confusion[o][data.answers[size_t(q.answer)]][data.answers[size_t(guess[int64_t(i)].item<int64_t>())]];
                 chance_correct[o] += majority[o] == q.answer;
+                for (const auto& [target, guessed] : {std::pair{qb.point, point_guess}, std::pair{qb.point_b, point_b_guess}}) {
+                    const int64_t token = target[int64_t(i)].item<int64_t>();
+                    if (token < 0) continue;
+                    ++referents[o];
+                    referents_found[o] += guessed[int64_t(i)].item<int64_t>() == token;
+                }
             } else {
                 double e = 0, c = 0;
                 for (int k = 0; k < 3; ++k) {
@@ -413,6 +452,9 @@ json evaluate_pretraining(TorchPolicy& p, PretrainHead& head, const PretrainData
                                          : json{{"questions", count[o]}, {"accuracy", correct[o] / count[o]},
                                                 {"chance_accuracy", chance_correct[o] / count[o]},
                                                 {"confusion", confusion[o]}};
+        if (!position && referents[o])
+            r[data.objectives[o]]["referents"] = referents[o],
+            r[data.objectives[o]]["referent_pointing_accuracy"] = double(referents_found[o]) / referents[o];
     }
     if (here_tokens > 0) {
         auto majority_share = [&](const std::map<int64_t, int>& f) {
@@ -468,7 +510,8 @@ PretrainResult run_pretraining(const TrainConfig& cfg, const std::vector<std::st
     }
     TorchPolicy policy = build_stage_model(cfg, 0, int(vocab.size()), nullptr);
     // without footprints the dense head exists but has nothing to learn (its loss is zero)
-    PretrainHead head(cfg.model, int(data.answers.size()), std::max<int>(1, int(data.colours.size())), std::max<int>(1, int(data.kinds.size())));
+    PretrainHead head(cfg.model, int(data.answers.size()), std::max<int>(1, int(data.colours.size())), std::max<int>(1, int(data.kinds.size())),
+                      opt.answer_from);
     policy->to(device);
     head->to(device);
     // only the backbone and the head learn (the head alone for the random-backbone control); the expert's
@@ -526,8 +569,8 @@ PretrainResult run_pretraining(const TrainConfig& cfg, const std::vector<std::st
         const Answers o = answer(policy, head, qb.batch.to(device));
         auto to_device = [&](const Tensor& t) { return t.defined() ? t.to(device) : t; };
         const Loss l = loss_of(o, {qb.batch, qb.answer.to(device), qb.target.to(device), qb.is_position.to(device), qb.point.to(device),
-                                   to_device(qb.here_colour), to_device(qb.here_kind)},
-                               n_answers, opt.position_weight);
+                                   qb.point_b.to(device), to_device(qb.here_colour), to_device(qb.here_kind)},
+                               n_answers, opt.position_weight, opt.answer_from);
         optimizer.zero_grad();
         l.total.backward();
         const double grad_norm = torch::nn::utils::clip_grad_norm_(trained, cfg.grad_clip);
@@ -559,6 +602,7 @@ PretrainResult run_pretraining(const TrainConfig& cfg, const std::vector<std::st
                      {"heldout_scenes", heldout.scenes}, {"heldout_questions", heldout.questions.size()},
                      {"steps", cfg.steps}, {"batch_size", cfg.batch_size}, {"training_seconds", trained_s},
                      {"backbone_frozen", opt.freeze_backbone},
+                     {"answer_from", opt.answer_from == AnswerFrom::pointed ? "pointed" : "pooled"},
                      {"target_mean", scale.mean}, {"target_std", scale.std}};
     for (const auto& [name, file] : opt.report_sets)
         result.report["sets"][name] = evaluate_pretraining(policy, head, PretrainData::load({file}, cfg.model), data, vocab, device);

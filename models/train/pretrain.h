@@ -31,6 +31,9 @@ struct PretrainQuestion {
     int answer = -1;                 // index into answers; -1: a position question
     std::array<float, 3> target{};   // metres
     std::array<float, 2> point{-1.f, -1.f};  // agentview (column, row) fractions of the target; -1: none
+    // a classification question's referents (colour's object, exists' object when one has the look, left_of's
+    // first and second object): point is the first's pixel, point_b the second's; -1: none
+    std::array<float, 2> point_b{-1.f, -1.f};
 };
 
 // one object's projected points on the agentview image (lit-sim's Footprint): colour and kind as 1-based class
@@ -55,20 +58,33 @@ public:
     std::vector<std::string> vocabulary() const;
 };
 
+// how the head answers the classification questions (docs/pretraining.md, "The head and the loss")
+enum class AnswerFrom {
+    pooled,   // one learned query attends to the final layer's rows, an MLP answers from what it pools
+    pointed,  // the MLP also reads the agentview rows the two pointers point at and where they point; the
+              // classification questions point at their referents too
+};
+AnswerFrom answer_from_name(const std::string& name);  // "pooled", "pointed"; throws on anything else
+
 struct PretrainHeadImpl : torch::nn::Module {
-    PretrainHeadImpl(const ModelConfig& c, int n_answers, int n_colours, int n_kinds);
-    // final-layer rows (B, n, d) with their key bias (B, 1, 1, n) -> (B, n_answers + 3)
-    torch::Tensor forward(const torch::Tensor& rows, const torch::Tensor& key_bias);
+    PretrainHeadImpl(const ModelConfig& c, int n_answers, int n_colours, int n_kinds, AnswerFrom from = AnswerFrom::pooled);
+    // final-layer rows (B, n, d) with their key bias (B, 1, 1, n), the agentview's rows (B, P, d) and the two
+    // pointers' logits over them (B, P) -> (B, n_answers + 3)
+    torch::Tensor forward(const torch::Tensor& rows, const torch::Tensor& key_bias, const torch::Tensor& agentview_rows,
+                          const torch::Tensor& point, const torch::Tensor& point_b);
     // the agentview's final-layer visual rows (B, P, d) -> a logit per token (B, P): which one holds the target
+    // (the first referent); point_b_logits: which one holds left_of's second object
     torch::Tensor point_logits(const torch::Tensor& agentview_rows);
+    torch::Tensor point_b_logits(const torch::Tensor& agentview_rows);
     // the same rows -> per token, logits over "nothing" + colours (B, P, 1 + n_colours) and "nothing" + kinds
     std::pair<torch::Tensor, torch::Tensor> here_logits(const torch::Tensor& agentview_rows);
-    int n_heads;
+    int n_heads, grid;
+    AnswerFrom from;
     torch::Tensor query;  // (1, 1, d)
     torch::nn::LayerNorm ln{nullptr}, ln_point{nullptr}, ln_here{nullptr};
     CrossAttention pool{nullptr};
     Mlp mlp{nullptr};
-    torch::nn::Linear point{nullptr}, here_colour{nullptr}, here_kind{nullptr};
+    torch::nn::Linear point{nullptr}, point_b{nullptr}, here_colour{nullptr}, here_kind{nullptr};
 };
 TORCH_MODULE(PretrainHead);
 
@@ -81,6 +97,7 @@ struct PretrainOptions {
     int eval_every = 500;     // steps per held-out evaluation (logged)
     // weight of the regressed metres in the loss; pointing and the answers weigh 1
     double position_weight = 1.0;
+    AnswerFrom answer_from = AnswerFrom::pooled;
     // the gates' control: the backbone stays at its random initialisation and only the head learns, so the report
     // says what a head alone reads from an untrained backbone (configs/eval/protocol.md)
     bool freeze_backbone = false;
