@@ -28,7 +28,7 @@ paper)
 premise)
   # configs/eval/protocol.md, "The comparison (after the gates pass)", in its order
   default_runs="lit:0 baseline:0 lit:1 baseline:1 lit:2 baseline:2 lit:3 baseline:3 lit:4 baseline:4
-    lit_long:0 lit_long:1 lit_long:2 lit_no_stage1:0 lit_no_pose:0 lit_direct_visual:0 lit_no_stage1:1 lit_no_pose:1
+    lit_long:0 lit_long:1 lit_long:2 lit_switch:0 lit_switch:1 lit_switch:2 lit_no_stage1:0 lit_no_pose:0 lit_direct_visual:0 lit_no_stage1:1 lit_no_pose:1
     lit_direct_visual:1 lit_no_stage1_no_pose:0 la4vla:0 baseline_pose:0"
   configs=configs/experiment/premise eval_seed=2 out=${OUT:-runs/premise} eval_out=${EVAL_OUT:-docs/eval/premise}
   BIN=$bin bash scripts/pretrain.sh

@@ -291,8 +291,9 @@ TEST(TrainConfigs, EveryVariantBuildsTheArchitectureItsNameSays) {
         const bool in_premise = file.parent_path().filename() == "premise";
         if (in_premise) {
             // the premise experiment: the same variant at the same budget, on conv64x8 from the pretrained backbone
+            const bool lit_arm = file.stem() == "lit_long" || file.stem() == "lit_switch";  // lit, one thing changed
             const TrainConfig paper = train_config_from_yaml_file("configs/experiment/" +
-                                                                  (file.stem() == "lit_long" ? std::string("lit") : file.stem().string()) + ".yaml");
+                                                                  (lit_arm ? std::string("lit") : file.stem().string()) + ".yaml");
             premise.insert(file.stem().string());
             EXPECT_EQ(cfg.variant, paper.variant);
             EXPECT_EQ(cfg.steps, file.stem() == "lit_long" ? 13333 : paper.steps);
@@ -303,6 +304,8 @@ TEST(TrainConfigs, EveryVariantBuildsTheArchitectureItsNameSays) {
             if (file.stem() == "lit_long") {
                 EXPECT_EQ(cfg.stage_steps().back(), paper.steps);  // the baseline's whole run
             }
+            // only the switch ablation holds the expert at the switch
+            EXPECT_EQ(cfg.stages.back().freeze_expert_steps, file.stem() == "lit_switch" ? 1000 : 0);
         }
         auto want = expected.at(cfg.variant);
         // a config that continues a finished run (init) trains the last stages of its variant
@@ -335,7 +338,7 @@ TEST(TrainConfigs, EveryVariantBuildsTheArchitectureItsNameSays) {
     }
     EXPECT_EQ(seen.size(), expected.size());
     EXPECT_EQ(experiment.size(), expected.size());  // the experiment has every variant
-    EXPECT_EQ(premise.size(), expected.size() + 1);  // and so has the premise experiment, with lit_long
+    EXPECT_EQ(premise.size(), expected.size() + 2);  // and so has the premise experiment, with lit_long and lit_switch
 }
 
 // base: a config has its base's keys, each written key replacing the base's whole; paths stay the base's; a
@@ -741,6 +744,35 @@ TEST(TrainRun, Stage2StartsFromTheStage1Expert) {
     EXPECT_EQ(final_ck.metadata().at("variant"), "lit");
     EXPECT_EQ(final_ck.metadata().at("stage"), "stage2");
     EXPECT_EQ(final_ck.metadata().at("step"), "6");
+}
+
+TEST(TrainRun, TheSwitchAblationKeepsTheStage1ExpertForItsFirstStage2Steps) {
+    TempDir dir;
+    TrainConfig cfg = tiny_variant("lit", 12);
+    cfg.checkpoint_every = 1;  // every step's model, to see when the expert starts to move
+    cfg.stages[1].freeze_expert_steps = 3;
+    ASSERT_GT(cfg.stage_steps()[1], 4);
+    const TrainResult r = run_training(cfg, quiet(two_tasks(dir), dir / "run"));
+    const Checkpoint stage1 = Checkpoint::open(r.stage_checkpoints.at(0));
+    auto expert_moved = [&](int stage2_step) {
+        const Checkpoint c = Checkpoint::open(dir / ("run/checkpoints/stage2_step" + std::to_string(stage2_step) + ".safetensors"));
+        int compared = 0;
+        bool moved = false;
+        for (const auto& [name, view] : stage1.tensors())
+            if (name.rfind("expert.", 0) == 0) ++compared, moved |= !torch::equal(from_view(c.tensor(name)), from_view(stage1.tensor(name)));
+        EXPECT_GT(compared, 10);
+        return moved;
+    };
+    // after 3 Stage-2 steps the expert is still Stage 1's, while the interface trained; after the 4th it moves
+    EXPECT_FALSE(expert_moved(3));
+    EXPECT_TRUE(expert_moved(4));
+    const Checkpoint s1 = Checkpoint::open(dir / "run/checkpoints/stage2_step1.safetensors"),
+                     s3 = Checkpoint::open(dir / "run/checkpoints/stage2_step3.safetensors");
+    EXPECT_FALSE(torch::equal(from_view(s1.tensor("interface.latents")), from_view(s3.tensor("interface.latents"))));
+    // a freeze as long as the stage is refused
+    TrainConfig whole = cfg;
+    whole.stages[1].freeze_expert_steps = whole.stage_steps()[1];
+    EXPECT_THROW(whole.validate(), Error);
 }
 
 TEST(TrainRun, InitContinuesAFinishedPolicyWithItsVocabularyAndNormalisation) {

@@ -100,6 +100,10 @@ void TrainConfig::validate() const {
                 "stage '" + s.name + "' freezes the backbone but its conditioning reads images");
     }
     for (auto n : stage_steps()) require(n > 0, "a stage would get no steps (check stage1_fraction)");
+    for (size_t k = 0; k < stages.size(); ++k)
+        require(stages[k].freeze_expert_steps >= 0 && stages[k].freeze_expert_steps < stage_steps()[k],
+                "stage " + stages[k].name + ": freeze_expert_steps must be at least 0 and fewer than its " +
+                    std::to_string(stage_steps()[k]) + " steps");
     require(init.empty() || backbone_init.empty(), "init and backbone_init exclude each other (init loads the backbone too)");
 }
 
@@ -177,7 +181,7 @@ TrainConfig train_config_from_yaml_file(const std::string& path) {
         if (root["init"]) t.init = resolve_if_present(root["init"].as<std::string>(), dir);
 
         require(root["stages"] && root["stages"].IsSequence(), "stages must be a list");
-        const std::set<std::string> stage_keys = {"name", "conditioning", "pose_decoder", "freeze_backbone"};
+        const std::set<std::string> stage_keys = {"name", "conditioning", "pose_decoder", "freeze_backbone", "freeze_expert_steps"};
         for (const auto& s : root["stages"]) {
             require(s.IsMap(), "each stage must be a map");
             for (const auto& kv : s)
@@ -188,6 +192,7 @@ TrainConfig train_config_from_yaml_file(const std::string& path) {
             if (s["pose_decoder"]) spec.pose_decoder = parse_enum<PoseDecoder>("pose_decoder", s["pose_decoder"].as<std::string>());
             ModelConfig c = t.stage_model(spec);
             spec.freeze_backbone = s["freeze_backbone"] ? s["freeze_backbone"].as<bool>() : !c.uses_images();
+            if (s["freeze_expert_steps"]) spec.freeze_expert_steps = s["freeze_expert_steps"].as<int64_t>();
             spec.name = s["name"] ? s["name"].as<std::string>() : "stage" + std::to_string(t.stages.size() + 1);
             t.stages.push_back(spec);
         }

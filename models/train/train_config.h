@@ -17,6 +17,10 @@ struct StageSpec {
     PoseDecoder pose_decoder = PoseDecoder::none;
     double fraction = 1.0;              // share of the run's optimisation steps
     bool freeze_backbone = false;       // image-free stages keep the backbone frozen (paper, Stage 1)
+    // the stage's first steps keep the expert as the stage found it (Stage 2: the Stage-1 prior) while the rest
+    // trains, so the interface learns to condition that expert before the expert adapts to it (the switch
+    // ablation, issue 36; the paper leaves the switch open)
+    int64_t freeze_expert_steps = 0;
 };
 
 // where the policy's inputs sit in a LIBERO-style HDF5 demo (data/demo_i/...).

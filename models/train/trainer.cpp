@@ -238,11 +238,18 @@ int64_t train_stage(Run& run, int k, int64_t start, int64_t global, TorchPolicy&
     std::vector<torch::Tensor> trained;
     for (auto& t : model->parameters())
         if (t.requires_grad()) trained.push_back(t);
+    // the optimiser holds the expert from the start; while it is frozen its gradients stay undefined, so AdamW
+    // neither moves nor decays it
+    auto train_expert = [&](bool on) {
+        for (auto& t : model->expert->parameters()) t.set_requires_grad(on);
+    };
+    if (start < spec.freeze_expert_steps) train_expert(false);
 
-    spdlog::info("stage {} '{}': conditioning {}, pose decoder {}, backbone {}, {} steps, batch {} x {} flow samples, "
+    spdlog::info("stage {} '{}': conditioning {}, pose decoder {}, backbone {}, {} steps{}, batch {} x {} flow samples, "
                  "{} products", k + 1, spec.name, to_string(model->c.conditioning), to_string(model->c.pose_decoder),
-                 spec.freeze_backbone ? "frozen" : "trained", n, cfg.batch_size, cfg.flow_samples_per_obs,
-                 to_string(cfg.precision));
+                 spec.freeze_backbone ? "frozen" : "trained", n,
+                 spec.freeze_expert_steps ? " (the expert frozen for the first " + std::to_string(spec.freeze_expert_steps) + ")" : "",
+                 cfg.batch_size, cfg.flow_samples_per_obs, to_string(cfg.precision));
     Progress progress(spec.name + " (" + std::to_string(k + 1) + "/" + std::to_string(cfg.stages.size()) + ")", n, start);
     LossWindow window;
     double timed_seconds = 0;
@@ -257,6 +264,7 @@ int64_t train_stage(Run& run, int k, int64_t start, int64_t global, TorchPolicy&
         if (profiling && s == start + 3 + opt.profile_steps) profile.reset();
         if ((run.dp ? any_rank_stopped : bool(stop_requested)) || (opt.stop_after >= 0 && global + s >= opt.stop_after))
             break;
+        if (s == spec.freeze_expert_steps && s > 0) train_expert(true);
         const auto t0 = std::chrono::steady_clock::now();
         const StepOutcome step = optimisation_step(run, k, s, n, model, optimizer, trained);
         any_rank_stopped = step.any_rank_stopped;
