@@ -44,7 +44,7 @@ if(LIT_WITH_TORCH)
   add_dependencies(test_train lit-train)
   if(LIT_WITH_MUJOCO)
     # pretraining on scenes the simulator renders in the test
-    lit_add_test(test_pretrain SOURCES test_pretrain.cpp LIBS lit_train lit_sim)
+    lit_add_test(test_pretrain SOURCES test_pretrain.cpp LIBS lit_train lit_sim hdf5::hdf5 hdf5::hdf5_cpp)
   endif()
 else()
   # a build without LibTorch says so in ctest's output instead of losing the trainer tests silently

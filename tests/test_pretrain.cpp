@@ -9,6 +9,7 @@
 #include "tasks.h"
 #include "lit/tokenizer.h"
 
+#include <H5Cpp.h>
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
@@ -208,6 +209,33 @@ TEST_F(TrainPretrain, RefusesWhatIsNotPretrainData) {
         FAIL() << "junk accepted";
     } catch (const Error& e) {
         EXPECT_NE(std::string(e.what()).find("not a pretrain-data file"), std::string::npos) << e.what();
+    }
+    // the pointed head refuses data whose questions point at no referent (files of an older generator)
+    {
+        H5::H5File f((dir / "train.hdf5").string(), H5F_ACC_RDONLY);
+        const H5::DataSet q = f.openDataSet("questions");
+        hsize_t n = 0;
+        q.getSpace().getSimpleExtentDims(&n);
+        std::string js(size_t(n), '\0');
+        q.read(js.data(), H5::PredType::NATIVE_UINT8);
+        auto questions = nlohmann::json::parse(js);
+        for (auto& x : questions)
+            if (x["answer"].get<int>() >= 0) x["point"] = {-1.f, -1.f}, x["point_b"] = {-1.f, -1.f};
+        fs::copy_file(dir / "train.hdf5", dir / "old.hdf5", fs::copy_options::overwrite_existing);
+        H5::H5File g((dir / "old.hdf5").string(), H5F_ACC_RDWR);
+        g.unlink("questions");
+        const std::string text = questions.dump();
+        const hsize_t len = text.size();
+        H5::DataSpace space(1, &len);
+        g.createDataSet("questions", H5::PredType::NATIVE_UINT8, space).write(text.data(), H5::PredType::NATIVE_UINT8);
+    }
+    PretrainOptions pointed = o;
+    pointed.answer_from = AnswerFrom::pointed, pointed.stop_after = 1;  // accepted by mistake, it returns soon
+    try {
+        run_pretraining(cfg, {(dir / "old.hdf5").string()}, {(dir / "heldout.hdf5").string()}, pointed);
+        FAIL() << "data without referents accepted by the pointed head";
+    } catch (const Error& e) {
+        EXPECT_NE(std::string(e.what()).find("regenerate"), std::string::npos) << e.what();
     }
     // a config whose one stage never reads the images cannot pretrain vision
     TrainConfig blind = cfg;

@@ -483,6 +483,10 @@ PretrainResult run_pretraining(const TrainConfig& cfg, const std::vector<std::st
     const PretrainData data = PretrainData::load(train_files, cfg.model);
     const PretrainData heldout = PretrainData::load(heldout_files, cfg.model);
     if (heldout.answers != data.answers) throw Error("pretrain: held-out data has other answer words");
+    if (opt.answer_from == AnswerFrom::pointed &&
+        std::none_of(data.questions.begin(), data.questions.end(), [](const PretrainQuestion& q) { return q.answer >= 0 && q.point[0] >= 0; }))
+        throw Error("pretrain: --answer-from pointed needs questions that point at their referents, and no classification "
+                    "question of " + train_files[0] + " does (written by an older lit-sim pretrain-data: regenerate it)");
     spdlog::info("pretrain data: {} scenes, {} questions; held out {} scenes, {} questions; loaded in {:.0f} s",
                  data.scenes, data.questions.size(), heldout.scenes, heldout.questions.size(),
                  std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
