@@ -56,7 +56,8 @@ start_server() {  # VENDOR PROFILE-FLAGS...
   local vendor=$1; shift
   ip netns exec "$srv" env OMP_NUM_THREADS=1 "$bin/server/lit-server" --config configs/server.yaml --http-port 0 \
     --repository "$tmp" --model "default=$model" --vendor "$vendor" --domain "$domain" --log-level warn \
-    --set "dds.fastdds_profiles=$1" --set dds.cyclone_config=configs/qos/cyclone.xml &
+    --set "dds.fastdds_profiles=$1" --set dds.cyclone_config=configs/qos/cyclone.xml \
+    --set models.precision=fp32 &  # lit-infer's products: the shipped auto serves bf16 on a CPU with it
   pids+=($!)
   server=$!
 }

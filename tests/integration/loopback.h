@@ -99,6 +99,11 @@ public:
         // servers run side by side under ctest -j: no HTTP port unless the test asks for one
         if (binary == LIT_SERVER_BIN && std::find(args.begin(), args.end(), "--http-port") == args.end())
             args.insert(args.end(), {"--http-port", "0"});
+        // the tests compare served chunks with the engine's fp32 ones; the shipped config's `precision: auto`
+        // serves bf16 where the CPU has it, so they pin fp32 unless they name a precision themselves (the bf16
+        // path through the server: Server.Bf16ServesTheEnginesBf16Chunks)
+        const bool names_precision = std::any_of(args.begin(), args.end(), [](const std::string& a) { return a.find("precision") != std::string::npos; });
+        if (binary == LIT_SERVER_BIN && !names_precision) args.insert(args.end(), {"--set", "models.precision=fp32"});
         args.insert(args.begin(), binary);
         std::vector<char*> argv;  // built before fork: the child only execs
         for (auto& a : args) argv.push_back(a.data());

@@ -1,5 +1,6 @@
 // test_server_loopback: lit-server processes and clients on loopback, one DDS domain per test.
 // Every reply is compared with the engine run directly on the same observation and seed.
+#include "lit/bf16.h"
 #include "lit/broker.h"
 #include "loopback.h"
 #include "registry.h"
@@ -85,6 +86,33 @@ INSTANTIATE_TEST_SUITE_P(Vendors, RequestReply,
                              return vendor_name(info.param.server) + "_server_" + vendor_name(info.param.client) +
                                     "_client";
                          });
+
+// the shipped config's `precision: auto` serves bf16 where the CPU has it: what a robot gets is then the engine's
+// bf16 chunk (batched with others: within 1e-4), not the fp32 one, on both vendors
+TEST(Server, Bf16ServesTheEnginesBf16Chunks) {
+    if (const std::string why = lit::bf16_unavailable(); !why.empty()) GTEST_SKIP() << why;
+    Repo repo;
+    const auto bf16 = lit::Policy::load(repo.path, {}, lit::CheckpointStorage::mapped, lit::Precision::bf16);
+    for (const Vendor v : {Vendor::fastdds, Vendor::cyclone}) {
+        SCOPED_TRACE(vendor_name(v));
+        const int domain = v == Vendor::fastdds ? 141 : 142;
+        ServerProcess server(server_args(v, domain, repo, {"--set", "models.precision=auto"}));
+        lit::Client client(client_options(v, domain));
+        ASSERT_TRUE(client.wait_for_server(20s));
+        float furthest_from_fp32 = 0;
+        for (unsigned seed = 1; seed <= 4; ++seed) {
+            const Obs o = make_obs(seed);
+            const auto r = client.infer(o.obs);
+            expect_same_chunk(r.reply, bf16->infer(o.obs));
+            const lit::ActionChunk fp32 = repo.policy->infer(o.obs);
+            for (size_t i = 0; i < fp32.actions.size(); ++i)
+                furthest_from_fp32 = std::max(furthest_from_fp32, std::abs(r.reply.actions()[i] - fp32.actions[i]));
+        }
+        // and it is bf16 indeed: farther from the fp32 chunk than the batching tolerance
+        EXPECT_GT(furthest_from_fp32, 1e-4f);
+        EXPECT_EQ(server.stop(SIGTERM), 0);
+    }
+}
 
 // ---- concurrency and batching ----
 
@@ -471,7 +499,7 @@ TEST(Server, ACycloneClientLeavingAFastDdsServerLogsNoWarning) {
     TempDir logs;
     const std::string log = logs.file("server.log");
     std::string command = "exec " LIT_SERVER_BIN;
-    for (const auto& a : server_args(Vendor::fastdds, domain, repo, {"--http-port", "0"})) command += " '" + a + "'";
+    for (const auto& a : server_args(Vendor::fastdds, domain, repo, {"--http-port", "0", "--set", "models.precision=fp32"})) command += " '" + a + "'";
     ServerProcess server({"-c", command + " > " + log + " 2>&1"}, "/bin/sh");
     for (int i = 0; i < 2; ++i) {
         lit::Client client(client_options(Vendor::cyclone, domain));

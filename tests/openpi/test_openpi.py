@@ -86,7 +86,9 @@ class OpenpiFrontEnd(unittest.IsolatedAsyncioTestCase):
         cls.server = subprocess.Popen(
             [SERVER, "--config", config, "--domain", DOMAIN, "--repository", cls.repo, "--watch", "--http-port", str(cls.http_port),
              "--websocket-port", str(cls.port), "--max-queue-delay-us", "2000", "--threads", "1",
-             "--log-level", "info"], env=env, stdout=cls.log, stderr=subprocess.STDOUT)
+             "--log-level", "info",
+             # the chunks are compared with the engine's fp32 ones; the shipped auto serves bf16 where the CPU has it
+             "--set", "models.precision=fp32"], env=env, stdout=cls.log, stderr=subprocess.STDOUT)
         cls.uri = f"ws://127.0.0.1:{cls.port}"
         deadline = time.time() + 30
         while True:  # up once /healthz answers

@@ -63,7 +63,9 @@ class PythonClient(unittest.TestCase):
         env = dict(os.environ, OMP_NUM_THREADS="1")
         cls.server = subprocess.Popen([SERVER, "--config", "configs/server.yaml", "--domain", str(DOMAIN), "--http-port", "0",
                                        "--repository", cls.tmp.name, "--model", "default=" + CHECKPOINT,
-                                       "--log-level", "warn"], env=env)
+                                       "--log-level", "warn",
+                                       # fp32, as the chunks it is compared with (the shipped auto may serve bf16)
+                                       "--set", "models.precision=fp32"], env=env)
         cls.client = lit_serve.Client(vendor="fastdds", domain=DOMAIN, timeout_s=10.0,
                                       fastdds_profiles="configs/qos/fastdds_loopback.xml")
         if not cls.client.wait_for_server(30.0):
