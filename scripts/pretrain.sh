@@ -5,10 +5,15 @@
 #   CONFIG      pretraining yaml (default configs/pretrain/conv64x8.yaml)
 #   OUT         run directory (default runs/pretrain_conv64x8); DATA data directory (default data/pretrain)
 #   STOP_AFTER  stop after step N (time-boxed; run again to continue); THREADS trainer threads (default 1)
+#   ANSWER_FROM the head's readout, pointed (default: chosen on the decision set) or pooled (docs/pretraining.md)
+#   FREEZE      1: the gates' random-backbone control (the backbone stays at its initialisation; OUT defaults to
+#               runs/pretrain_conv64x8_random)
 #   BIN         the build directory (default build)
 set -euo pipefail
 cd "$(dirname "$0")/.."
-config=${CONFIG:-configs/pretrain/conv64x8.yaml} out=${OUT:-runs/pretrain_conv64x8} data=${DATA:-data/pretrain}
+default_out=runs/pretrain_conv64x8 freeze=()
+[ "${FREEZE:-0}" = 1 ] && default_out=runs/pretrain_conv64x8_random freeze=(--freeze-backbone)
+config=${CONFIG:-configs/pretrain/conv64x8.yaml} out=${OUT:-$default_out} data=${DATA:-data/pretrain}
 bin=${BIN:-build}
 [ -x "$bin/models/train/lit-train" ] && [ -x "$bin/sim/lit-sim" ] || bash scripts/build.sh
 mkdir -p "$data" "$out"
@@ -34,4 +39,4 @@ resume=() stop=()
   --heldout "$data/heldout.hdf5" --report tasks="$data/report_tasks.hdf5" \
   --report lighting="$data/report_tasks_lighting.hdf5" --report background="$data/report_tasks_background.hdf5" \
   --report camera="$data/report_tasks_camera.hdf5" --report paraphrase="$data/report_tasks_paraphrase.hdf5" --out "$out" --threads "${THREADS:-1}" --no-progress \
-  "${resume[@]}" "${stop[@]}"
+  --answer-from "${ANSWER_FROM:-pointed}" "${freeze[@]}" "${resume[@]}" "${stop[@]}"
