@@ -200,8 +200,12 @@ const std::vector<std::string>& question_templates(const std::string& objective,
         {"gripper", {{"where is {}", "find {}", "point to {}", "tell me where {} is"}, {"show me where {} is", "look for {}"}}},
         {"exists", {{"is there a {}", "do you see a {}", "is a {} on the table", "do you notice a {}"},
                     {"is there a {} on the table", "do you notice a {} on the table", "is a {} there"}}},
-        {"left_of", {{"is the {} left of the {}", "is the {} to the right of the {}", "is the {} on the left side of the {}"},
-                     {"is the {} right of the {}", "is the {} to the left of the {}", "is the {} on the right side of the {}"}}},
+        // every frame with both sides, so the side word is the answer's only cue (the third backbone, trained when
+        // each frame had one side, learnt the frame: docs/results.md); held out: frames of the same words
+        {"left_of", {{"is the {} left of the {}", "is the {} right of the {}", "is the {} to the left of the {}",
+                      "is the {} to the right of the {}", "is the {} on the left side of the {}", "is the {} on the right side of the {}"},
+                     {"is the {} on the left of the {}", "is the {} on the right of the {}", "is the {} to the left side of the {}",
+                      "is the {} to the right side of the {}"}}},
         {"count", {{"how many {}s are there", "count the {}s", "how many {}s do you see"}, {"how many {}s do you notice", "count the {}s on the table"}}},
         {"colour", {{"what colour is the {}", "what is the colour of the {}", "tell me the colour of the {}", "which colour does the {} have"},
                     {"what colour does the {} have", "tell me what colour the {} is"}}}};
@@ -384,8 +388,11 @@ long write_pretrain_data(Env& env, const std::string& path, int scenes, uint64_t
         h5::attr(root, "answers", json(answer_words()).dump());
         h5::attr(root, "objectives", json(pretrain_objectives()).dump());
         h5::attr(root, "instructions", instructions.dump());
+        // the templates that asked the questions: a file says which phrasing it holds even after they change
+        json templates = json::object();
+        for (const auto& o : pretrain_objectives()) templates[o] = question_templates(o, phrasing);
         h5::attr(root, "generator", json{{"seed", seed}, {"scenes", scenes}, {"image_size", size}, {"source", source},
-                                             {"phrasing", phrasing_name(phrasing)}}.dump());
+                                             {"phrasing", phrasing_name(phrasing)}, {"templates", templates}}.dump());
     } catch (const H5::Exception& e) {
         throw std::runtime_error("HDF5: cannot write " + path + ": " + e.getDetailMsg());
     }

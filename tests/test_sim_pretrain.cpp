@@ -291,6 +291,16 @@ TEST(SimPretrain, HeldOutPhrasingsAreNewTemplatesOfKnownWordsAndNotTheManifestsR
             }
         }
     }
+    // left_of asks every frame with both sides, in both phrasings: the side word, not the frame, gives the answer
+    for (const Phrasing p : {Phrasing::train, Phrasing::heldout}) {
+        const auto& ts = question_templates("left_of", p);
+        for (const auto& t : ts) {
+            std::string mirror = t;
+            const bool left = t.find("left") != std::string::npos;
+            mirror.replace(mirror.find(left ? "left" : "right"), left ? 4 : 5, left ? "right" : "left");
+            EXPECT_NE(std::find(ts.begin(), ts.end(), mirror), ts.end()) << "\"" << t << "\" is never asked with the other side";
+        }
+    }
     EXPECT_THROW(phrasing_from_name("paraphrased"), std::runtime_error);
 }
 
@@ -320,6 +330,15 @@ TEST(SimPretrain, FileHoldsTheScenesAndTheirQuestions) {
         if (e["scene"] == 2) stored.push_back(e["text"]);
     ASSERT_EQ(stored.size(), again.size());
     for (size_t i = 0; i < again.size(); ++i) EXPECT_EQ(stored[i], again[i].text);
+    // the file names the templates that asked its questions
+    {
+        const H5::Attribute a = f.openGroup("/").openAttribute("generator");
+        std::string g;
+        a.read(a.getStrType(), g);
+        const auto generator = nlohmann::json::parse(g);
+        for (const auto& o : pretrain_objectives())
+            EXPECT_EQ(generator["templates"][o].get<std::vector<std::string>>(), question_templates(o, Phrasing::train)) << o;
+    }
     std::filesystem::remove(path);
     EXPECT_THROW(write_pretrain_data(env, path, 0, 7), std::runtime_error);
     EXPECT_THROW(write_pretrain_data(env, path, 2, 7, "tasks:language"), std::runtime_error);
