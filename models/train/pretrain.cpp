@@ -69,6 +69,11 @@ struct QuestionBatch {
     Tensor here_colour, here_kind;  // (B, P) int64: what covers each agentview token, 0 nothing; undefined without footprints
 };
 
+// the agentview token (row-major, grid x grid) holding a (column, row) fraction
+int64_t token_at(const std::array<float, 2>& uv, int grid) {
+    return int64_t(std::min(grid - 1, int(uv[1] * float(grid))) * grid + std::min(grid - 1, int(uv[0] * float(grid))));
+}
+
 // each token of a grid x grid agentview takes the object most of whose points fall in it (the first on a tie),
 // or 0: colour and kind class ids, (grid^2) each
 void label_tokens(const std::vector<PretrainFootprint>& objects, int grid, int64_t* colour, int64_t* kind) {
@@ -78,8 +83,7 @@ void label_tokens(const std::vector<PretrainFootprint>& objects, int grid, int64
     std::vector<int> hits(static_cast<size_t>(P));
     for (const PretrainFootprint& o : objects) {
         std::fill(hits.begin(), hits.end(), 0);
-        for (const auto& uv : o.uv)
-            ++hits[size_t(std::min(grid - 1, int(uv[1] * float(grid))) * grid + std::min(grid - 1, int(uv[0] * float(grid))))];
+        for (const auto& uv : o.uv) ++hits[size_t(token_at(uv, grid))];
         for (int t = 0; t < P; ++t)
             if (hits[size_t(t)] > best[size_t(t)]) best[size_t(t)] = hits[size_t(t)], colour[t] = o.colour, kind[t] = o.kind;
     }
@@ -126,11 +130,8 @@ QuestionBatch make_batch(const PretrainData& d, std::span<const int64_t> ids, co
         std::copy_n(d.pixels.data() + size_t(q.scene) * frame, frame, pixels.data_ptr<uint8_t>() + i * frame);
         qb.answer[i] = q.answer;
         qb.is_position[i] = q.answer < 0;
-        auto token_of = [&](const std::array<float, 2>& uv) {
-            return int64_t(std::min(grid - 1, int(uv[1] * float(grid))) * grid + std::min(grid - 1, int(uv[0] * float(grid))));
-        };
-        if (q.point[0] >= 0) qb.point[i] = token_of(q.point);
-        if (q.point_b[0] >= 0) qb.point_b[i] = token_of(q.point_b);
+        if (q.point[0] >= 0) qb.point[i] = token_at(q.point, grid);
+        if (q.point_b[0] >= 0) qb.point_b[i] = token_at(q.point_b, grid);
         for (int k = 0; k < 3; ++k) qb.target[i][k] = (q.target[size_t(k)] - scale.mean[size_t(k)]) / scale.std[size_t(k)];
     }
     b.patches = pixels.to(torch::kFloat32).div_(127.5f).sub_(1.0f);  // as the engine does
